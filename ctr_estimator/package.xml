@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ctr_estimator</name>
+  <version>0.1.0</version>
+  <description>PRB model, Cartesian stiffness and intrinsic force estimation, and the estimator node.</description>
+  <maintainer email="ctr@example.org">ctr developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ctr_interfaces</exec_depend>
+  <exec_depend>ctr_sim</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
