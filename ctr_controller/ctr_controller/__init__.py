@@ -1,0 +1,1 @@
+"""Indirect hybrid force/position control of the concentric-tube robot."""

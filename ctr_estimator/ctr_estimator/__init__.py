@@ -1,0 +1,1 @@
+"""Pseudo-rigid-body model, Cartesian stiffness and intrinsic force estimation."""

@@ -1,0 +1,1 @@
+"""Mechanics of a planar concentric-tube robot: tube description, rod BVP, robot and contact."""
