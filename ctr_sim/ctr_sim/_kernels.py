@@ -1,0 +1,268 @@
+"""Compiled hot path: RK4 shooting for the tip-loaded rod, Eq. (2.1)-(2.2) / (2.10).
+
+State along the rod: theta, x, y, m with
+    theta' = m / EI(s) + 1 / r(s),   x' = cos theta,   y' = sin theta,
+    m'     = fx sin theta - fy cos theta          (the derivative of m(s) in Eq. 2.1),
+clamped at s = 0 (theta = x = y = 0) and m(S) = m_t. The one unknown is the base moment m(0).
+
+Each shot also integrates tangent columns (the variational equations), so Newton and the tip
+compliance use exact sensitivities of the discrete solution. A column j is defined by
+``cols[j] = (dm0, dfx, dfy)``: its initial moment perturbation and the load direction it
+differentiates along.
+
+Without numba the same functions run as plain Python (slow, but identical results).
+"""
+import math
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - numba is pinned in requirements.txt
+    def njit(*args, **kwargs):
+        if args and callable(args[0]):
+            return args[0]
+        return lambda func: func
+
+STATE = 4  # theta, x, y, m
+
+
+@njit(cache=True)
+def _derivatives(s, state, fx, fy, params, cols, ncol, out):
+    ei = params[1] + params[2] * s
+    precurvature = params[5] / (params[3] + params[4] * s)
+    theta = state[0]
+    moment = state[3]
+    c = math.cos(theta)
+    sn = math.sin(theta)
+    out[0] = moment / ei + precurvature
+    out[1] = c
+    out[2] = sn
+    out[3] = fx * sn - fy * c
+    gain = fx * c + fy * sn
+    for j in range(ncol):
+        b = STATE + STATE * j
+        dtheta = state[b]
+        out[b] = state[b + 3] / ei
+        out[b + 1] = -sn * dtheta
+        out[b + 2] = c * dtheta
+        out[b + 3] = gain * dtheta + cols[j, 1] * sn - cols[j, 2] * c
+
+
+@njit(cache=True)
+def shoot(grid, params, m0, fx, fy, cols, ncol, path):
+    """Integrate from the clamp to the tip; return the state and tangents at s = S.
+
+    ``path`` (len(grid) x 4) receives theta, x, y, m at every grid node when it has rows.
+    """
+    n = STATE + STATE * ncol
+    state = np.zeros(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    trial = np.empty(n)
+    state[3] = m0
+    for j in range(ncol):
+        state[STATE + STATE * j + 3] = cols[j, 0]
+    record = path.shape[0] == grid.shape[0]
+    if record:
+        for q in range(STATE):
+            path[0, q] = state[q]
+    for i in range(grid.shape[0] - 1):
+        s = grid[i]
+        h = grid[i + 1] - s
+        _derivatives(s, state, fx, fy, params, cols, ncol, k1)
+        for q in range(n):
+            trial[q] = state[q] + 0.5 * h * k1[q]
+        _derivatives(s + 0.5 * h, trial, fx, fy, params, cols, ncol, k2)
+        for q in range(n):
+            trial[q] = state[q] + 0.5 * h * k2[q]
+        _derivatives(s + 0.5 * h, trial, fx, fy, params, cols, ncol, k3)
+        for q in range(n):
+            trial[q] = state[q] + h * k3[q]
+        _derivatives(s + h, trial, fx, fy, params, cols, ncol, k4)
+        for q in range(n):
+            state[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        if record:
+            for q in range(STATE):
+                path[i + 1, q] = state[q]
+    return state
+
+
+@njit(cache=True)
+def _newton_rod(grid, params, fx, fy, mt, m0, xtol, max_iter, col_m0, no_path):
+    """Newton on the base moment with backtracking; returns (m0, converged, shots)."""
+    length = params[0]
+    tip = shoot(grid, params, m0, fx, fy, col_m0, 1, no_path)
+    residual = tip[3] - mt
+    shots = 1
+    for _ in range(max_iter):
+        slope = tip[7]
+        if not (math.isfinite(residual) and math.isfinite(slope)) or slope == 0.0:
+            return m0, False, shots
+        step = -residual / slope
+        tip_change = abs(step) * (abs(tip[5]) + abs(tip[6]) + length * abs(tip[4]))
+        if tip_change <= xtol:
+            return m0, True, shots
+        scale = 1.0
+        for _ in range(12):
+            trial_tip = shoot(grid, params, m0 + scale * step, fx, fy, col_m0, 1, no_path)
+            shots += 1
+            trial_residual = trial_tip[3] - mt
+            if math.isfinite(trial_residual) and abs(trial_residual) < abs(residual):
+                break
+            scale *= 0.5
+        else:
+            return m0, False, shots
+        m0 += scale * step
+        tip = trial_tip
+        residual = trial_residual
+    return m0, False, shots
+
+
+@njit(cache=True)
+def solve_rod_one(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, max_continuation):
+    """Base moment for one load; falls back to continuation in load when Newton fails.
+
+    Returns (m0, converged, shots, continuation_steps).
+    """
+    col_m0 = np.zeros((1, 3))
+    col_m0[0, 0] = 1.0
+    no_path = np.empty((0, STATE))
+    m0, ok, shots = _newton_rod(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, col_m0,
+                                no_path)
+    if ok:
+        return m0, True, shots, 1
+    steps = 2
+    while steps <= max_continuation:
+        m0 = 0.0
+        ok = True
+        for i in range(1, steps + 1):
+            frac = i / steps
+            m0, ok, used = _newton_rod(grid, params, frac * fx, frac * fy, frac * mt, m0, xtol,
+                                       max_iter, col_m0, no_path)
+            shots += used
+            if not ok:
+                break
+        if ok:
+            return m0, True, shots, steps
+        steps *= 2
+    return m0, False, shots, steps // 2
+
+
+@njit(cache=True)
+def solve_rod_batch(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, max_continuation,
+                    cols, ncol, paths, tips):
+    """Solve every load; fill paths (batch x nodes x 4) and tips (batch x (4 + 4 ncol)).
+
+    Returns (m0, converged, shots) arrays.
+    """
+    batch = fx.shape[0]
+    m0_out = np.empty(batch)
+    converged = np.zeros(batch, dtype=np.bool_)
+    shots = np.zeros(batch, dtype=np.int64)
+    for b in range(batch):
+        m0, ok, used, _ = solve_rod_one(grid, params, fx[b], fy[b], mt[b], m0_guess[b], xtol,
+                                        max_iter, max_continuation)
+        m0_out[b] = m0
+        converged[b] = ok
+        shots[b] = used + 1
+        tip = shoot(grid, params, m0, fx[b], fy[b], cols, ncol, paths[b])
+        for q in range(tip.shape[0]):
+            tips[b, q] = tip[q]
+    return m0_out, converged, shots
+
+
+@njit(cache=True)
+def _contact_residual(tip, q1, q2, wall_x, ke, length, ei_ref):
+    """Residuals in metres: tip moment (scaled by S^2/EI) and wall compatibility (Eq. 4.1)."""
+    c = math.cos(q2)
+    sn = math.sin(q2)
+    tip_world_x = (q1 + tip[1]) * c - tip[2] * sn
+    return tip[3] * length * length / ei_ref, tip_world_x - wall_x
+
+
+@njit(cache=True)
+def solve_contact_one(grid, params, q1, q2, wall_x, ke, m0, force, xtol, max_iter,
+                      max_continuation, free_world_x):
+    """Base moment and normal force of a tip pressed on the spring wall X = wall_x.
+
+    Unknowns (m0, force): the tip moment vanishes (point contact) and the tip sits on the
+    displaced wall, X_tip - wall_x - force / ke = 0 (Eq. 4.1-4.3). Written with 1/ke the
+    Jacobian stays regular from soft walls to nearly rigid ones.
+    Returns (m0, force, converged, shots).
+    """
+    length = params[0]
+    ei_ref = params[1]
+    c = math.cos(q2)
+    sn = math.sin(q2)
+    cols = np.zeros((2, 3))
+    cols[0, 0] = 1.0
+    cols[1, 1] = -c  # d(fx)/d(force): the wall pushes the tip toward -X
+    cols[1, 2] = sn
+    no_path = np.empty((0, STATE))
+    shots = 0
+    steps = 1
+    start_m0 = m0
+    start_force = force
+    while steps <= max_continuation:
+        m0 = start_m0
+        force = start_force
+        ok = True
+        for i in range(1, steps + 1):
+            # continuation in wall position, from the free tip toward the real wall
+            wall = free_world_x + (wall_x - free_world_x) * i / steps if steps > 1 else wall_x
+            ok = False
+            tip = shoot(grid, params, m0, -force * c, force * sn, cols, 2, no_path)
+            shots += 1
+            r1, r2 = _contact_residual(tip, q1, q2, wall, ke, length, ei_ref)
+            r2 -= force / ke
+            for _ in range(max_iter):
+                scale_m = length * length / ei_ref
+                a11 = tip[7] * scale_m
+                a12 = tip[11] * scale_m
+                a21 = tip[5] * c - tip[6] * sn
+                a22 = tip[9] * c - tip[10] * sn - 1.0 / ke
+                det = a11 * a22 - a12 * a21
+                if not (math.isfinite(det) and math.isfinite(r1) and math.isfinite(r2)) \
+                        or det == 0.0:
+                    break
+                d_m0 = (-r1 * a22 + r2 * a12) / det
+                d_force = (r1 * a21 - r2 * a11) / det
+                change = (abs(d_m0) * (abs(tip[5]) + abs(tip[6]) + length * abs(tip[4]))
+                          + abs(d_force) * (abs(tip[9]) + abs(tip[10]) + length * abs(tip[8])
+                                            + 1.0 / ke))
+                if change <= xtol:
+                    ok = True
+                    break
+                merit = r1 * r1 + r2 * r2
+                scale = 1.0
+                accepted = False
+                for _ in range(12):
+                    trial_m0 = m0 + scale * d_m0
+                    trial_force = force + scale * d_force
+                    trial = shoot(grid, params, trial_m0, -trial_force * c, trial_force * sn,
+                                  cols, 2, no_path)
+                    shots += 1
+                    t1, t2 = _contact_residual(trial, q1, q2, wall, ke, length, ei_ref)
+                    t2 -= trial_force / ke
+                    if math.isfinite(t1) and math.isfinite(t2) and t1 * t1 + t2 * t2 < merit:
+                        accepted = True
+                        break
+                    scale *= 0.5
+                if not accepted:
+                    break
+                m0 = trial_m0
+                force = trial_force
+                tip = trial
+                r1 = t1
+                r2 = t2
+            if not ok:
+                break
+        if ok:
+            return m0, force, True, shots
+        steps *= 2
+        start_m0 = 0.0
+        start_force = 0.0
+    return m0, force, False, shots

@@ -1,0 +1,174 @@
+"""Hybrid robot (rigid shaft pivoting in the entry port + curved tube) and spring wall, Ch. 4.1.1.
+
+Geometry (Fig. 4.1), shared by every package:
+
+* World frame X-Y with its origin at the entry port O, the remote centre of motion.
+* The rigid shaft passes through O at angle ``q2`` from +X; its distal end is at distance ``q1``
+  from O along the shaft. The tube base frame has its origin there and its x axis along the shaft.
+* The tube leaves the shaft tangent to it with exposed arc length ``q3`` (the distal q3 of the
+  tube), curving counter-clockwise for positive curvature.
+* The environment is a rigid plate on a spring ``k_e``: free surface X = ``wall_x``; frictionless
+  one-sided contact. In contact the tip sits on the displaced surface and the force on the tip is
+  -k_e (X_tip - wall_x) along X (Eq. 4.1).
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from . import _kernels
+from .cli_util import InputError
+from .rod import DEFAULT_STEPS, DEFAULT_XTOL, MAX_CONTINUATION, MAX_ITERATIONS, \
+    integration_grid
+
+KE_RANGE = (1e-3, 1e9)  # N/m; 5 N/m (soft retina) to 5e6 N/m (hard) sit well inside
+
+
+def base_to_world(q1, q2, x, y, theta=0.0):
+    """Map a tube-base-frame pose to the world frame."""
+    c, s = math.cos(q2), math.sin(q2)
+    return (q1 + x) * c - y * s, (q1 + x) * s + y * c, q2 + theta
+
+
+@dataclass
+class ContactSolution:
+    """Interaction of the robot with the spring wall.
+
+    Attributes
+    ----------
+    converged : bool
+    message : str
+    in_contact : bool
+    force : float
+        Normal contact force on the tip in N (>= 0); the world wrench is (-force, 0, 0).
+    tip : tuple of float
+        World tip pose (X, Y, theta).
+    tip_base : tuple of float
+        Tip pose (x, y, theta) in the tube base frame.
+    wrench_base : tuple of float
+        Tip wrench (fx, fy, m) in the tube base frame, in N and N m.
+    base_moment : float
+        m(0) in N m.
+    iterations : int
+        RK4 shots spent.
+    wall_displacement : float
+        How far the wall is pushed, force / k_e, in m.
+    """
+
+    converged: bool
+    message: str
+    in_contact: bool
+    force: float
+    tip: tuple
+    tip_base: tuple
+    wrench_base: tuple
+    base_moment: float
+    iterations: int
+    wall_displacement: float
+
+    def as_dict(self):
+        return {"tip": dict(zip(("X", "Y", "theta"), self.tip)),
+                "tip_base": dict(zip(("x", "y", "theta"), self.tip_base)),
+                "force": self.force, "wrench_base": dict(zip(("fx", "fy", "m"),
+                                                              self.wrench_base)),
+                "in_contact": self.in_contact, "converged": self.converged,
+                "base_moment": self.base_moment, "iterations": self.iterations,
+                "wall_displacement": self.wall_displacement, "message": self.message}
+
+
+def _check(name, value, low=-math.inf, high=math.inf, unit=""):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected a number, got {value!r}") from None
+    if not (math.isfinite(value) and low <= value <= high):
+        raise InputError(f"{name}: expected a finite number in [{low:g}, {high:g}] {unit}, "
+                         f"got {value!r}")
+    return value
+
+
+class Robot:
+    """The shaft-and-tube robot of Fig. 4.1; caches integration grids by exposed length.
+
+    Parameters
+    ----------
+    tube : ctr_sim.tube.Tube
+        The whole tube; ``q3`` exposes its distal part.
+    steps : int
+        RK4 steps over the full tube length (the exposed part gets proportionally fewer).
+    xtol : float
+        Tip accuracy of the Newton iterations in m.
+    """
+
+    def __init__(self, tube, steps=DEFAULT_STEPS, xtol=DEFAULT_XTOL):
+        self.tube = tube
+        self.steps = steps
+        self.xtol = xtol
+        self._cached_q3 = None
+        self._cache = None
+
+    def exposed(self, q3):
+        """(tube, grid, params, free tip state) for exposed length q3, cached for the last q3."""
+        if q3 != self._cached_q3:
+            q3 = _check("q3", q3, 0.0, self.tube.length, "m")
+            if q3 <= 0.0:
+                raise InputError(f"q3: expected 0 < q3 <= tube length ({self.tube.length!r} m), "
+                                 f"got {q3!r}")
+            exposed = self.tube.exposed(q3)
+            steps = max(4, math.ceil(self.steps * q3 / self.tube.length))
+            grid, _ = integration_grid(q3, None, steps)
+            params = exposed.kernel_parameters()
+            free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0,
+                                  np.empty((0, 4)))
+            self._cached_q3 = q3
+            self._cache = (exposed, grid, params, free)
+        return self._cache
+
+    def free_tip(self, q1, q2, q3):
+        """World tip pose of the unloaded robot (no wall)."""
+        _, _, _, free = self.exposed(q3)
+        return base_to_world(q1, q2, free[1], free[2], free[0])
+
+    def solve_contact(self, q1, q2, q3, wall_x, ke, warm_start=None):
+        """Solve the interaction BVP (Eq. 4.1-4.3) for joints (q1, q2, q3) and wall (X_w, k_e).
+
+        ``warm_start`` is a previous :class:`ContactSolution` (e.g. the last tick at 1 kHz);
+        it only changes the starting point of Newton, never the answer.
+        """
+        q1 = _check("q1", q1, unit="m")
+        q2 = _check("q2", q2, -2 * math.pi, 2 * math.pi, "rad")
+        wall_x = _check("wall_x", wall_x, unit="m")
+        ke = _check("ke", ke, *KE_RANGE, "N/m")
+        exposed, grid, params, free = self.exposed(q3)
+        free_world = base_to_world(q1, q2, free[1], free[2], free[0])
+        if free_world[0] <= wall_x:
+            return ContactSolution(True, "free: the unloaded tip does not reach the wall", False,
+                                   0.0, free_world, (free[1], free[2], free[0]),
+                                   (0.0, 0.0, 0.0), 0.0, 1, 0.0)
+        m0, force = 0.0, 0.0
+        if warm_start is not None and warm_start.in_contact and warm_start.converged:
+            m0, force = warm_start.base_moment, warm_start.force
+        m0, force, ok, shots = _kernels.solve_contact_one(
+            grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
+            MAX_CONTINUATION, free_world[0])
+        if not ok or force < 0.0:
+            return ContactSolution(False, "contact BVP did not converge", True, math.nan,
+                                   (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,
+                                   int(shots), math.nan)
+        fx, fy = -force * math.cos(q2), force * math.sin(q2)
+        tip = _kernels.shoot(grid, params, m0, fx, fy, np.zeros((0, 3)), 0, np.empty((0, 4)))
+        world = base_to_world(q1, q2, tip[1], tip[2], tip[0])
+        return ContactSolution(True, "in contact", True, force, world,
+                               (tip[1], tip[2], tip[0]), (fx, fy, 0.0), m0, int(shots) + 1,
+                               force / ke)
+
+    def shape(self, q1, q2, q3, wrench_base=(0.0, 0.0, 0.0), points=32):
+        """World (X, Y) of the shaft end and ``points`` stations along the loaded tube."""
+        from .rod import solve_rod
+
+        exposed, _, _, _ = self.exposed(q3)
+        s = np.linspace(0.0, exposed.length, points)
+        sol = solve_rod(exposed, *wrench_base, s_eval=s, steps=max(4, len(self.exposed(q3)[1]) - 1))
+        c, sn = math.cos(q2), math.sin(q2)
+        x, y = sol.x[0], sol.y[0]
+        return (q1 + x) * c - y * sn, (q1 + x) * sn + y * c

@@ -1,0 +1,201 @@
+"""Tube description: arc length, flexural rigidity EI(s) and precurvature 1/r(s), as in Eq. (2.2).
+
+Users write a tube as YAML in SI units::
+
+    length: 0.027              # m, total arc length S
+    youngs_modulus: 71.0e9     # Pa          } or flexural_rigidity: 8.88e-5 (N m^2)
+    outer_diameter: 0.406e-3   # m           } or flexural_rigidity: {base: ..., tip: ...}
+    inner_diameter: 0.203e-3   # m
+    radius_of_curvature: 0.027 # m; null = straight; {base: 0.027, tip: 0.009} = linear in s
+
+Both EI(s) and r(s) are linear in arc length s from the base (s = 0) to the tip (s = S), which
+covers every case study of Ch. 2.4 (Eq. 2.3 with constant, linear-radius and linear-EI tubes).
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .cli_util import InputError
+
+_KNOWN_KEYS = {"name", "length", "youngs_modulus", "outer_diameter", "inner_diameter",
+               "flexural_rigidity", "radius_of_curvature"}
+
+
+def _number(value, field, positive=True):
+    """Read a YAML scalar as a float; PyYAML (YAML 1.1) returns ``71.0e9`` as a string."""
+    if isinstance(value, bool) or value is None:
+        raise InputError(f"{field}: expected a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: expected a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise InputError(f"{field}: expected a finite number, got {value!r}")
+    if positive and number <= 0.0:
+        raise InputError(f"{field}: expected a number > 0, got {number!r}")
+    return number
+
+
+def _profile(value, field):
+    """A positive quantity that is constant (a number) or linear in s ({base: .., tip: ..})."""
+    if isinstance(value, dict):
+        unknown = set(value) - {"base", "tip"}
+        if unknown or set(value) != {"base", "tip"}:
+            raise InputError(f"{field}: expected a number or {{base: number, tip: number}}, "
+                             f"got keys {sorted(value)}")
+        return _number(value["base"], f"{field}.base"), _number(value["tip"], f"{field}.tip")
+    number = _number(value, field)
+    return number, number
+
+
+@dataclass(frozen=True)
+class Tube:
+    """A planar, initially curved tube clamped at s = 0 (Fig. 2.2).
+
+    Parameters
+    ----------
+    length : float
+        Arc length S in m.
+    flexural_rigidity_base, flexural_rigidity_tip : float
+        EI at s = 0 and s = S in N m^2; EI(s) is linear in between.
+    radius_base, radius_tip : float or None
+        Radius of precurvature r at s = 0 and s = S in m, linear in between; None for straight.
+    name : str
+        Free-form label.
+    """
+
+    length: float
+    flexural_rigidity_base: float
+    flexural_rigidity_tip: float
+    radius_base: float | None = None
+    radius_tip: float | None = None
+    name: str = ""
+
+    def __post_init__(self):
+        _number(self.length, "length")
+        _number(self.flexural_rigidity_base, "flexural_rigidity.base")
+        _number(self.flexural_rigidity_tip, "flexural_rigidity.tip")
+        if (self.radius_base is None) != (self.radius_tip is None):
+            raise InputError("radius_of_curvature: give both base and tip, or neither (straight)")
+        if self.radius_base is not None:
+            _number(self.radius_base, "radius_of_curvature.base")
+            _number(self.radius_tip, "radius_of_curvature.tip")
+
+    # -- construction -------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data):
+        """Build a tube from the YAML mapping; every field is validated with a named error."""
+        if not isinstance(data, dict):
+            raise InputError(f"tube: expected a mapping of fields, got {type(data).__name__}")
+        unknown = set(data) - _KNOWN_KEYS
+        if unknown:
+            raise InputError(f"tube: unknown field(s) {sorted(unknown)}; known fields are "
+                             f"{sorted(_KNOWN_KEYS)}")
+        if "length" not in data:
+            raise InputError("length: required (total arc length S in m)")
+        length = _number(data["length"], "length")
+        material = {"youngs_modulus", "outer_diameter", "inner_diameter"} & set(data)
+        if "flexural_rigidity" in data:
+            if material:
+                raise InputError(f"flexural_rigidity: give it or {sorted(material)}, not both")
+            ei_base, ei_tip = _profile(data["flexural_rigidity"], "flexural_rigidity")
+        else:
+            missing = {"youngs_modulus", "outer_diameter"} - material
+            if missing:
+                raise InputError(f"{sorted(missing)[0]}: required unless flexural_rigidity is "
+                                 "given")
+            modulus = _number(data["youngs_modulus"], "youngs_modulus")
+            outer = _number(data["outer_diameter"], "outer_diameter")
+            inner = _number(data.get("inner_diameter", 0.0), "inner_diameter", positive=False)
+            if inner < 0.0 or inner >= outer:
+                raise InputError(f"inner_diameter: expected 0 <= inner_diameter < outer_diameter "
+                                 f"({outer!r} m), got {inner!r}")
+            ei_base = ei_tip = modulus * math.pi * (outer**4 - inner**4) / 64.0
+        radius = data.get("radius_of_curvature")
+        r_base, r_tip = (None, None) if radius is None else _profile(radius, "radius_of_curvature")
+        name = data.get("name", "")
+        if not isinstance(name, str):
+            raise InputError(f"name: expected a string, got {name!r}")
+        return cls(length, ei_base, ei_tip, r_base, r_tip, name)
+
+    @classmethod
+    def from_yaml(cls, path):
+        """Read a tube YAML file (see the module docstring for the format)."""
+        import yaml
+
+        with open(path, encoding="utf-8") as stream:
+            try:
+                data = yaml.safe_load(stream)
+            except yaml.YAMLError as err:
+                raise InputError(f"{path}: not valid YAML ({err})") from None
+        try:
+            return cls.from_dict(data)
+        except InputError as err:
+            raise InputError(f"{path}: {err}") from None
+
+    def to_dict(self):
+        """The YAML mapping that ``from_dict`` reads back to an equal tube."""
+        def profile(base, tip):
+            return base if base == tip else {"base": base, "tip": tip}
+
+        data = {"length": self.length,
+                "flexural_rigidity": profile(self.flexural_rigidity_base,
+                                             self.flexural_rigidity_tip),
+                "radius_of_curvature": (None if self.radius_base is None
+                                        else profile(self.radius_base, self.radius_tip))}
+        if self.name:
+            data["name"] = self.name
+        return data
+
+    # -- profiles -------------------------------------------------------------------------------
+    @property
+    def is_straight(self):
+        return self.radius_base is None
+
+    def flexural_rigidity(self, s):
+        """EI(s) in N m^2."""
+        s = np.asarray(s, dtype=float)
+        slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / self.length
+        return self.flexural_rigidity_base + slope * s
+
+    def precurvature(self, s):
+        """1/r(s) in 1/m (zero for a straight tube)."""
+        s = np.asarray(s, dtype=float)
+        if self.is_straight:
+            return np.zeros_like(s)
+        slope = (self.radius_tip - self.radius_base) / self.length
+        return 1.0 / (self.radius_base + slope * s)
+
+    def exposed(self, exposed_length):
+        """The distal ``exposed_length`` of this tube as a tube of its own (Ch. 4.1.1, q3).
+
+        The exposed part keeps the precurvature and EI of the tube's last metres, so its base
+        values are those of this tube at s = S - exposed_length.
+        """
+        exposed_length = _number(exposed_length, "q3")
+        if exposed_length > self.length * (1.0 + 1e-12):
+            raise InputError(f"q3: expected 0 < q3 <= tube length ({self.length!r} m), "
+                             f"got {exposed_length!r}")
+        exposed_length = min(exposed_length, self.length)
+        start = self.length - exposed_length
+        radius = (None, None) if self.is_straight else (
+            float(1.0 / self.precurvature(start)), self.radius_tip)
+        return Tube(exposed_length, float(self.flexural_rigidity(start)),
+                    self.flexural_rigidity_tip, radius[0], radius[1], self.name)
+
+    def kernel_parameters(self):
+        """Packed parameters for the compiled integrator: [S, EI0, dEI/ds, r0, dr/ds, curved]."""
+        ei_slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / self.length
+        if self.is_straight:
+            return np.array([self.length, self.flexural_rigidity_base, ei_slope, 1.0, 0.0, 0.0])
+        r_slope = (self.radius_tip - self.radius_base) / self.length
+        return np.array([self.length, self.flexural_rigidity_base, ei_slope,
+                         self.radius_base, r_slope, 1.0])
+
+
+def inner_tube():
+    """The inner tube of the eye-surgery CTR of Table 2.4 (nitinol, E = 71 GPa)."""
+    return Tube.from_dict({"name": "CTR inner tube (Table 2.4)", "length": 0.027,
+                           "youngs_modulus": 71.0e9, "outer_diameter": 0.406e-3,
+                           "inner_diameter": 0.203e-3, "radius_of_curvature": 0.027})
