@@ -7,7 +7,10 @@ from ctr_sim.cli_util import run
 
 # Modules exposing ``register(subparsers)``; each handler is set with ``parser.set_defaults(func=...)``.
 SUBCOMMAND_MODULES = (
-    "ctr_sim.cli",
+    "ctr_sim.cli",             # rod, contact, demo
+    "ctr_estimator.cli",       # prb fit, prb estimate
+    "ctr_controller.sim_cli",  # sim run, reproduce
+    "ctr_controller.graph_cli",  # launch, bag, topic
 )
 
 
@@ -16,7 +19,13 @@ def build_parser():
         prog="ctr", description="Model, sense and control a planar concentric-tube robot.")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in SUBCOMMAND_MODULES:
-        importlib.import_module(name).register(subparsers)
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            if err.name != name:  # a real missing dependency, not a module still to be written
+                raise
+            continue
+        module.register(subparsers)
     return parser
 
 
