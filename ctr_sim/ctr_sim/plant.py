@@ -1,0 +1,156 @@
+"""The simulated hardware: joint servos, the interaction BVP and a tracker (Fig. 4.11).
+
+This is the plant both the offline closed loop (``ctr sim run``) and the simulator node step, so
+the two produce the same numbers. The controller sees only what a real one would: joint encoder
+readings and the tracked tip pose (delayed and noisy); the true contact force is for evaluation.
+"""
+from collections import deque
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .cli_util import InputError
+from .robot import Robot
+
+
+@dataclass
+class PlantState:
+    """What the plant holds after a tick.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time in s.
+    joints : ndarray, shape (3,)
+        Actual joint positions (q1 m, q2 rad, q3 m), as the encoders read them.
+    tip : ndarray, shape (3,)
+        True world tip pose (X, Y, theta).
+    tracked_tip : ndarray, shape (3,)
+        The tracker's reading: the true pose ``latency`` ago plus noise.
+    tracked_time : float
+        Time at which the tracked pose was true (the stamp a tracker would give).
+    force : float
+        True normal contact force in N (evaluation only).
+    in_contact : bool
+    solver_ok : bool
+        False when this tick's contact BVP failed; the plant then kept the last good state.
+    contact : ctr_sim.robot.ContactSolution
+    """
+
+    time: float
+    joints: np.ndarray
+    tip: np.ndarray
+    tracked_tip: np.ndarray
+    tracked_time: float
+    force: float
+    in_contact: bool
+    solver_ok: bool
+    contact: object
+
+
+def _limits(joint_limits, tube_length):
+    default = ((-math.inf, math.inf), (-math.pi, math.pi), (1e-4 * tube_length, tube_length))
+    limits = np.array(default if joint_limits is None else joint_limits, dtype=float)
+    if limits.shape != (3, 2) or np.any(limits[:, 0] > limits[:, 1]):
+        raise InputError("joint_limits: expected [[q1_min, q1_max], [q2_min, q2_max], "
+                         "[q3_min, q3_max]] with min <= max")
+    if limits[2, 0] <= 0.0 or limits[2, 1] > tube_length:
+        raise InputError(f"joint_limits.q3: expected 0 < q3_min <= q3_max <= tube length "
+                         f"({tube_length!r} m)")
+    return limits
+
+
+class SimulatedRobot:
+    """Robot + wall + tracker, advanced in fixed ticks.
+
+    Parameters
+    ----------
+    tube : ctr_sim.tube.Tube
+    wall_x, ke : float
+        Wall free surface X (m) and spring stiffness (N/m).
+    joints : array_like, shape (3,)
+        Initial joint positions (q1, q2, q3).
+    servo_time_constant : float
+        First-order lag of each joint servo in s (0 = the setpoint is reached in one tick).
+    joint_limits : array_like, shape (3, 2), optional
+        Hard stops; setpoints beyond them are clipped.
+    tracker_noise : float
+        Standard deviation of the tracked X and Y in m.
+    tracker_angle_noise : float
+        Standard deviation of the tracked angle in rad.
+    tracker_latency : float
+        Delay of the tracker in s (rounded to whole ticks of ``dt``).
+    dt : float
+        Tick length in s.
+    seed : int
+        Seed of the tracker noise, so that a run is reproducible.
+    """
+
+    def __init__(self, tube, wall_x, ke, joints, *, servo_time_constant=0.0, joint_limits=None,
+                 tracker_noise=0.0, tracker_angle_noise=0.0, tracker_latency=0.0, dt=1e-3,
+                 seed=0):
+        for name, value in (("servo_time_constant", servo_time_constant),
+                            ("tracker_noise", tracker_noise),
+                            ("tracker_angle_noise", tracker_angle_noise),
+                            ("tracker_latency", tracker_latency)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise InputError(f"dt: expected a tick length > 0 in s, got {dt!r}")
+        self.robot = Robot(tube)
+        self.wall_x = float(wall_x)
+        self.ke = float(ke)
+        self.dt = dt
+        self.limits = _limits(joint_limits, tube.length)
+        self.servo_gain = 1.0 if servo_time_constant == 0.0 else \
+            1.0 - math.exp(-dt / servo_time_constant)
+        self.tracker_noise = np.array([tracker_noise, tracker_noise, tracker_angle_noise])
+        self.latency_ticks = int(round(tracker_latency / dt))
+        self.rng = np.random.default_rng(seed)
+        joints = np.array(joints, dtype=float)
+        if joints.shape != (3,) or not np.all(np.isfinite(joints)):
+            raise InputError("joints: expected three finite numbers (q1 m, q2 rad, q3 m)")
+        self.setpoint = self.clip(joints)
+        self._history = deque(maxlen=self.latency_ticks + 1)
+        self.state = self._solve(0.0, self.setpoint.copy(), None)
+        if not self.state.solver_ok:
+            raise InputError("joints: the contact BVP does not converge at the initial joints")
+
+    def clip(self, joints):
+        """Joint positions clipped to the hard stops."""
+        return np.clip(np.asarray(joints, dtype=float), self.limits[:, 0], self.limits[:, 1])
+
+    def _solve(self, time, joints, previous):
+        contact = self.robot.solve_contact(*joints, self.wall_x, self.ke,
+                                           warm_start=None if previous is None
+                                           else previous.contact)
+        if not contact.converged:
+            if previous is None:
+                return PlantState(time, joints, np.full(3, np.nan), np.full(3, np.nan), time,
+                                  math.nan, False, False, contact)
+            # keep the last physically consistent state rather than move to an unknown one
+            held = PlantState(time, previous.joints, previous.tip, previous.tracked_tip,
+                              previous.tracked_time, previous.force, previous.in_contact, False,
+                              previous.contact)
+            return held
+        tip = np.array(contact.tip)
+        self._history.append((time, tip))
+        tracked_time, tracked = self._history[0]
+        if self.tracker_noise.any():
+            tracked = tracked + self.rng.normal(0.0, 1.0, 3) * self.tracker_noise
+        return PlantState(time, joints, tip, tracked, tracked_time, contact.force,
+                          contact.in_contact, True, contact)
+
+    def step(self, setpoint):
+        """Advance one tick toward the joint ``setpoint`` and return the new :class:`PlantState`.
+
+        A setpoint that is not three finite numbers raises InputError and changes nothing.
+        """
+        setpoint = np.asarray(setpoint, dtype=float)
+        if setpoint.shape != (3,) or not np.all(np.isfinite(setpoint)):
+            raise InputError("setpoint: expected three finite numbers (q1 m, q2 rad, q3 m)")
+        self.setpoint = self.clip(setpoint)
+        joints = self.state.joints + self.servo_gain * (self.setpoint - self.state.joints)
+        self.state = self._solve(self.state.time + self.dt, joints, self.state)
+        return self.state
