@@ -166,9 +166,9 @@ class Robot:
         """World (X, Y) of the shaft end and ``points`` stations along the loaded tube."""
         from .rod import solve_rod
 
-        exposed, _, _, _ = self.exposed(q3)
-        s = np.linspace(0.0, exposed.length, points)
-        sol = solve_rod(exposed, *wrench_base, s_eval=s, steps=max(4, len(self.exposed(q3)[1]) - 1))
+        exposed, grid, _, _ = self.exposed(q3)
+        sol = solve_rod(exposed, *wrench_base, s_eval=np.linspace(0.0, exposed.length, points),
+                        steps=grid.size - 1)
         c, sn = math.cos(q2), math.sin(q2)
-        x, y = sol.x[0], sol.y[0]
+        x, y = sol.x, sol.y
         return (q1 + x) * c - y * sn, (q1 + x) * sn + y * c

@@ -13,6 +13,7 @@ covers every case study of Ch. 2.4 (Eq. 2.3 with constant, linear-radius and lin
 """
 from dataclasses import dataclass
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -194,8 +195,25 @@ class Tube:
                          self.radius_base, r_slope, 1.0])
 
 
+TUBE_DIR = Path(__file__).parent / "data" / "tubes"
+
+
+def shipped_tubes():
+    """Names of the tube files shipped with ctr_sim (the case studies of Ch. 2.4)."""
+    return sorted(path.stem for path in TUBE_DIR.glob("*.yaml"))
+
+
+def load_tube(name_or_path):
+    """A tube from a YAML path, or by the name of a shipped file (e.g. ``ctr_inner``)."""
+    path = Path(name_or_path)
+    if not path.exists() and (TUBE_DIR / f"{name_or_path}.yaml").exists():
+        path = TUBE_DIR / f"{name_or_path}.yaml"
+    if not path.exists():
+        raise InputError(f"tube: no file {str(name_or_path)!r} and no shipped tube of that name "
+                         f"(shipped: {', '.join(shipped_tubes())})")
+    return Tube.from_yaml(path)
+
+
 def inner_tube():
     """The inner tube of the eye-surgery CTR of Table 2.4 (nitinol, E = 71 GPa)."""
-    return Tube.from_dict({"name": "CTR inner tube (Table 2.4)", "length": 0.027,
-                           "youngs_modulus": 71.0e9, "outer_diameter": 0.406e-3,
-                           "inner_diameter": 0.203e-3, "radius_of_curvature": 0.027})
+    return load_tube("ctr_inner")
