@@ -25,3 +25,11 @@ ctr_hash_tree() {
 
 # True when the venv exists and runs.
 ctr_venv_ok() { [ -x "$CTR_PY" ] && "$CTR_PY" -c 'import sys' >/dev/null 2>&1; }
+
+# The ROS environment of a test or demo run: a ROS domain of its own (1..100,
+# unless ROS_DOMAIN_ID is set), DDS discovery kept on this machine, Fast DDS.
+ctr_ros_env() {
+  export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+  export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+}
