@@ -19,7 +19,7 @@ import numpy as np
 from . import _kernels
 from .cli_util import InputError
 from .rod import DEFAULT_STEPS, DEFAULT_XTOL, MAX_CONTINUATION, MAX_ITERATIONS, \
-    integration_grid
+    integration_grid, required_steps
 
 KE_RANGE = (1e-3, 1e9)  # N/m; 5 N/m (soft retina) to 5e6 N/m (hard) sit well inside
 
@@ -115,7 +115,7 @@ class Robot:
                 raise InputError(f"q3: expected 0 < q3 <= tube length ({self.tube.length!r} m), "
                                  f"got {q3!r}")
             exposed = self.tube.exposed(q3)
-            steps = max(4, math.ceil(self.steps * q3 / self.tube.length))
+            steps = max(math.ceil(self.steps * q3 / self.tube.length), required_steps(exposed))
             grid, _ = integration_grid(q3, None, steps)
             params = exposed.kernel_parameters()
             free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0,
@@ -151,6 +151,14 @@ class Robot:
         m0, force, ok, shots = _kernels.solve_contact_one(
             grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
             MAX_CONTINUATION, free_world[0])
+        needed = required_steps(exposed, force, force * exposed.length) if ok else 0
+        if needed > grid.size - 1:
+            # a force this large needs a finer grid than the cached one: solve again on it
+            grid, _ = integration_grid(exposed.length, None, needed)
+            m0, force, ok, more = _kernels.solve_contact_one(
+                grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
+                MAX_CONTINUATION, free_world[0])
+            shots += more
         if not ok or force < 0.0:
             return ContactSolution(False, "contact BVP did not converge", True, math.nan,
                                    (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,

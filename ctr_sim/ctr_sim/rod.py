@@ -23,6 +23,17 @@ DEFAULT_STEPS = 64
 DEFAULT_XTOL = 1e-12
 MAX_ITERATIONS = 30
 MAX_CONTINUATION = 64
+#: Largest change of the tangent angle, or of sqrt(|f|/EI) s, allowed in one RK4 step (rad).
+#: Loads that need it get more steps, so a large load is resolved rather than aliased.
+MAX_STEP_ANGLE = 0.05
+
+
+def required_steps(tube, force=0.0, moment=0.0):
+    """RK4 steps that resolve the tube's precurvature and a load of this size (N, N m)."""
+    ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
+    curvature = float(np.max(np.abs(tube.precurvature([0.0, tube.length])))) \
+        + abs(moment) / ei_min + math.sqrt(abs(force) / ei_min)
+    return math.ceil(tube.length * curvature / MAX_STEP_ANGLE)
 
 
 def integration_grid(length, s_eval=None, steps=DEFAULT_STEPS):
@@ -133,7 +144,8 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
     compliance : bool
         Also return the 3x3 tip compliance d(tip pose)/d(wrench) of each load.
     steps : int
-        RK4 steps over the tube length (more for large curvature changes).
+        Least number of RK4 steps over the tube length; more are taken when the load or the
+        precurvature needs them (:func:`required_steps`).
     xtol : float
         Newton stops when its next step would move the tip less than this (m).
     m0_guess : array_like, optional
@@ -148,6 +160,8 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
     if not (math.isfinite(xtol) and xtol > 0):
         raise InputError(f"xtol: expected a tolerance > 0 in m, got {xtol!r}")
     (fx, fy, mt), shape = _loads(fx, fy, mt)
+    steps = max(steps, required_steps(tube, np.max(np.hypot(fx, fy)),
+                                      np.max(np.abs(mt)) + np.max(np.hypot(fx, fy)) * tube.length))
     grid, index = integration_grid(tube.length, s_eval, steps)
     params = tube.kernel_parameters()
     if m0_guess is None:

@@ -104,8 +104,8 @@ class Tube:
         else:
             missing = {"youngs_modulus", "outer_diameter"} - material
             if missing:
-                raise InputError(f"{sorted(missing)[0]}: required unless flexural_rigidity is "
-                                 "given")
+                raise InputError(f"{' and '.join(sorted(missing, reverse=True))}: required "
+                                 "unless flexural_rigidity is given")
             modulus = _number(data["youngs_modulus"], "youngs_modulus")
             outer = _number(data["outer_diameter"], "outer_diameter")
             inner = _number(data.get("inner_diameter", 0.0), "inner_diameter", positive=False)

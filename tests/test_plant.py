@@ -1,0 +1,57 @@
+"""The simulated hardware: servo lag, joint limits, tracker latency and noise."""
+import math
+
+import numpy as np
+import pytest
+
+from ctr_sim.cli_util import InputError
+from ctr_sim.plant import SimulatedRobot
+from ctr_sim.tube import inner_tube
+
+JOINTS = [0.010, 0.0, 0.027]
+
+
+def test_first_order_servo_lag():
+    plant = SimulatedRobot(inner_tube(), 0.05, 5.0, JOINTS, servo_time_constant=0.01, dt=1e-3)
+    target = np.array([0.011, 0.0, 0.027])
+    for _ in range(10):
+        state = plant.step(target)
+    # after one time constant a first-order lag covers 1 - 1/e of the step
+    assert state.joints[0] - JOINTS[0] == pytest.approx(1e-3 * (1 - math.exp(-1)), rel=1e-9)
+
+
+def test_limits_clip_setpoints_and_latency_delays_the_tracker():
+    limits = [[0.0, 0.0105], [-0.5, 0.5], [0.005, 0.027]]
+    plant = SimulatedRobot(inner_tube(), 0.05, 5.0, JOINTS, joint_limits=limits,
+                           tracker_latency=3e-3, dt=1e-3)
+    tips = [plant.state.tip]
+    for _ in range(6):
+        state = plant.step([0.02, 0.0, 0.027])
+        tips.append(state.tip)
+    assert state.joints[0] == pytest.approx(0.0105)
+    assert np.allclose(state.tracked_tip, tips[-4])  # three ticks old
+    assert state.tracked_time == pytest.approx(state.time - 3e-3)
+
+
+def test_tracker_noise_is_seeded_and_has_the_requested_spread():
+    def run(seed):
+        plant = SimulatedRobot(inner_tube(), 0.05, 5.0, JOINTS, tracker_noise=20e-6, seed=seed)
+        return np.array([plant.step(JOINTS).tracked_tip - plant.state.tip for _ in range(2000)])
+    errors = run(1)
+    assert np.array_equal(errors, run(1))
+    assert np.std(errors[:, 0]) == pytest.approx(20e-6, rel=0.1)
+    assert np.all(errors[:, 2] == 0.0)
+
+
+def test_bad_setpoint_changes_nothing():
+    plant = SimulatedRobot(inner_tube(), 0.03, 5.0, JOINTS)
+    before = plant.state
+    with pytest.raises(InputError, match="setpoint"):
+        plant.step([np.nan, 0.0, 0.027])
+    assert plant.state is before
+
+
+def test_contact_force_is_reported():
+    plant = SimulatedRobot(inner_tube(), 0.032, 500.0, JOINTS)
+    assert plant.state.in_contact and plant.state.force > 0
+    assert plant.state.solver_ok
