@@ -91,87 +91,109 @@ def shoot(grid, params, m0, fx, fy, cols, ncol, path):
 
 
 @njit(cache=True)
-def _newton_rod(grid, params, fx, fy, mt, m0, xtol, max_iter, col_m0, no_path):
-    """Newton on the base moment with backtracking; returns (m0, converged, shots)."""
+def _newton_rod(grid, params, fx, fy, mt, m0, xtol, max_iter, col_m0, path):
+    """Newton on the base moment with backtracking; returns (m0, converged, shots, tip).
+
+    Every shot records into ``path``, so on success it holds the shape of the returned m0.
+    """
     length = params[0]
-    tip = shoot(grid, params, m0, fx, fy, col_m0, 1, no_path)
+    tip = shoot(grid, params, m0, fx, fy, col_m0, 1, path)
     residual = tip[3] - mt
     shots = 1
     for _ in range(max_iter):
         slope = tip[7]
         if not (math.isfinite(residual) and math.isfinite(slope)) or slope == 0.0:
-            return m0, False, shots
+            return m0, False, shots, tip
         step = -residual / slope
+        # the tip moves by the Newton step times its sensitivity: stop when that is below xtol
         tip_change = abs(step) * (abs(tip[5]) + abs(tip[6]) + length * abs(tip[4]))
         if tip_change <= xtol:
-            return m0, True, shots
+            return m0, True, shots, tip
         scale = 1.0
         for _ in range(12):
-            trial_tip = shoot(grid, params, m0 + scale * step, fx, fy, col_m0, 1, no_path)
+            trial_tip = shoot(grid, params, m0 + scale * step, fx, fy, col_m0, 1, path)
             shots += 1
             trial_residual = trial_tip[3] - mt
             if math.isfinite(trial_residual) and abs(trial_residual) < abs(residual):
                 break
             scale *= 0.5
         else:
-            return m0, False, shots
+            return m0, False, shots, tip
         m0 += scale * step
         tip = trial_tip
         residual = trial_residual
-    return m0, False, shots
+    return m0, False, shots, tip
 
 
 @njit(cache=True)
-def solve_rod_one(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, max_continuation):
+def solve_rod_one(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, max_continuation, path):
     """Base moment for one load; falls back to continuation in load when Newton fails.
 
-    Returns (m0, converged, shots, continuation_steps).
+    Returns (m0, converged, shots, tip state); ``path`` holds the shape on success.
     """
     col_m0 = np.zeros((1, 3))
     col_m0[0, 0] = 1.0
-    no_path = np.empty((0, STATE))
-    m0, ok, shots = _newton_rod(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, col_m0,
-                                no_path)
+    m0, ok, shots, tip = _newton_rod(grid, params, fx, fy, mt, m0_guess, xtol, max_iter,
+                                     col_m0, path)
     if ok:
-        return m0, True, shots, 1
+        return m0, True, shots, tip
     steps = 2
     while steps <= max_continuation:
-        m0 = 0.0
+        m0 = 0.0  # exact for zero load: m(s) = 0
         ok = True
         for i in range(1, steps + 1):
             frac = i / steps
-            m0, ok, used = _newton_rod(grid, params, frac * fx, frac * fy, frac * mt, m0, xtol,
-                                       max_iter, col_m0, no_path)
+            m0, ok, used, tip = _newton_rod(grid, params, frac * fx, frac * fy, frac * mt, m0,
+                                            xtol, max_iter, col_m0, path)
             shots += used
             if not ok:
                 break
         if ok:
-            return m0, True, shots, steps
+            return m0, True, shots, tip
         steps *= 2
-    return m0, False, shots, steps // 2
+    return m0, False, shots, tip
 
 
 @njit(cache=True)
-def solve_rod_batch(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, max_continuation,
-                    cols, ncol, paths, tips):
-    """Solve every load; fill paths (batch x nodes x 4) and tips (batch x (4 + 4 ncol)).
+def solve_rod_batch(grid, index, params, fx, fy, mt, m0_guess, xtol, max_iter,
+                    max_continuation, cols):
+    """Solve every load of a batch.
 
-    Returns (m0, converged, shots) arrays.
+    Returns (m0, converged, shots, shape, tip_pose, tips, failures): ``shape``
+    (batch x len(index) x 4) is the state at ``grid[index]``, ``tip_pose`` (batch x 3) the tip
+    (x, y, theta), ``tips`` (batch x (4 + 4 ncol)) the tip state and tangent columns. With more
+    than the m0 column requested (compliance), one extra shot integrates them. Entries of loads
+    that did not converge are NaN; ``failures`` counts them.
     """
     batch = fx.shape[0]
+    ncol = cols.shape[0]
     m0_out = np.empty(batch)
     converged = np.zeros(batch, dtype=np.bool_)
     shots = np.zeros(batch, dtype=np.int64)
+    shape = np.empty((batch, index.shape[0], STATE))
+    tips = np.empty((batch, STATE + STATE * ncol))
+    tip_pose = np.empty((batch, 3))
+    path = np.empty((grid.shape[0], STATE))
+    failures = 0
     for b in range(batch):
-        m0, ok, used, _ = solve_rod_one(grid, params, fx[b], fy[b], mt[b], m0_guess[b], xtol,
-                                        max_iter, max_continuation)
-        m0_out[b] = m0
+        m0, ok, used, tip = solve_rod_one(grid, params, fx[b], fy[b], mt[b], m0_guess[b], xtol,
+                                          max_iter, max_continuation, path)
+        if ok and ncol > 1:
+            tip = shoot(grid, params, m0, fx[b], fy[b], cols, ncol, path)
+            used += 1
         converged[b] = ok
-        shots[b] = used + 1
-        tip = shoot(grid, params, m0, fx[b], fy[b], cols, ncol, paths[b])
-        for q in range(tip.shape[0]):
-            tips[b, q] = tip[q]
-    return m0_out, converged, shots
+        shots[b] = used
+        m0_out[b] = m0 if ok else np.nan
+        for k in range(index.shape[0]):
+            for q in range(STATE):
+                shape[b, k, q] = path[index[k], q] if ok else np.nan
+        for q in range(tips.shape[1]):
+            tips[b, q] = tip[q] if ok and q < tip.shape[0] else np.nan
+        tip_pose[b, 0] = tips[b, 1]
+        tip_pose[b, 1] = tips[b, 2]
+        tip_pose[b, 2] = tips[b, 0]
+        failures += 0 if ok else 1
+    return m0_out, converged, shots, shape, tip_pose, tips, failures
 
 
 @njit(cache=True)

@@ -10,6 +10,7 @@ sensitivities (the variational equations integrated alongside), fixed-step RK4 o
 contains every requested arc length, and continuation in load when Newton alone fails.
 """
 from dataclasses import dataclass, field
+from functools import lru_cache
 import math
 
 import numpy as np
@@ -17,9 +18,9 @@ import numpy as np
 from . import _kernels
 from .cli_util import InputError
 
-#: Default RK4 steps over the tube; 64 steps give < 1e-9 m tip error on the Table 2.4 tube
-#: up to 100 mN (see tests/test_rod.py), at a few microseconds a shot.
-DEFAULT_STEPS = 64
+#: Least RK4 steps over the tube; :func:`required_steps` adds more for large loads, which keeps
+#: the tip error below 1e-9 m on the Table 2.4 tube up to 1 N (tests/test_rod.py).
+DEFAULT_STEPS = 32
 DEFAULT_XTOL = 1e-12
 MAX_ITERATIONS = 30
 MAX_CONTINUATION = 64
@@ -31,8 +32,8 @@ MAX_STEP_ANGLE = 0.05
 def required_steps(tube, force=0.0, moment=0.0):
     """RK4 steps that resolve the tube's precurvature and a load of this size (N, N m)."""
     ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
-    curvature = float(np.max(np.abs(tube.precurvature([0.0, tube.length])))) \
-        + abs(moment) / ei_min + math.sqrt(abs(force) / ei_min)
+    precurvature = 0.0 if tube.is_straight else 1.0 / min(tube.radius_base, tube.radius_tip)
+    curvature = precurvature + abs(moment) / ei_min + math.sqrt(abs(force) / ei_min)
     return math.ceil(tube.length * curvature / MAX_STEP_ANGLE)
 
 
@@ -40,8 +41,14 @@ def integration_grid(length, s_eval=None, steps=DEFAULT_STEPS):
     """RK4 nodes on [0, length] that include every ``s_eval`` point.
 
     Returns ``(grid, index)`` with ``grid[index] == s_eval``. Each interval between requested
-    points gets ``ceil(width / (length / steps))`` equal steps.
+    points gets ``ceil(width / (length / steps))`` equal steps. Grids are cached (read-only).
     """
+    key = None if s_eval is None else tuple(np.asarray(s_eval, dtype=float).ravel())
+    return _cached_grid(float(length), key, int(steps))
+
+
+@lru_cache(maxsize=256)
+def _cached_grid(length, s_eval, steps):
     s_eval = np.array([length] if s_eval is None else s_eval, dtype=float).ravel()
     if s_eval.size == 0:
         raise InputError("s_eval: expected at least one arc length")
@@ -59,19 +66,41 @@ def integration_grid(length, s_eval=None, steps=DEFAULT_STEPS):
     # knots are hit exactly by construction; map each requested s to its node
     index = np.searchsorted(grid, s_eval - 1e-15 * length)
     index = np.clip(index, 0, grid.size - 1)
+    grid.flags.writeable = False
+    index.flags.writeable = False
     return grid, index
 
 
+@lru_cache(maxsize=256)
+def _unloaded_tip(tube, steps):
+    """(x, y) of the unloaded tip and the packed kernel parameters of ``tube``."""
+    grid, _ = integration_grid(tube.length, None, steps)
+    params = tube.kernel_parameters()
+    free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0, np.empty((0, 4)))
+    return float(free[1]), float(free[2]), params
+
+
 def _loads(fx, fy, mt):
+    """The loads as flat float arrays of one broadcast shape, checked finite."""
+    if all(isinstance(value, (float, int)) and not isinstance(value, bool)
+           for value in (fx, fy, mt)):
+        # one load, the 1 kHz case: skip numpy's broadcasting machinery
+        for name, value in zip(("fx", "fy", "mt"), (fx, fy, mt)):
+            if not math.isfinite(value):
+                raise InputError(f"{name}: expected finite numbers (N or N m)")
+        return [np.array([float(value)]) for value in (fx, fy, mt)], ()
+    arrays = [np.asarray(value, dtype=float) for value in (fx, fy, mt)]
     try:
-        arrays = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (fx, fy, mt)))
+        shape = np.broadcast_shapes(*(a.shape for a in arrays))
     except ValueError:
         raise InputError("fx, fy, mt: expected scalars or arrays of one broadcastable shape") \
             from None
+    flat = []
     for name, value in zip(("fx", "fy", "mt"), arrays):
-        if not np.all(np.isfinite(value)):
+        if not np.isfinite(value).all():
             raise InputError(f"{name}: expected finite numbers (N or N m)")
-    return [np.ascontiguousarray(a.ravel()) for a in arrays], arrays[0].shape
+        flat.append(np.ascontiguousarray(np.broadcast_to(value, shape)).ravel())
+    return flat, shape
 
 
 @dataclass
@@ -111,6 +140,10 @@ class RodSolution:
     m: np.ndarray
     tip: np.ndarray
     compliance: np.ndarray | None = field(default=None)
+
+
+#: Tangent columns (m0, fx, fy) integrated with the state; Newton needs only the first.
+_COLUMNS = {False: np.eye(3)[:1].copy(), True: np.eye(3)}
 
 
 def _compliance(tips):
@@ -160,40 +193,36 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
     if not (math.isfinite(xtol) and xtol > 0):
         raise InputError(f"xtol: expected a tolerance > 0 in m, got {xtol!r}")
     (fx, fy, mt), shape = _loads(fx, fy, mt)
-    steps = max(steps, required_steps(tube, np.max(np.hypot(fx, fy)),
-                                      np.max(np.abs(mt)) + np.max(np.hypot(fx, fy)) * tube.length))
+    if shape == ():
+        force, largest_moment = math.hypot(fx[0], fy[0]), abs(mt[0])
+    else:
+        force, largest_moment = float(np.hypot(fx, fy).max()), float(np.abs(mt).max())
+    steps = max(steps, required_steps(tube, force, largest_moment + force * tube.length))
     grid, index = integration_grid(tube.length, s_eval, steps)
-    params = tube.kernel_parameters()
+    free_x, free_y, params = _unloaded_tip(tube, DEFAULT_STEPS)
     if m0_guess is None:
         # rigid-body estimate from the unloaded tip: exact as the load goes to zero
-        free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0,
-                              np.empty((0, 4)))
-        m0_guess = mt + fy * free[1] - fx * free[2]
+        m0_guess = mt + fy * free_x - fx * free_y
     else:
-        m0_guess = np.ascontiguousarray(np.broadcast_to(np.asarray(m0_guess, float),
-                                                        shape).ravel())
-    cols = np.eye(3) if compliance else np.eye(3)[:1]
-    batch = fx.size
-    paths = np.empty((batch, grid.size, 4))
-    tips = np.empty((batch, 4 + 4 * cols.shape[0]))
-    m0, converged, shots = _kernels.solve_rod_batch(
-        grid, params, fx, fy, mt, m0_guess, xtol, MAX_ITERATIONS, MAX_CONTINUATION,
-        cols, cols.shape[0], paths, tips)
-    shape_at = paths[:, index, :]
-    shape_at[~converged] = np.nan
-    tips[~converged] = np.nan
-    m0 = np.where(converged, m0, np.nan)
-    failed = np.flatnonzero(~converged)
-    message = ("all loads converged" if failed.size == 0 else
-               f"{failed.size} of {batch} loads did not converge (first: index {failed[0]}, "
-               f"fx={fx[failed[0]]!r} N, fy={fy[failed[0]]!r} N, mt={mt[failed[0]]!r} N m)")
+        m0_guess = np.ascontiguousarray(np.broadcast_to(np.asarray(m0_guess, dtype=float),
+                                                        shape)).ravel()
+    m0, converged, shots, shape_at, tip, tips, failures = _kernels.solve_rod_batch(
+        grid, index, params, fx, fy, mt, m0_guess, xtol, MAX_ITERATIONS, MAX_CONTINUATION,
+        _COLUMNS[compliance])
+    if failures:
+        first = int(np.flatnonzero(~converged)[0])
+        message = (f"{failures} of {fx.size} loads did not converge (first: index {first}, "
+                   f"fx={fx[first]!r} N, fy={fy[first]!r} N, mt={mt[first]!r} N m)")
+    else:
+        message = "all loads converged"
+    per_point = shape + (-1,)
     return RodSolution(
-        success=bool(failed.size == 0), message=message,
+        success=failures == 0, message=message,
         converged=converged.reshape(shape), iterations=shots.reshape(shape),
         base_moment=m0.reshape(shape), s=grid[index],
-        theta=shape_at[:, :, 0].reshape(shape + (-1,)), x=shape_at[:, :, 1].reshape(shape + (-1,)),
-        y=shape_at[:, :, 2].reshape(shape + (-1,)), m=shape_at[:, :, 3].reshape(shape + (-1,)),
-        tip=tips[:, [1, 2, 0]].reshape(shape + (3,)),
+        theta=shape_at[:, :, 0].reshape(per_point), x=shape_at[:, :, 1].reshape(per_point),
+        y=shape_at[:, :, 2].reshape(per_point), m=shape_at[:, :, 3].reshape(per_point),
+        tip=tip.reshape(shape + (3,)),
         compliance=_compliance(tips).reshape(shape + (3, 3)) if compliance else None)
 
 

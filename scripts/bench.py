@@ -1,0 +1,42 @@
+"""Collect the benchmark figures of every package into one report (see scripts/bench)."""
+import argparse
+import importlib
+import json
+import platform
+import sys
+import time
+
+BENCH_MODULES = ("ctr_sim.bench", "ctr_estimator.bench", "ctr_controller.bench",
+                 "ctr_controller.graph_bench")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="scripts/bench", description=__doc__)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller sizes")
+    parser.add_argument("--only", action="append", default=None,
+                        help="run only this module (e.g. ctr_sim.bench); repeatable")
+    args = parser.parse_args(argv)
+    figures = {"python": platform.python_version(), "machine": platform.machine(),
+               "quick": args.quick}
+    for name in args.only or BENCH_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            if err.name != name:
+                raise
+            continue
+        start = time.perf_counter()
+        print(f"bench: {name} ...", file=sys.stderr, flush=True)
+        figures.update(module.run(quick=args.quick))
+        figures[f"{name}_wall_s"] = time.perf_counter() - start
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            print(f"{key:40s} {value:.6g}" if isinstance(value, float) else f"{key:40s} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
