@@ -1,0 +1,107 @@
+"""Kinematics of the hybrid robot (Fig. 4.1) in the deformed configuration, for Eq. (4.11).
+
+Geometry as in :mod:`ctr_sim.robot`: the shaft pivots in the entry port O (world origin) at angle
+``q2``, its distal end at ``q1`` along it carries the tube base frame, and the tube exposes its
+distal ``q3``. The controller needs the tip's response to a joint increment while the tip load
+is held (the world wrench does not change during the increment): the contact then changes the
+load through the resultant stiffness of Eq. (4.5)-(4.6), which the force loop handles. So
+
+    d p_tip = J(q, w) dq + C_world dw,      J = d p_tip / d q at constant world wrench w,
+
+with three contributions per joint (ẑ× is the 90-degree rotation, C_b the base-frame tip
+compliance K^-1, f_b the base-frame tip force):
+
+* insertion ``q1`` translates everything along the shaft: R(q2) e_x;
+* rotation ``q2`` turns everything about O: ẑ×p, and turns the base frame under the fixed world
+  load, so the load seen by the tube turns by -dq2: C_b (-ẑ×f_b), mapped by R(q2);
+* extension ``q3`` adds tube at the base (the distal material keeps its place on the tube): the
+  base frame's tip moves by dq3 e_x, and everything distal of the new piece turns by the loaded
+  base curvature kappa_b dq3 = (1/r(S - q3) + m(0)/EI(S - q3)) dq3, with the same load-turning
+  term scaled by kappa_b.
+
+The tests check this against finite differences of the rod at constant world load and against
+the contact plant (with the exact compliance, the linear model predicts the force change).
+"""
+import math
+
+import numpy as np
+
+
+def rotation(angle):
+    """2x2 rotation matrix."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def _cross_z(vector):
+    """ẑ × (a, b) = (-b, a)."""
+    return np.array([-vector[1], vector[0]])
+
+
+def world_to_base(joints, tip_world):
+    """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta)."""
+    q1, q2 = joints[0], joints[1]
+    c, s = math.cos(q2), math.sin(q2)
+    x_world, y_world, theta = tip_world[0], tip_world[1], tip_world[2]
+    return np.array([c * x_world + s * y_world - q1, -s * x_world + c * y_world, theta - q2])
+
+
+def world_force(q2, wrench_base):
+    """World tip force (FX, FY) from the base-frame wrench (fx, fy, m)."""
+    return rotation(q2) @ np.asarray(wrench_base[:2], dtype=float)
+
+
+def world_compliance(q2, compliance_base):
+    """Translational tip compliance in the world frame under a pure tip force (m/N, 2x2).
+
+    ``compliance_base`` is the 3x3 base-frame compliance K^-1 (Ch. 3); a contact point carries
+    no moment, so only the force columns and position rows enter.
+    """
+    rot = rotation(q2)
+    return rot @ np.asarray(compliance_base)[:2, :2] @ rot.T
+
+
+def base_moment(tip_base, wrench_base):
+    """m(0) = m_t + f_y x_t - f_x y_t, the bending moment at the tube base (Eq. 2.1)."""
+    return wrench_base[2] + wrench_base[1] * tip_base[0] - wrench_base[0] * tip_base[1]
+
+
+def base_curvature(tube, q3, tip_base, wrench_base):
+    """Loaded curvature at the tube base, 1/r + m(0)/EI at arc length S - q3 (1/m)."""
+    s = tube.length - q3
+    return float(tube.precurvature(s)) + base_moment(tip_base, wrench_base) / \
+        float(tube.flexural_rigidity(s))
+
+
+def tip_jacobian(tube, joints, tip_base, wrench_base, compliance_base):
+    """d(X, Y, theta)_tip / d(q1, q2, q3) at constant world tip wrench, 3x3.
+
+    Parameters
+    ----------
+    tube : ctr_sim.tube.Tube
+        The whole tube (for the curvature and EI at the base of the exposed part).
+    joints : array_like, shape (3,)
+    tip_base : array_like, shape (3,)
+        Loaded tip pose (x, y, theta) in the base frame (the tracked tip).
+    wrench_base : array_like, shape (3,)
+        Tip wrench (fx, fy, m) in the base frame (the estimate).
+    compliance_base : array_like, shape (3, 3)
+        Base-frame tip compliance d(x, y, theta)/d(fx, fy, m) at this load (K^-1).
+    """
+    q1, q2, q3 = joints
+    rot = rotation(q2)
+    tip_xy = np.asarray(tip_base[:2], dtype=float)
+    compliance = np.asarray(compliance_base, dtype=float)
+    # response of the tip pose to the load turning by -1 rad in the base frame
+    load_turn = compliance[:, :2] @ -_cross_z(np.asarray(wrench_base[:2], dtype=float))
+    kappa = base_curvature(tube, q3, tip_base, wrench_base)
+    p_world = rot @ (np.array([q1, 0.0]) + tip_xy)
+
+    jac = np.empty((3, 3))
+    jac[:2, 0] = rot[:, 0]
+    jac[2, 0] = 0.0
+    jac[:2, 1] = _cross_z(p_world) + rot @ load_turn[:2]
+    jac[2, 1] = 1.0 + load_turn[2]
+    jac[:2, 2] = rot @ (np.array([1.0, 0.0]) + kappa * (_cross_z(tip_xy) + load_turn[:2]))
+    jac[2, 2] = kappa * (1.0 + load_turn[2])
+    return jac

@@ -1,0 +1,253 @@
+"""Indirect force/position control laws in task space, Eq. (4.5)-(4.11), Fig. 4.7-4.10.
+
+Task space is the wall frame: index 0 is world X, the wall normal (force controlled; the force
+is what the tip exerts on the wall, >= 0 pressing toward +X), index 1 is world Y, tangential
+(position controlled). The laws output a *task velocity* u: the rate at which the joints are to
+move the tip with its load held (the quantity J maps, see :mod:`ctr_controller.kinematics`).
+Read as rates, Eq. (4.7)-(4.8) give the error dynamics of Eq. (4.9):
+
+    force       delta_f  = f_d' + K_p e_f + K_i int e_f (+ K_d e_f')      N/s      (4.7)
+                delta_xf = K_r^-1 delta_f,  K_r^-1 = K^-1 + K_e^-1        m/s      (4.5-4.6)
+    position    delta_xp = x_d' + K'_p e_x + K'_i int e_x                  m/s      (4.8)
+    sum         u = delta_xf + delta_xp                                            (4.10)
+
+With the contact law f = K_r (free-tip motion), f' = delta_f, so e_f'' + K_p e_f' + K_i e_f = 0
+(Eq. 4.9; with K_d the leading coefficient is 1 + K_d). The off-diagonal X-Y compliance in
+K_r^-1 makes the force loop also cancel the tangential slip that a force change causes.
+
+The four architectures are one law with three choices (:class:`Architecture`):
+
+* ``hybrid`` (Fig. 4.7): selection S = diag(1, 0); force in X, position in Y only.
+* ``partial_hybrid`` (Fig. 4.8): force in X (S), position in X and Y.
+* ``parallel`` (Fig. 4.9): no selection matrix; force in X and Y (desired tangential force 0),
+  position in X and Y.
+* ``external_loop`` (Fig. 4.10): force in X (S); its output displacement accumulates into the X
+  position reference of a position loop acting in X and Y.
+
+Where the force and position loops share a direction, the position loop there is proportional
+only (the thesis: PI for the force, PD for the position, so that the force prevails), and its X
+reference is the tip X at which the environment model gives the desired force (partial hybrid,
+parallel) or the accumulated force displacement (external loop).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ctr_sim.cli_util import InputError
+
+
+@dataclass(frozen=True)
+class Architecture:
+    """Which task directions each loop acts in (X normal, Y tangential)."""
+
+    name: str
+    force: tuple          # selection S of the force loop
+    position: tuple       # directions of the position loop
+    position_integral: tuple
+    external: bool        # the force loop moves the X position reference
+
+    @property
+    def force_mask(self):
+        return np.array(self.force, dtype=float)
+
+    @property
+    def position_mask(self):
+        return np.array(self.position, dtype=float)
+
+    @property
+    def integral_mask(self):
+        return np.array(self.position_integral, dtype=float)
+
+
+ARCHITECTURES = {
+    "hybrid": Architecture("hybrid", (1, 0), (0, 1), (0, 1), False),
+    "partial_hybrid": Architecture("partial_hybrid", (1, 0), (1, 1), (0, 1), False),
+    "parallel": Architecture("parallel", (1, 1), (1, 1), (0, 0), False),
+    "external_loop": Architecture("external_loop", (1, 0), (1, 1), (0, 1), True),
+}
+
+
+def architecture(name):
+    """The :class:`Architecture` called ``name``; InputError naming the choices otherwise."""
+    if name not in ARCHITECTURES:
+        raise InputError(f"architecture: expected one of {' | '.join(ARCHITECTURES)}, "
+                         f"got {name!r}")
+    return ARCHITECTURES[name]
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of Eq. (4.7)-(4.8), all >= 0.
+
+    force_kp (1/s), force_ki (1/s^2), force_kd (dimensionless): force loop.
+    position_kp (1/s), position_ki (1/s^2): position loop in the tangential direction.
+    normal_kp (1/s): position loop in a force-controlled direction (partial hybrid, parallel,
+    external loop), proportional only.
+    """
+
+    force_kp: float
+    force_ki: float
+    position_kp: float
+    position_ki: float
+    force_kd: float = 0.0
+    normal_kp: float = 0.0
+
+    def __post_init__(self):
+        for name, value in self.__dict__.items():
+            if not (np.isfinite(value) and value >= 0.0):
+                raise InputError(f"gains.{name}: expected a finite number >= 0, got {value!r}")
+
+
+def resultant_compliance(robot_compliance_world, environment_compliance):
+    """K_r^-1 = K^-1 + K_e^-1 of Eq. (4.6), in the task (world X-Y) frame.
+
+    The wall is frictionless: it is a spring of compliance 1/k_e along its normal and offers no
+    tangential resistance, so K_e^-1 = diag(1/k_e, 0) (a tangential force command is then
+    produced by the robot compliance alone).
+    """
+    return np.asarray(robot_compliance_world, dtype=float) + \
+        np.diag([float(environment_compliance), 0.0])
+
+
+def weighted_pseudo_inverse(jacobian, weights=None):
+    """W^-1 J^T (J W^-1 J^T)^-1 (the inverse of Eq. 4.11 for a redundant robot).
+
+    For a square, non-singular J it is J^-1 whatever the weights. ``weights`` are the diagonal
+    of W (cost of each joint's motion); default 1.
+    """
+    jacobian = np.asarray(jacobian, dtype=float)
+    inverse_weights = np.ones(jacobian.shape[1]) if weights is None else \
+        1.0 / np.asarray(weights, dtype=float)
+    scaled = jacobian.T * inverse_weights[:, None]
+    return scaled @ np.linalg.inv(jacobian @ scaled)
+
+
+@dataclass
+class TaskInputs:
+    """What the task-space law needs each tick (see :meth:`IndirectHybridLaw.command`).
+
+    force : ndarray (2,)
+        Estimated force of the tip on the wall, world (X, Y), N.
+    position : ndarray (2,)
+        Measured tip position, world (X, Y), m.
+    desired_force, desired_force_rate : float
+        Normal force reference (N) and its rate (N/s).
+    desired_position, desired_velocity : float
+        Tangential (Y) reference (m) and its rate (m/s).
+    normal_reference : float
+        X position reference from the environment model (m), for the architectures with a
+        position loop in X (unused by hybrid and external loop). It has no feed-forward: the
+        force loop's feed-forward already moves the tip along X as the desired force changes.
+    compliance : ndarray (2, 2)
+        K_r^-1 in the task frame (m/N).
+    dt : float
+    """
+
+    force: np.ndarray
+    position: np.ndarray
+    desired_force: float
+    desired_force_rate: float
+    desired_position: float
+    desired_velocity: float
+    normal_reference: float
+    compliance: np.ndarray
+    dt: float
+
+
+@dataclass
+class TaskCommand:
+    """Output of one law evaluation, before the safety limits.
+
+    velocity : ndarray (2,), task velocity u of Eq. (4.10) in m/s.
+    force_part, position_part : ndarray (2,), delta_x_f and delta_x_p (m/s).
+    force_rate : ndarray (2,), delta_f of Eq. (4.7) (N/s).
+    force_error, position_error : ndarray (2,)
+    """
+
+    velocity: np.ndarray
+    force_part: np.ndarray
+    position_part: np.ndarray
+    force_rate: np.ndarray
+    force_error: np.ndarray
+    position_error: np.ndarray
+
+
+@dataclass
+class IndirectHybridLaw:
+    """Eq. (4.5)-(4.10) with integrators that the caller commits (conditional anti-windup).
+
+    Call :meth:`command` once a tick, apply the limits to its velocity, then :meth:`commit`
+    with ``integrate=False`` when a limit bound: the integrators then keep their values, so a
+    saturated loop does not wind up.
+    """
+
+    gains: Gains
+    architecture: Architecture
+    force_integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    position_integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    external_offset: float = 0.0      # accumulated force displacement in X (external loop)
+    external_origin: float = 0.0      # tip X when the external loop took over
+    previous_force_error: np.ndarray | None = None
+
+    def reset(self, tip_x=0.0):
+        self.force_integral = np.zeros(2)
+        self.position_integral = np.zeros(2)
+        self.external_offset = 0.0
+        self.external_origin = float(tip_x)
+        self.previous_force_error = None
+
+    def start_contact(self, tip_x):
+        """Contact begins: the force loop starts from rest, the external reference at the tip."""
+        self.force_integral = np.zeros(2)
+        self.external_offset = 0.0
+        self.external_origin = float(tip_x)
+        self.previous_force_error = None
+
+    def set_architecture(self, arch, tip_x):
+        """Switch architecture bumplessly: a new X position reference starts at the tip."""
+        self.architecture = arch
+        self.external_offset = 0.0
+        self.external_origin = float(tip_x)
+        self.force_integral = self.force_integral * arch.force_mask
+        self.position_integral = self.position_integral * arch.integral_mask
+
+    def command(self, inputs, force_active=True):
+        """Task velocity for this tick; ``force_active=False`` drops the force loop (approach)."""
+        arch, g = self.architecture, self.gains
+        s_force = arch.force_mask if force_active else np.zeros(2)
+        s_position = arch.position_mask.copy()
+        if not force_active:
+            s_position[0] = 0.0      # X is the approach motion's
+        force_error = np.array([inputs.desired_force, 0.0]) - inputs.force
+        force_rate = np.array([inputs.desired_force_rate, 0.0])
+        derivative = np.zeros(2)
+        if g.force_kd and self.previous_force_error is not None:
+            derivative = (force_error - self.previous_force_error) / inputs.dt
+        delta_f = s_force * (force_rate + g.force_kp * force_error + g.force_ki *
+                             self.force_integral + g.force_kd * derivative)
+        force_part = np.asarray(inputs.compliance) @ delta_f            # Eq. (4.5)
+
+        normal_reference = self.external_origin + self.external_offset if arch.external \
+            else inputs.normal_reference
+        position_error = np.array([normal_reference, inputs.desired_position]) - \
+            inputs.position
+        feedforward = np.array([0.0, inputs.desired_velocity])
+        kp = np.array([g.normal_kp, g.position_kp])
+        ki = np.array([0.0, g.position_ki]) * arch.integral_mask
+        position_part = s_position * (feedforward + kp * position_error +
+                                      ki * self.position_integral)       # Eq. (4.8)
+        self._pending = (s_force * force_error, arch.integral_mask * position_error,
+                         force_part[0] if (arch.external and force_active) else 0.0,
+                         force_error)
+        return TaskCommand(force_part + position_part, force_part, position_part, delta_f,
+                           force_error, position_error)
+
+    def commit(self, dt, integrate=True):
+        """Advance the integrators by this tick's errors, unless a limit bound (anti-windup)."""
+        force_increment, position_increment, external_rate, force_error = self._pending
+        self.previous_force_error = force_error
+        if not integrate:
+            return
+        self.force_integral = self.force_integral + force_increment * dt
+        self.position_integral = self.position_integral + position_increment * dt
+        self.external_offset += external_rate * dt

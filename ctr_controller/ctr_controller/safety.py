@@ -1,0 +1,71 @@
+"""Safety limits a surgeon expects of a membrane peel (Ch. 4.1): force ceiling, tip speed, joints.
+
+Each limit takes the task velocity of :mod:`ctr_controller.laws` (or the joint setpoint) and
+returns the limited value and whether it bound, so the controller can freeze its integrators
+(anti-windup) and report which limit is active. Order in the controller: tip speed, then force
+ceiling (so the ceiling always holds in command, even when backing off needs more than the
+speed limit), then joint limits.
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from ctr_sim.cli_util import InputError
+
+FORCE_CEILING = 7.5e-3      # N, membrane-peeling limit [34]
+TIP_SPEED = 500e-6          # m/s, top of the 100-500 um/s peeling range [36]
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits applied every tick.
+
+    force_ceiling : float
+        Largest normal force the controller ever commands, N.
+    tip_speed : float
+        Largest commanded tip speed, m/s.
+    """
+
+    force_ceiling: float = FORCE_CEILING
+    tip_speed: float = TIP_SPEED
+
+    def __post_init__(self):
+        for name in ("force_ceiling", "tip_speed"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"safety.{name}: expected a finite number > 0, got {value!r}")
+
+
+def limit_tip_speed(velocity, limit):
+    """Scale the task velocity (m/s) down to ``limit`` keeping its direction."""
+    speed = float(np.hypot(*velocity))
+    if speed <= limit:
+        return velocity, False
+    return velocity * (limit / speed), True
+
+
+def commanded_force(force, velocity_x, normal_compliance, dt):
+    """Normal force the contact model predicts one tick ahead: f + dt u_X / (K_r^-1)_XX."""
+    return force + dt * velocity_x / normal_compliance
+
+
+def limit_force(velocity, force, normal_compliance, ceiling, dt):
+    """Cap the X velocity so that the commanded force stays <= ``ceiling`` (N).
+
+    ``normal_compliance`` is (K_r^-1)_XX, the free-tip X travel per newton of normal force.
+    When the estimate is already above the ceiling the cap is negative: the tip backs off.
+    Returns (velocity, bound, commanded force).
+    """
+    cap = (ceiling - force) * normal_compliance / dt
+    if velocity[0] <= cap:
+        return velocity, False, commanded_force(force, velocity[0], normal_compliance, dt)
+    limited = np.array([cap, velocity[1]])
+    return limited, True, commanded_force(force, cap, normal_compliance, dt)
+
+
+def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):
+    """Clip a joint setpoint to ``limits`` (3x2); returns (setpoint, names of bound joints)."""
+    clipped = np.clip(setpoint, limits[:, 0], limits[:, 1])
+    bound = [f"joint_{name}" for name, a, b in zip(names, setpoint, clipped) if a != b]
+    return clipped, bound
