@@ -35,8 +35,9 @@ from .safety import SafetyLimits, clip_joints, limit_force, limit_tip_speed
 from .trajectory import Reference
 
 WORKING_MODES = {"case1": (0, 1), "case2": (1, 2), "redundant": (0, 1, 2)}
-#: Largest condition number of the active Jacobian before the controller holds.
-MAX_CONDITION = 1e8
+#: Largest condition number of J W^-1 J^T (the square of J's for W = I) before the controller
+#: holds rather than command a huge joint motion.
+MAX_CONDITION = 1e12
 
 
 def working_mode_joints(name):
@@ -103,13 +104,26 @@ class ControlStep:
     estimate: object = None
 
 
+_REFERENCE_FIELDS = ("desired_force", "desired_force_rate", "desired_position",
+                     "desired_velocity")
+
+
 def _as_reference(reference):
-    if reference is None or isinstance(reference, Reference):
-        return reference
+    """A checked Reference from a Reference, a mapping or any object with its four fields."""
+    if reference is None:
+        return None
     if isinstance(reference, dict):
-        return Reference(**{k: float(v) for k, v in reference.items()})
-    return Reference(float(reference.desired_force), float(reference.desired_force_rate),
-                     float(reference.desired_position), float(reference.desired_velocity))
+        unknown = set(reference) - set(_REFERENCE_FIELDS)
+        missing = set(_REFERENCE_FIELDS) - set(reference)
+        if unknown or missing:
+            raise InputError(f"reference: expected the fields {', '.join(_REFERENCE_FIELDS)}"
+                             f" (missing {sorted(missing)}, unknown {sorted(unknown)})")
+        return Reference.checked(*(reference[name] for name in _REFERENCE_FIELDS))
+    try:
+        values = [getattr(reference, name) for name in _REFERENCE_FIELDS]
+    except AttributeError as err:
+        raise InputError(f"reference: {err}") from None
+    return Reference.checked(*values)
 
 
 class HybridController:
@@ -247,13 +261,10 @@ class HybridController:
 
     def _joints_at(self, time):
         """Joint reading at (the last tick not after) ``time``, for a delayed tip pose."""
-        chosen = self._joint_history[0][1]
-        for stamp, joints in self._joint_history:
+        for stamp, joints in reversed(self._joint_history):
             if stamp <= time + 1e-9:
-                chosen = joints
-            else:
-                break
-        return chosen
+                return joints
+        return self._joint_history[0][1]
 
     def _reference(self, time, dt, override):
         """(value sample, rate sample): rates at mid-tick make the feed-forward 2nd-order exact."""
@@ -290,8 +301,7 @@ class HybridController:
         joints = np.asarray(joints, dtype=float)
         tip_world = np.asarray(tracked_tip_world, dtype=float)
         if joints.shape != (3,) or tip_world.shape != (3,) or \
-                not (np.all(np.isfinite(joints)) and np.all(np.isfinite(tip_world))
-                     and math.isfinite(time)):
+                not math.isfinite(joints.sum() + tip_world.sum() + time):
             return self.hold("bad_input", time if math.isfinite(time) else None)
         dt = self.nominal_dt if self.last_time is None or time <= self.last_time else \
             min(time - self.last_time, 10.0 * self.nominal_dt)
@@ -300,8 +310,8 @@ class HybridController:
         tip_base = world_to_base(paired, tip_world)
         if estimate is None:
             estimate = self.estimate(tip_base, paired[2])
-        if not (estimate.valid and np.all(np.isfinite(estimate.wrench))
-                and np.all(np.isfinite(estimate.stiffness))):
+        if not (estimate.valid and math.isfinite(estimate.wrench.sum() +
+                                                 estimate.stiffness.sum())):
             return self.hold("estimate_invalid", time)
         self.last_time = time
         self.last_estimate = estimate
@@ -316,7 +326,8 @@ class HybridController:
             self.environment.update(tip_world[0], normal_force)
 
         active_limits = []
-        value, rate = self._reference(time, dt, _as_reference(reference) or self.override)
+        override = self.override if reference is None else _as_reference(reference)
+        value, rate = self._reference(time, dt, override)
         desired_force, desired_force_rate = value.desired_force, rate.desired_force_rate
         if desired_force > self.limits.force_ceiling:
             desired_force, desired_force_rate = self.limits.force_ceiling, 0.0
@@ -349,11 +360,11 @@ class HybridController:
 
         jacobian = tip_jacobian(self.tube, joints, tip_base, estimate.wrench,
                                 compliance_base)[:2, self.active]
-        if np.linalg.cond(jacobian) > MAX_CONDITION:
+        inverse, condition = weighted_pseudo_inverse(jacobian, self.joint_weights[self.active])
+        if not condition < MAX_CONDITION:
             self.law.commit(dt, integrate=False)
             return self.hold("singular_jacobian", time)
-        increment = weighted_pseudo_inverse(jacobian, self.joint_weights[self.active]) @ \
-            velocity * dt                                                   # Eq. (4.11)
+        increment = inverse @ velocity * dt                                # Eq. (4.11)
         setpoint = self.setpoint.copy()
         setpoint[self.active] += increment
         setpoint, joint_bound = clip_joints(setpoint, self.joint_limits)

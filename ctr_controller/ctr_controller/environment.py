@@ -30,6 +30,9 @@ class EnvironmentEstimator:
         RLS forgetting factor per accepted sample, in (0, 1].
     force_step : float
         Least change of the estimated force (N) between accepted samples.
+    position_noise : float
+        Standard deviation of the tracked tip X about the wall model (m): tracker noise plus
+        model error. It sets how much one sample moves the estimate against the prior.
     surface_sigma : float
         Prior standard deviation of X_w about the contact point (m).
     compliance_spread : float
@@ -38,7 +41,7 @@ class EnvironmentEstimator:
     """
 
     def __init__(self, stiffness, known=False, *, forgetting=0.999, force_step=2e-6,
-                 surface_sigma=1e-4, compliance_spread=30.0):
+                 position_noise=1e-6, surface_sigma=1e-4, compliance_spread=30.0):
         if not (np.isfinite(stiffness) and KE_RANGE[0] <= stiffness <= KE_RANGE[1]):
             raise InputError(f"ke: expected a stiffness in [{KE_RANGE[0]:g}, {KE_RANGE[1]:g}] "
                              f"N/m, got {stiffness!r}")
@@ -48,6 +51,7 @@ class EnvironmentEstimator:
         self.initial_compliance = 1.0 / float(stiffness)
         self.forgetting = forgetting
         self.force_step = force_step
+        self.noise_variance = position_noise**2
         self.surface_sigma = surface_sigma
         self.compliance_spread = compliance_spread
         self.reset()
@@ -97,7 +101,7 @@ class EnvironmentEstimator:
             return False
         regressor = np.array([1.0, force])
         gain_vector = self.covariance @ regressor
-        gain_vector /= self.forgetting + regressor @ gain_vector
+        gain_vector /= self.forgetting * self.noise_variance + regressor @ gain_vector
         self.parameters = self.parameters + gain_vector * (tip_x - regressor @ self.parameters)
         self.covariance = (self.covariance - np.outer(gain_vector, regressor @ self.covariance)) \
             / self.forgetting

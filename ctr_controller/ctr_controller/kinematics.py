@@ -33,11 +33,6 @@ def rotation(angle):
     return np.array([[c, -s], [s, c]])
 
 
-def _cross_z(vector):
-    """ẑ × (a, b) = (-b, a)."""
-    return np.array([-vector[1], vector[0]])
-
-
 def world_to_base(joints, tip_world):
     """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta)."""
     q1, q2 = joints[0], joints[1]
@@ -55,10 +50,14 @@ def world_compliance(q2, compliance_base):
     """Translational tip compliance in the world frame under a pure tip force (m/N, 2x2).
 
     ``compliance_base`` is the 3x3 base-frame compliance K^-1 (Ch. 3); a contact point carries
-    no moment, so only the force columns and position rows enter.
+    no moment, so only the force columns and position rows enter: R C R^T.
     """
-    rot = rotation(q2)
-    return rot @ np.asarray(compliance_base)[:2, :2] @ rot.T
+    c, s = math.cos(q2), math.sin(q2)
+    (a, b), (d, e) = compliance_base[0][:2], compliance_base[1][:2]
+    # R C: rows (c a - s d, c b - s e), (s a + c d, s b + c e); then times R^T
+    ra, rb = c * a - s * d, c * b - s * e
+    rd, re = s * a + c * d, s * b + c * e
+    return np.array([[ra * c - rb * s, ra * s + rb * c], [rd * c - re * s, rd * s + re * c]])
 
 
 def base_moment(tip_base, wrench_base):
@@ -69,8 +68,11 @@ def base_moment(tip_base, wrench_base):
 def base_curvature(tube, q3, tip_base, wrench_base):
     """Loaded curvature at the tube base, 1/r + m(0)/EI at arc length S - q3 (1/m)."""
     s = tube.length - q3
-    return float(tube.precurvature(s)) + base_moment(tip_base, wrench_base) / \
-        float(tube.flexural_rigidity(s))
+    ei = tube.flexural_rigidity_base + (tube.flexural_rigidity_tip -
+                                        tube.flexural_rigidity_base) * s / tube.length
+    precurvature = 0.0 if tube.is_straight else \
+        1.0 / (tube.radius_base + (tube.radius_tip - tube.radius_base) * s / tube.length)
+    return precurvature + base_moment(tip_base, wrench_base) / ei
 
 
 def tip_jacobian(tube, joints, tip_base, wrench_base, compliance_base):
@@ -88,20 +90,19 @@ def tip_jacobian(tube, joints, tip_base, wrench_base, compliance_base):
     compliance_base : array_like, shape (3, 3)
         Base-frame tip compliance d(x, y, theta)/d(fx, fy, m) at this load (K^-1).
     """
-    q1, q2, q3 = joints
-    rot = rotation(q2)
-    tip_xy = np.asarray(tip_base[:2], dtype=float)
+    q1, q2, q3 = (float(v) for v in joints)
+    c, s = math.cos(q2), math.sin(q2)
+    x, y = float(tip_base[0]), float(tip_base[1])
+    fx, fy = float(wrench_base[0]), float(wrench_base[1])
     compliance = np.asarray(compliance_base, dtype=float)
-    # response of the tip pose to the load turning by -1 rad in the base frame
-    load_turn = compliance[:, :2] @ -_cross_z(np.asarray(wrench_base[:2], dtype=float))
+    # response of the tip pose to the load turning by -1 rad in the base frame: C (-ẑ×f)
+    turn_x, turn_y, turn_theta = compliance[:, :2] @ (fy, -fx)
     kappa = base_curvature(tube, q3, tip_base, wrench_base)
-    p_world = rot @ (np.array([q1, 0.0]) + tip_xy)
-
-    jac = np.empty((3, 3))
-    jac[:2, 0] = rot[:, 0]
-    jac[2, 0] = 0.0
-    jac[:2, 1] = _cross_z(p_world) + rot @ load_turn[:2]
-    jac[2, 1] = 1.0 + load_turn[2]
-    jac[:2, 2] = rot @ (np.array([1.0, 0.0]) + kappa * (_cross_z(tip_xy) + load_turn[:2]))
-    jac[2, 2] = kappa * (1.0 + load_turn[2])
-    return jac
+    world_x, world_y = c * (q1 + x) - s * y, s * (q1 + x) + c * y
+    # base-frame columns, then rotated by R(q2)
+    rot2_x, rot2_y = turn_x, turn_y
+    ext_x, ext_y = 1.0 + kappa * (-y + turn_x), kappa * (x + turn_y)
+    return np.array([
+        [c, -world_y + c * rot2_x - s * rot2_y, c * ext_x - s * ext_y],
+        [s, world_x + s * rot2_x + c * rot2_y, s * ext_x + c * ext_y],
+        [0.0, 1.0 + turn_theta, kappa * (1.0 + turn_theta)]])

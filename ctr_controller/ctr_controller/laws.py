@@ -29,7 +29,8 @@ only (the thesis: PI for the force, PD for the position, so that the force preva
 reference is the tip X at which the environment model gives the desired force (partial hybrid,
 parallel) or the accumulated force displacement (external loop).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -45,18 +46,6 @@ class Architecture:
     position: tuple       # directions of the position loop
     position_integral: tuple
     external: bool        # the force loop moves the X position reference
-
-    @property
-    def force_mask(self):
-        return np.array(self.force, dtype=float)
-
-    @property
-    def position_mask(self):
-        return np.array(self.position, dtype=float)
-
-    @property
-    def integral_mask(self):
-        return np.array(self.position_integral, dtype=float)
 
 
 ARCHITECTURES = {
@@ -105,21 +94,32 @@ def resultant_compliance(robot_compliance_world, environment_compliance):
     tangential resistance, so K_e^-1 = diag(1/k_e, 0) (a tangential force command is then
     produced by the robot compliance alone).
     """
-    return np.asarray(robot_compliance_world, dtype=float) + \
-        np.diag([float(environment_compliance), 0.0])
+    compliance = np.array(robot_compliance_world, dtype=float)
+    compliance[0, 0] += float(environment_compliance)
+    return compliance
 
 
 def weighted_pseudo_inverse(jacobian, weights=None):
-    """W^-1 J^T (J W^-1 J^T)^-1 (the inverse of Eq. 4.11 for a redundant robot).
+    """W^-1 J^T (J W^-1 J^T)^-1 of a 2 x m task Jacobian (the inverse in Eq. 4.11).
 
-    For a square, non-singular J it is J^-1 whatever the weights. ``weights`` are the diagonal
-    of W (cost of each joint's motion); default 1.
+    For a square, non-singular J it is J^-1 whatever the weights; for a redundant robot it is
+    the joint increment of least weighted norm dq^T W dq. ``weights`` are the diagonal of W
+    (cost of each joint's motion); default 1. Returns (inverse, condition number of
+    J W^-1 J^T); the inverse is NaN when that matrix is singular.
     """
     jacobian = np.asarray(jacobian, dtype=float)
     inverse_weights = np.ones(jacobian.shape[1]) if weights is None else \
         1.0 / np.asarray(weights, dtype=float)
     scaled = jacobian.T * inverse_weights[:, None]
-    return scaled @ np.linalg.inv(jacobian @ scaled)
+    (a, b), (c, d) = (jacobian @ scaled).tolist()   # symmetric positive semi-definite 2 x 2
+    det = a * d - b * c
+    half_trace = 0.5 * (a + d)
+    spread = math.sqrt(max(half_trace**2 - det, 0.0))
+    smallest = half_trace - spread
+    if det == 0.0 or smallest <= 0.0:
+        return np.full(scaled.shape, np.nan), math.inf
+    return scaled @ np.array([[d / det, -b / det], [-c / det, a / det]]), \
+        (half_trace + spread) / smallest
 
 
 @dataclass
@@ -178,27 +178,26 @@ class IndirectHybridLaw:
 
     Call :meth:`command` once a tick, apply the limits to its velocity, then :meth:`commit`
     with ``integrate=False`` when a limit bound: the integrators then keep their values, so a
-    saturated loop does not wind up.
+    saturated loop does not wind up. (Two task directions: plain floats are several times
+    faster than numpy arrays here, which matters at 1 kHz.)
     """
 
     gains: Gains
     architecture: Architecture
-    force_integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    position_integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    force_integral: tuple = (0.0, 0.0)        # int e_f dt, N s
+    position_integral: tuple = (0.0, 0.0)     # int e_x dt, m s
     external_offset: float = 0.0      # accumulated force displacement in X (external loop)
     external_origin: float = 0.0      # tip X when the external loop took over
-    previous_force_error: np.ndarray | None = None
+    previous_force_error: tuple | None = None
 
     def reset(self, tip_x=0.0):
-        self.force_integral = np.zeros(2)
-        self.position_integral = np.zeros(2)
-        self.external_offset = 0.0
-        self.external_origin = float(tip_x)
-        self.previous_force_error = None
+        self.force_integral = (0.0, 0.0)
+        self.position_integral = (0.0, 0.0)
+        self.start_contact(tip_x)
 
     def start_contact(self, tip_x):
         """Contact begins: the force loop starts from rest, the external reference at the tip."""
-        self.force_integral = np.zeros(2)
+        self.force_integral = (0.0, 0.0)
         self.external_offset = 0.0
         self.external_origin = float(tip_x)
         self.previous_force_error = None
@@ -208,39 +207,50 @@ class IndirectHybridLaw:
         self.architecture = arch
         self.external_offset = 0.0
         self.external_origin = float(tip_x)
-        self.force_integral = self.force_integral * arch.force_mask
-        self.position_integral = self.position_integral * arch.integral_mask
+        self.force_integral = tuple(v * m for v, m in zip(self.force_integral, arch.force))
+        self.position_integral = tuple(v * m for v, m in zip(self.position_integral,
+                                                             arch.position_integral))
 
     def command(self, inputs, force_active=True):
         """Task velocity for this tick; ``force_active=False`` drops the force loop (approach)."""
         arch, g = self.architecture, self.gains
-        s_force = arch.force_mask if force_active else np.zeros(2)
-        s_position = arch.position_mask.copy()
-        if not force_active:
-            s_position[0] = 0.0      # X is the approach motion's
-        force_error = np.array([inputs.desired_force, 0.0]) - inputs.force
-        force_rate = np.array([inputs.desired_force_rate, 0.0])
-        derivative = np.zeros(2)
-        if g.force_kd and self.previous_force_error is not None:
-            derivative = (force_error - self.previous_force_error) / inputs.dt
-        delta_f = s_force * (force_rate + g.force_kp * force_error + g.force_ki *
-                             self.force_integral + g.force_kd * derivative)
-        force_part = np.asarray(inputs.compliance) @ delta_f            # Eq. (4.5)
+        s_force = arch.force if force_active else (0, 0)
+        s_position = arch.position if force_active else (0, arch.position[1])   # X: approach
+        force = inputs.force
+        force_error = (inputs.desired_force - float(force[0]), -float(force[1]))
+        force_rate = (inputs.desired_force_rate, 0.0)
+        previous = self.previous_force_error
+        delta_f = [0.0, 0.0]
+        for i in (0, 1):
+            if s_force[i]:
+                derivative = 0.0 if not g.force_kd or previous is None else \
+                    (force_error[i] - previous[i]) / inputs.dt
+                delta_f[i] = force_rate[i] + g.force_kp * force_error[i] + \
+                    g.force_ki * self.force_integral[i] + g.force_kd * derivative     # (4.7)
+        (c00, c01), (c10, c11) = np.asarray(inputs.compliance).tolist()
+        force_part = (c00 * delta_f[0] + c01 * delta_f[1],
+                      c10 * delta_f[0] + c11 * delta_f[1])                        # (4.5)
 
         normal_reference = self.external_origin + self.external_offset if arch.external \
             else inputs.normal_reference
-        position_error = np.array([normal_reference, inputs.desired_position]) - \
-            inputs.position
-        feedforward = np.array([0.0, inputs.desired_velocity])
-        kp = np.array([g.normal_kp, g.position_kp])
-        ki = np.array([0.0, g.position_ki]) * arch.integral_mask
-        position_part = s_position * (feedforward + kp * position_error +
-                                      ki * self.position_integral)       # Eq. (4.8)
-        self._pending = (s_force * force_error, arch.integral_mask * position_error,
-                         force_part[0] if (arch.external and force_active) else 0.0,
+        position = inputs.position
+        position_error = (normal_reference - float(position[0]),
+                          inputs.desired_position - float(position[1]))
+        feedforward = (0.0, inputs.desired_velocity)
+        kp = (g.normal_kp, g.position_kp)
+        ki = (0.0, g.position_ki)
+        position_part = tuple(
+            s_position[i] * (feedforward[i] + kp[i] * position_error[i] +
+                             arch.position_integral[i] * ki[i] * self.position_integral[i])
+            for i in (0, 1))                                                      # (4.8)
+        self._pending = (tuple(m * e for m, e in zip(s_force, force_error)),
+                         tuple(m * e for m, e in zip(arch.position_integral, position_error)),
+                         force_part[0] if arch.external and force_active else 0.0,
                          force_error)
-        return TaskCommand(force_part + position_part, force_part, position_part, delta_f,
-                           force_error, position_error)
+        return TaskCommand(np.array([force_part[0] + position_part[0],
+                                     force_part[1] + position_part[1]]),
+                           np.array(force_part), np.array(position_part), np.array(delta_f),
+                           np.array(force_error), np.array(position_error))
 
     def commit(self, dt, integrate=True):
         """Advance the integrators by this tick's errors, unless a limit bound (anti-windup)."""
@@ -248,6 +258,8 @@ class IndirectHybridLaw:
         self.previous_force_error = force_error
         if not integrate:
             return
-        self.force_integral = self.force_integral + force_increment * dt
-        self.position_integral = self.position_integral + position_increment * dt
+        self.force_integral = tuple(v + e * dt for v, e in zip(self.force_integral,
+                                                               force_increment))
+        self.position_integral = tuple(v + e * dt for v, e in zip(self.position_integral,
+                                                                  position_increment))
         self.external_offset += external_rate * dt

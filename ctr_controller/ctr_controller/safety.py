@@ -39,7 +39,7 @@ class SafetyLimits:
 
 def limit_tip_speed(velocity, limit):
     """Scale the task velocity (m/s) down to ``limit`` keeping its direction."""
-    speed = float(np.hypot(*velocity))
+    speed = math.hypot(velocity[0], velocity[1])
     if speed <= limit:
         return velocity, False
     return velocity * (limit / speed), True
@@ -66,6 +66,7 @@ def limit_force(velocity, force, normal_compliance, ceiling, dt):
 
 def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):
     """Clip a joint setpoint to ``limits`` (3x2); returns (setpoint, names of bound joints)."""
-    clipped = np.clip(setpoint, limits[:, 0], limits[:, 1])
-    bound = [f"joint_{name}" for name, a, b in zip(names, setpoint, clipped) if a != b]
+    clipped = np.minimum(np.maximum(setpoint, limits[:, 0]), limits[:, 1])
+    bound = [f"joint_{name}" for name, a, b in zip(names, setpoint.tolist(), clipped.tolist())
+             if a != b]
     return clipped, bound

@@ -148,15 +148,19 @@ class Reference:
     desired_position: float
     desired_velocity: float
 
-    def __post_init__(self):
-        for name in ("desired_force", "desired_force_rate", "desired_position",
-                     "desired_velocity"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+    @classmethod
+    def checked(cls, desired_force, desired_force_rate, desired_position, desired_velocity):
+        """A Reference from user input (a message, a service call): every field checked."""
+        values = {"desired_force": desired_force, "desired_force_rate": desired_force_rate,
+                  "desired_position": desired_position, "desired_velocity": desired_velocity}
+        for name, value in values.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value):
                 raise InputError(f"{name}: expected a finite number, got {value!r}")
-        if self.desired_force < 0.0:
+        if desired_force < 0.0:
             raise InputError(f"desired_force: expected >= 0 N (pressing on the wall), "
-                             f"got {self.desired_force!r}")
+                             f"got {desired_force!r}")
+        return cls(*(float(v) for v in values.values()))
 
 
 @dataclass(frozen=True)
