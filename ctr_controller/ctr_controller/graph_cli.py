@@ -8,6 +8,7 @@ give their everyday commands (implementation in :mod:`ctr_controller.ros_tools`)
 import argparse
 import importlib
 import importlib.util
+import sys
 
 from ctr_sim.cli_util import add_json_flag
 
@@ -38,7 +39,8 @@ def _register_launch(subparsers):
 
 
 def _launcher_missing(args):
-    print("ctr: error: ctr launch is not available: ctr_controller/launcher.py is not installed")
+    print("ctr: error: ctr launch is not available: ctr_controller/launcher.py is not installed",
+          file=sys.stderr)
     return 1
 
 

@@ -1,0 +1,276 @@
+"""``ctr bag record|info|plot``: complete bags at 1 kHz, custom types read back, the tracking plot.
+
+The recorder runs as a process (as ``scripts/launch.py --record`` or a second terminal would run
+it) against publishers in this process, each test on its own ROS domain.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_topic_cli import RosNode, ctr, ctr_process, finish, fresh_domain, paced, publishing
+
+
+def _read_back(bag):
+    """{topic: [(receive time ns, message)]} read with rosbags alone (types from the bag)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = {}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, stamp, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((stamp, reader.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def _wait_for(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+# ============================================================================ record + info
+@pytest.mark.ros
+@pytest.mark.integration
+def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from ctr_interfaces.msg import ControllerStatus
+
+    domain, bag, count = fresh_domain(), tmp_path / "run", 1000
+    recorder = ctr_process(domain, "bag", "record", bag, "-a", "--json")
+    with RosNode(domain, "ctr_test_graph") as ros:
+        # Created after the recorder started: it has to discover them while recording.
+        pose_pub = ros.node.create_publisher(PoseStamped, "/ctr_test/tip_pose", 10)
+        status_pub = ros.node.create_publisher(ControllerStatus, "/ctr_test/controller_status", 10)
+        lossy_pub = ros.node.create_publisher(
+            String, "/ctr_test/chatter", QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        assert ros.wait_for_subscribers([pose_pub, status_pub, lossy_pub]), "the recorder never subscribed"
+        graph_hash = str(ros.node.get_publishers_info_by_topic("/ctr_test/controller_status")[0].topic_type_hash)
+        sent_at = time.time_ns()
+        for i in paced(count, rate=1000.0):
+            pose = PoseStamped()
+            pose.header.stamp.sec, pose.header.stamp.nanosec = 7, i
+            pose.header.frame_id = "world"
+            pose.pose.position.y = i * 1e-6
+            pose_pub.publish(pose)
+            status_pub.publish(ControllerStatus(
+                architecture="partial_hybrid", estimated_force=i * 1e-5, position_error=-i * 1e-7,
+                in_contact=i % 2 == 1, active_limits=["force_ceiling", "joint_q3"][: i % 3],
+                step=2**63 + i, missed_cycles=i))
+            if i % 10 == 0:
+                lossy_pub.publish(String(data=f"tick {i}"))
+        sent_until = time.time_ns()
+        time.sleep(0.5)  # settle: let the last messages arrive before the stop
+        recorder.send_signal(signal.SIGINT)
+        code, out, err = finish(recorder, timeout=20)
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["topics"]["/ctr_test/tip_pose"]["count"] == count
+    assert summary["topics"]["/ctr_test/controller_status"]["count"] == count
+
+    info = ctr(domain, "bag", "info", bag, "--json")
+    assert info.returncode == 0, info.stderr
+    info = json.loads(info.stdout)
+    topics = {t["name"]: t for t in info["topics"]}
+    assert info["storage"] == "mcap" and info["files"] == ["run.mcap"]
+    assert topics["/ctr_test/tip_pose"]["count"] == count
+    assert topics["/ctr_test/controller_status"]["count"] == count
+    assert topics["/ctr_test/controller_status"]["type"] == "ctr_interfaces/msg/ControllerStatus"
+    assert 0.9 * count / 10 <= topics["/ctr_test/chatter"]["count"] <= count / 10  # best effort: matched
+    assert 0.9 <= info["duration_s"] <= (sent_until - sent_at) * 1e-9 + 0.1
+    assert sent_at <= info["start_s"] * 1e9 and info["end_s"] * 1e9 <= sent_until + 0.5e9
+
+    # Read back with rosbags alone, the custom type from the definition stored in the bag.
+    back = _read_back(bag)
+    poses, statuses = back["/ctr_test/tip_pose"], back["/ctr_test/controller_status"]
+    assert [m.header.stamp.nanosec for _, m in poses] == list(range(count))  # all, in order
+    assert all(m.pose.position.y == i * 1e-6 and m.header.frame_id == "world" for i, (_, m) in enumerate(poses))
+    for i, (_, m) in enumerate(statuses):
+        assert (m.architecture, m.estimated_force, m.position_error) == ("partial_hybrid", i * 1e-5, -i * 1e-7)
+        assert (m.in_contact, list(m.active_limits)) == (i % 2 == 1, ["force_ceiling", "joint_q3"][: i % 3])
+        assert (m.step, m.missed_cycles) == (2**63 + i, i)
+    stamps = [t for t, _ in poses]
+    assert stamps == sorted(stamps) and sent_at <= stamps[0] and stamps[-1] <= sent_until + 0.5e9
+    assert back["/ctr_test/chatter"][0][1].data.startswith("tick ")
+
+    import yaml
+
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    by_name = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in metadata["topics_with_message_count"]}
+    assert by_name["/ctr_test/controller_status"]["type_description_hash"] == graph_hash
+    assert "reliability: 2" in by_name["/ctr_test/chatter"]["offered_qos_profiles"]  # best effort offered
+
+
+@pytest.mark.ros
+@pytest.mark.integration
+def test_record_selected_topics_until_duration_and_sigterm(tmp_path):
+    from std_msgs.msg import Float64
+
+    domain = fresh_domain()
+    timed = ctr_process(domain, "bag", "record", tmp_path / "timed", "/ctr_test/wanted", "-d", "4", "--json")
+    terminated = ctr_process(domain, "bag", "record", tmp_path / "terminated", "-a", "--exclude", "other")
+    with RosNode(domain, "ctr_test_graph") as ros:
+        wanted = ros.node.create_publisher(Float64, "/ctr_test/wanted", 10)
+        other = ros.node.create_publisher(Float64, "/ctr_test/other", 10)
+        with publishing(wanted, lambda i: Float64(data=float(i)), rate=100.0), \
+                publishing(other, lambda i: Float64(data=-1.0), rate=100.0):
+            assert ros.wait_for_subscribers([wanted])
+            started = time.monotonic()
+            code, out, err = finish(timed, timeout=20)
+            stopped_after = time.monotonic() - started
+            terminated.send_signal(signal.SIGTERM)
+            term = finish(terminated, timeout=20)
+    assert code == 0, err
+    assert stopped_after < 4.0 + 1.0  # --duration counts from the recorder's start, before the match
+    summary = json.loads(out)
+    assert list(summary["topics"]) == ["/ctr_test/wanted"]
+    values = [m.data for _, m in _read_back(tmp_path / "timed")["/ctr_test/wanted"]]
+    assert len(values) > 50 and values == [float(v) for v in range(int(values[0]), int(values[0]) + len(values))]
+    assert term[0] == 0, term[2]
+    recorded = _read_back(tmp_path / "terminated")
+    assert "/ctr_test/wanted" in recorded and "/ctr_test/other" not in recorded
+
+
+def test_record_and_info_refuse_bad_input(tmp_path):
+    existing = tmp_path / "exists"
+    existing.mkdir()
+    done = ctr(fresh_domain(), "bag", "record", existing, "-a", timeout=30)
+    assert done.returncode == 2 and "exists already" in done.stderr
+    done = ctr(fresh_domain(), "bag", "record", tmp_path / "new", timeout=30)
+    assert done.returncode == 2 and "-a" in done.stderr
+    done = ctr(fresh_domain(), "bag", "info", existing, "--json", timeout=30)
+    assert done.returncode == 2 and "no metadata.yaml" in json.loads(done.stdout)["error"]
+
+
+def test_custom_types_described_like_rosidl():
+    """Definitions registered from .msg files and from the classes hash like rosidl's own."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from ctr_controller.ros_tools.typestore import BagTypes, _share_dirs, msg_text_from_class
+    from ctr_controller.ros_tools.messages import get_message
+
+    share = next(d for d in _share_dirs("ctr_interfaces") if d.is_dir())
+    names = sorted(p.stem for p in (share / "msg").glob("*.msg"))
+    assert {"ControllerStatus", "TaskReference", "TipDeflection"} <= set(names)
+    types = BagTypes()
+    for name in names:
+        type_name = f"ctr_interfaces/msg/{name}"
+        rosidl_hash = json.loads((share / "msg" / f"{name}.json").read_text())["type_hashes"][0]["hash_string"]
+        assert types.definition(type_name)[1] == rosidl_hash
+        from_class = get_typestore(Stores.ROS2_JAZZY)
+        from_class.register(get_types_from_msg(msg_text_from_class(get_message(type_name)), type_name))
+        assert from_class.hash_rihs01(type_name) == rosidl_hash
+
+
+# ============================================================================ plot
+STATUS_WITH_DESIRED = (
+    "std_msgs/Header header\nstring architecture\nstring working_mode\nfloat64 desired_force\n"
+    "float64 desired_position\nfloat64 estimated_force\nfloat64 force_error\nfloat64 position_error\n"
+    "bool in_contact\n")
+
+
+def _synthetic_run(path, *, with_desired=False, rate=1000.0, duration=2.0, contact_at=0.1):
+    """A bag as the graph would record it, with known errors: force 5 uN sin(7t), position 2 um cos(3t).
+
+    With ``with_desired`` the status type carries desired_force/desired_position, and the errors it
+    reports are wrong on purpose: the plot must use the desired fields then.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_types_from_msg
+
+    from ctr_controller.ros_tools.typestore import BagTypes
+
+    store = BagTypes()
+    status_type = "ctr_interfaces/msg/ControllerStatus"
+    if with_desired:
+        store.store.register(get_types_from_msg(STATUS_WITH_DESIRED, status_type))
+    else:
+        store.ensure(status_type)
+    ts, T = store.store, store.store.types
+    writer = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    conns = {topic: writer.add_connection(topic, kind, typestore=ts) for topic, kind in (
+        ("/ctr/controller_status", status_type), ("/ctr/true_wrench", "geometry_msgs/msg/WrenchStamped"),
+        ("/ctr/tip_pose", "geometry_msgs/msg/PoseStamped"))}
+    zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+    for k in range(int(duration * rate)):
+        t = k / rate
+        stamp = 50.0 + t
+        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=int(stamp), nanosec=int(round((stamp % 1) * 1e9))), frame_id="world")
+        desired_force = 3e-3 * (1 - math.exp(-t / 0.5))
+        true_force = desired_force - 5e-6 * math.sin(7 * t)
+        estimated = true_force + 1e-6
+        desired_y = 1e-4 * math.cos(2 * math.pi * t / 4)
+        y = desired_y - 2e-6 * math.cos(3 * t)
+        common = dict(header=header, architecture="hybrid", working_mode="contact",
+                      estimated_force=estimated, in_contact=t >= contact_at - 1e-12)
+        if with_desired:
+            status = T[status_type](**common, desired_force=desired_force, desired_position=desired_y,
+                                    force_error=0.0, position_error=0.0)
+        else:
+            status = T[status_type](**common, force_error=desired_force - estimated, position_error=desired_y - y,
+                                    environment_stiffness_estimate=5.0, saturated=False, active_limits=[],
+                                    stale_input=False, loop_latency=1e-4, missed_cycles=0, step=k)
+        wrench = T["geometry_msgs/msg/WrenchStamped"](header=header, wrench=T["geometry_msgs/msg/Wrench"](
+            force=T["geometry_msgs/msg/Vector3"](x=-true_force, y=0.0, z=0.0), torque=zero))
+        pose = T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=1e-3, y=y, z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
+        received = int(stamp * 1e9) + 300_000 + (k % 7) * 10_000  # receive times jitter; stamps do not
+        for topic, msg in (("/ctr/controller_status", status), ("/ctr/true_wrench", wrench), ("/ctr/tip_pose", pose)):
+            writer.write(conns[topic], received, ts.serialize_cdr(msg, conns[topic].msgtype))
+    writer.close()
+
+    time_s = np.arange(int(duration * rate)) / rate
+    counted = time_s >= contact_at - 1e-12
+    force_error = 5e-6 * np.sin(7 * time_s[counted])
+    position_error = 2e-6 * np.cos(3 * time_s[counted])
+    return {"max_force_error": np.abs(force_error).max(), "rms_force_error": np.sqrt(np.mean(force_error**2)),
+            "max_position_error": np.abs(position_error).max(),
+            "rms_position_error": np.sqrt(np.mean(position_error**2)),
+            "max_estimation_error": 1e-6, "contact_time": contact_at}
+
+
+@pytest.mark.parametrize("with_desired", [False, True], ids=["errors", "desired_fields"])
+def test_plot_tracking_errors_from_a_bag(tmp_path, with_desired):
+    bag = tmp_path / "run"
+    expected = _synthetic_run(bag, with_desired=with_desired)
+    plot = tmp_path / "fig" / "tracking.png"
+    done = ctr(fresh_domain(), "bag", "plot", bag, "-o", plot, "--json", timeout=120)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    for key, value in expected.items():
+        assert result[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
+    assert result["sources"]["time"] == "header stamps"
+    assert ("desired_force" in result["sources"]["desired"]) == with_desired
+    assert result["samples"] == 2000 and result["duration"] == pytest.approx(1.999)
+    assert plot.stat().st_size > 20_000 and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plot_names_the_missing_topic(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    bag = tmp_path / "partial"
+    writer = Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    writer.add_connection("/ctr/true_wrench", "geometry_msgs/msg/WrenchStamped",
+                          typestore=get_typestore(Stores.ROS2_JAZZY))
+    writer.close()
+    done = ctr(fresh_domain(), "bag", "plot", bag, timeout=60)
+    assert done.returncode == 2
+    assert "no status messages on /ctr/controller_status" in done.stderr
