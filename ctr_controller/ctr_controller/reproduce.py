@@ -1,0 +1,196 @@
+"""Reproduction of the closed-loop studies of Ch. 4.5 for ``ctr reproduce`` / scripts/reproduce.
+
+:func:`run` runs the five shipped studies with both estimators (the thesis's PRB estimator,
+Eq. 3.14, and the continuum inverse), and, beyond the thesis: k_e unknown (online estimate from
+a guess 10x off either way), the four architectures on the first study, and a realistic tracker
+(noise and latency). It writes one Fig. 4.12-style PNG per study and returns the markdown
+section and the tables.
+"""
+from pathlib import Path
+
+from .closed_loop import plot, run_scenario
+from .scenario import STUDIES, load_scenario
+
+#: Thesis maxima (Ch. 4.5.1): (force N, position m); None where it gives no number.
+THESIS = {
+    "case1-soft-a": (5e-6, 2e-6, "Fig. 4.12"),
+    "case1-soft-b": (12e-6, 0.2e-6, "Fig. 4.13"),
+    "case1-hard": (None, None, "Fig. 4.14: 'micron-scale tracking'"),
+    "case2-soft": (None, None, "Fig. 4.15: 'satisfactory tracking'"),
+    "case2-harder": (None, None, "Fig. 4.16: 'satisfactory tracking'"),
+}
+ESTIMATORS = ("proposed", "continuum")
+KEYS = ("max_force_error", "max_position_error", "rms_force_error", "rms_position_error",
+        "max_estimated_force_error", "max_estimation_error", "touchdown_max_force_error",
+        "touchdown_max_position_error", "max_true_force", "contact_time", "errors_from",
+        "saturated", "saturation_ticks", "ke_final_estimate", "steps_per_s")
+ARCHITECTURE_STUDY = "case1-soft-a"
+REALISTIC_TRACKER = {"noise": 1e-6, "angle_noise": 1e-4, "latency": 2e-3, "seed": 1}
+
+
+def _uN(value):
+    return "–" if value is None else f"{value * 1e6:.2f}"
+
+
+def _um(value):
+    return "–" if value is None else f"{value * 1e6:.3f}"
+
+
+def _row(summary):
+    return {key: summary[key] for key in KEYS}
+
+
+def _runs(progress):
+    """(label, scenario, estimator, png name or None) of every run in the report."""
+    plan = [(f"{name} / {method}", load_scenario(name), method,
+             f"closed_loop_{name}_{method}.png") for name in STUDIES for method in ESTIMATORS]
+    unknown = load_scenario("case1-soft-ke-guess-10x")
+    for guess in (50.0, 0.5):
+        plan.append((f"ke_guess {guess:g}", unknown.with_changes(controller={"ke_guess": guess}),
+                     "proposed", f"closed_loop_ke_guess_{guess:g}.png"))
+    base = load_scenario(ARCHITECTURE_STUDY)
+    for arch in ("hybrid", "partial_hybrid", "parallel", "external_loop"):
+        plan.append((f"architecture {arch}",
+                     base.with_changes(controller={"architecture": arch}), "proposed", None))
+    for method in ESTIMATORS:
+        plan.append((f"tracker {method}", base.with_changes(tracker=REALISTIC_TRACKER), method,
+                     f"closed_loop_realistic_tracker_{method}.png"))
+    return plan
+
+
+def run(out_dir, progress=True):
+    """Run the closed-loop studies; PNGs into ``out_dir``; returns {"markdown", "tables"}."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = _runs(progress)
+    iterator = plan
+    if progress:
+        from tqdm import tqdm
+        iterator = tqdm(plan, desc="closed-loop studies (Ch. 4.5)", unit="run")
+    results = {}
+    for label, scenario, method, png in iterator:
+        result = run_scenario(scenario, estimator_method=method)
+        if png:
+            plot(result, out / png)
+        results[label] = (result.summary, png)
+
+    studies = []
+    for name in STUDIES:
+        force, position, figure = THESIS[name]
+        studies.append({"study": name, "thesis_figure": figure,
+                        "thesis_max_force_error": force, "thesis_max_position_error": position,
+                        **{method: _row(results[f"{name} / {method}"][0])
+                           for method in ESTIMATORS}})
+    tables = {
+        "closed_loop_studies": studies,
+        "ke_unknown": {f"{g:g}": _row(results[f"ke_guess {g:g}"][0]) for g in (50.0, 0.5)},
+        "architectures": {arch: _row(results[f"architecture {arch}"][0]) for arch in
+                          ("hybrid", "partial_hybrid", "parallel", "external_loop")},
+        "realistic_tracker": {"tracker": REALISTIC_TRACKER,
+                              **{m: _row(results[f"tracker {m}"][0]) for m in ESTIMATORS}},
+    }
+    return {"markdown": _markdown(tables, results), "tables": tables}
+
+
+def _markdown(tables, results):
+    lines = [
+        "## Closed-loop force/position control (Ch. 4.5)",
+        "",
+        "Indirect hybrid force/position control (Fig. 4.7/4.11) of the plant of Eq. (4.3): the "
+        "continuum interaction BVP with servo lag (1 ms), not the PRB model. The controller "
+        "sees only joint readings and the tracked tip pose; its force feedback is the estimate "
+        "from the 30-DoF variable-length PRB (Eq. 3.14, eta = 0.5) or, as the alternative, the "
+        "continuum inverse. **Errors are what the tissue feels**: the plant's true contact force "
+        "and true tip Y against the references, counted from 0.1 s after the controller first "
+        "declares contact (five time constants of the 50 rad/s loops); the touch-down transient "
+        "before that is listed separately. The thesis gives no trajectory parameters; ours "
+        "(force below 7.5 mN, tip speed 100-500 um/s) are explained in each scenario file "
+        "(`ctr_controller/data/scenarios/`). Tracker noise-free and without latency, as the "
+        "thesis's simulation.",
+        "",
+        "| study | thesis max force / position error | PRB (Eq. 3.14): max force error (uN) "
+        "| max position error (um) | continuum: max force error (uN) | max position error (um) "
+        "| touch-down force error PRB / continuum (uN) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for study in tables["closed_loop_studies"]:
+        proposed, continuum = study["proposed"], study["continuum"]
+        thesis = (f"{_uN(study['thesis_max_force_error'])} uN / "
+                  f"{_um(study['thesis_max_position_error'])} um"
+                  if study["thesis_max_force_error"] is not None else study["thesis_figure"])
+        lines.append(
+            f"| {study['study']} | {thesis} | {_uN(proposed['max_force_error'])} | "
+            f"{_um(proposed['max_position_error'])} | {_uN(continuum['max_force_error'])} | "
+            f"{_um(continuum['max_position_error'])} | "
+            f"{_uN(proposed['touchdown_max_force_error'])} / "
+            f"{_uN(continuum['touchdown_max_force_error'])} |")
+    lines += [
+        "",
+        "With the PRB estimator the true-force error is the estimator's own error (the "
+        "controller's feedback error, `max_estimated_force_error`, is below "
+        f"{max(s['proposed']['max_estimated_force_error'] for s in tables['closed_loop_studies']) * 1e6:.2f}"
+        " uN in every study): Eq. 3.14 is about 0.1 % off in the loading direction of this "
+        "geometry (tip tangent 25 deg from the wall normal). The continuum inverse removes that "
+        "error; what is left is the loop's tracking error. On the stiffer walls the touch-down "
+        "(approach speed meeting the wall through the servo lag) is the largest error of the run.",
+        "",
+        "Plots: " + ", ".join(f"`{results[f'{s} / {m}'][1]}`" for s in STUDIES
+                              for m in ESTIMATORS),
+        "",
+        "### Beyond the thesis: k_e unknown (online estimate)",
+        "",
+        "case1-soft-a with the controller not knowing k_e = 5 N/m: it starts from a guess 10x "
+        "off and estimates the wall compliance online (recursive least squares on the estimated "
+        "force against the tracked tip X).",
+        "",
+        "| initial guess (N/m) | final estimate (N/m) | max force error (uN) | max position error "
+        "(um) | touch-down force error (uN) | limits that bound (ticks) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for guess, row in tables["ke_unknown"].items():
+        lines.append(f"| {guess} | {row['ke_final_estimate']:.4g} | "
+                     f"{_uN(row['max_force_error'])} | {_um(row['max_position_error'])} | "
+                     f"{_uN(row['touchdown_max_force_error'])} | "
+                     f"{row['saturation_ticks'] or 'none'} |")
+    lines += [
+        "",
+        "### The four architectures (case1-soft-a, PRB estimator)",
+        "",
+        "| architecture | max force error (uN) | max position error (um) | rms force error (uN) "
+        "| rms position error (um) |",
+        "|---|---|---|---|---|",
+    ]
+    for arch, row in tables["architectures"].items():
+        lines.append(f"| {arch} | {_uN(row['max_force_error'])} | "
+                     f"{_um(row['max_position_error'])} | {_uN(row['rms_force_error'])} | "
+                     f"{_um(row['rms_position_error'])} |")
+    tracker = tables["realistic_tracker"]
+    lines += [
+        "",
+        "Partial hybrid and external loop add a proportional position loop along the normal; "
+        "the force loop prevails (it alone integrates there). Parallel also closes the force "
+        "loop on the estimated tangential force (desired 0): on a frictionless wall that force "
+        "is only estimation error, which moves the tip tangentially against the position loop "
+        "(proportional only in parallel, as in the thesis's PI-force/PD-position recipe).",
+        "",
+        "### A realistic tracker (case1-soft-a)",
+        "",
+        f"Tracker noise {tracker['tracker']['noise'] * 1e6:g} um (X, Y) and "
+        f"{tracker['tracker']['angle_noise']:g} rad, latency "
+        f"{tracker['tracker']['latency'] * 1e3:g} ms (the controller pairs each pose with the "
+        "joint readings of its time stamp).",
+        "",
+        "| estimator | max force error (uN) | rms force error (uN) | max position error (um) | "
+        "rms position error (um) |",
+        "|---|---|---|---|---|",
+    ]
+    for method in ESTIMATORS:
+        row = tracker[method]
+        lines.append(f"| {method} | {_uN(row['max_force_error'])} | "
+                     f"{_uN(row['rms_force_error'])} | {_um(row['max_position_error'])} | "
+                     f"{_um(row['rms_position_error'])} |")
+    lines += ["", "A 1 um tracker error is a tip deflection error: through the robot stiffness "
+              "(~1/c_xx along the wall normal) it becomes a force estimate error, which the "
+              "force loop then follows. Tracker precision, not the control law, bounds the "
+              "force accuracy of intrinsic force sensing.", ""]
+    return "\n".join(lines)
