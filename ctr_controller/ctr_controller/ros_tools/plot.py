@@ -37,10 +37,15 @@ def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/c
             recorded = ", ".join(f"{n} ({t['count']})" for n, t in present.items()) or "none"
             raise InputError(f"bag {str(bag)!r}: no {role} messages on {topic} (recorded: {recorded})")
 
+    from tqdm import tqdm
+
     rows = {status_topic: [], wrench_topic: [], pose_topic: []}
     stamped = {topic: True for topic in rows}
     has_desired = None
-    for topic, received, msg in read_topics(bag, rows):
+    total = sum(present[topic]["count"] for topic in rows)
+    messages = tqdm(read_topics(bag, rows), total=total, desc=f"reading {Path(bag).name}", unit="msg",
+                    unit_scale=True, mininterval=0.5, disable=None, leave=False)
+    for topic, received, msg in messages:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         stamped[topic] &= stamp > 0
         if topic == status_topic:
