@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .cli_util import InputError
+from .validate import number
 from .robot import Robot
 
 
@@ -90,14 +91,11 @@ class SimulatedRobot:
     def __init__(self, tube, wall_x, ke, joints, *, servo_time_constant=0.0, joint_limits=None,
                  tracker_noise=0.0, tracker_angle_noise=0.0, tracker_latency=0.0, dt=1e-3,
                  seed=0):
-        for name, value in (("servo_time_constant", servo_time_constant),
-                            ("tracker_noise", tracker_noise),
-                            ("tracker_angle_noise", tracker_angle_noise),
-                            ("tracker_latency", tracker_latency)):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise InputError(f"dt: expected a tick length > 0 in s, got {dt!r}")
+        servo_time_constant = number(servo_time_constant, "servo_time_constant", 0.0, unit="s")
+        tracker_noise = number(tracker_noise, "tracker_noise", 0.0, unit="m")
+        tracker_angle_noise = number(tracker_angle_noise, "tracker_angle_noise", 0.0, unit="rad")
+        tracker_latency = number(tracker_latency, "tracker_latency", 0.0, unit="s")
+        dt = number(dt, "dt", 0.0, low_open=True, unit="s")
         self.robot = Robot(tube)
         self.wall_x = float(wall_x)
         self.ke = float(ke)

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from . import _kernels
-from .cli_util import InputError
+from .validate import number
 from .rod import DEFAULT_STEPS, DEFAULT_XTOL, MAX_CONTINUATION, MAX_ITERATIONS, \
     integration_grid, required_steps
 
@@ -76,17 +76,6 @@ class ContactSolution:
                 "wall_displacement": self.wall_displacement, "message": self.message}
 
 
-def _check(name, value, low=-math.inf, high=math.inf, unit=""):
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(value) and low <= value <= high):
-        raise InputError(f"{name}: expected a finite number in [{low:g}, {high:g}] {unit}, "
-                         f"got {value!r}")
-    return value
-
-
 class Robot:
     """The shaft-and-tube robot of Fig. 4.1; caches integration grids by exposed length.
 
@@ -110,10 +99,8 @@ class Robot:
     def exposed(self, q3):
         """(tube, grid, params, free tip state) for exposed length q3, cached for the last q3."""
         if q3 != self._cached_q3:
-            q3 = _check("q3", q3, 0.0, self.tube.length, "m")
-            if q3 <= 0.0:
-                raise InputError(f"q3: expected 0 < q3 <= tube length ({self.tube.length!r} m), "
-                                 f"got {q3!r}")
+            q3 = number(q3, "q3", 0.0, self.tube.length, low_open=True,
+                        unit="m (the tube length)")
             exposed = self.tube.exposed(q3)
             steps = max(math.ceil(self.steps * q3 / self.tube.length), required_steps(exposed))
             grid, _ = integration_grid(q3, None, steps)
@@ -135,10 +122,10 @@ class Robot:
         ``warm_start`` is a previous :class:`ContactSolution` (e.g. the last tick at 1 kHz);
         it only changes the starting point of Newton, never the answer.
         """
-        q1 = _check("q1", q1, unit="m")
-        q2 = _check("q2", q2, -2 * math.pi, 2 * math.pi, "rad")
-        wall_x = _check("wall_x", wall_x, unit="m")
-        ke = _check("ke", ke, *KE_RANGE, "N/m")
+        q1 = number(q1, "q1", unit="m")
+        q2 = number(q2, "q2", -2 * math.pi, 2 * math.pi, unit="rad")
+        wall_x = number(wall_x, "wall_x", unit="m")
+        ke = number(ke, "ke", *KE_RANGE, unit="N/m")
         exposed, grid, params, free = self.exposed(q3)
         free_world = base_to_world(q1, q2, free[1], free[2], free[0])
         if free_world[0] <= wall_x:

@@ -18,24 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from .cli_util import InputError
+from .validate import number, read_yaml
 
 _KNOWN_KEYS = {"name", "length", "youngs_modulus", "outer_diameter", "inner_diameter",
                "flexural_rigidity", "radius_of_curvature"}
 
 
-def _number(value, field, positive=True):
-    """Read a YAML scalar as a float; PyYAML (YAML 1.1) returns ``71.0e9`` as a string."""
-    if isinstance(value, bool) or value is None:
-        raise InputError(f"{field}: expected a number, got {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{field}: expected a number, got {value!r}") from None
-    if not math.isfinite(number):
-        raise InputError(f"{field}: expected a finite number, got {value!r}")
-    if positive and number <= 0.0:
-        raise InputError(f"{field}: expected a number > 0, got {number!r}")
-    return number
+def _positive(value, field):
+    return number(value, field, 0.0, low_open=True)
 
 
 def _profile(value, field):
@@ -45,9 +35,9 @@ def _profile(value, field):
         if unknown or set(value) != {"base", "tip"}:
             raise InputError(f"{field}: expected a number or {{base: number, tip: number}}, "
                              f"got keys {sorted(value)}")
-        return _number(value["base"], f"{field}.base"), _number(value["tip"], f"{field}.tip")
-    number = _number(value, field)
-    return number, number
+        return _positive(value["base"], f"{field}.base"), _positive(value["tip"], f"{field}.tip")
+    constant = _positive(value, field)
+    return constant, constant
 
 
 @dataclass(frozen=True)
@@ -74,14 +64,14 @@ class Tube:
     name: str = ""
 
     def __post_init__(self):
-        _number(self.length, "length")
-        _number(self.flexural_rigidity_base, "flexural_rigidity.base")
-        _number(self.flexural_rigidity_tip, "flexural_rigidity.tip")
+        _positive(self.length, "length")
+        _positive(self.flexural_rigidity_base, "flexural_rigidity.base")
+        _positive(self.flexural_rigidity_tip, "flexural_rigidity.tip")
         if (self.radius_base is None) != (self.radius_tip is None):
             raise InputError("radius_of_curvature: give both base and tip, or neither (straight)")
         if self.radius_base is not None:
-            _number(self.radius_base, "radius_of_curvature.base")
-            _number(self.radius_tip, "radius_of_curvature.tip")
+            _positive(self.radius_base, "radius_of_curvature.base")
+            _positive(self.radius_tip, "radius_of_curvature.tip")
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
@@ -95,7 +85,7 @@ class Tube:
                              f"{sorted(_KNOWN_KEYS)}")
         if "length" not in data:
             raise InputError("length: required (total arc length S in m)")
-        length = _number(data["length"], "length")
+        length = _positive(data["length"], "length")
         material = {"youngs_modulus", "outer_diameter", "inner_diameter"} & set(data)
         if "flexural_rigidity" in data:
             if material:
@@ -106,9 +96,9 @@ class Tube:
             if missing:
                 raise InputError(f"{' and '.join(sorted(missing, reverse=True))}: required "
                                  "unless flexural_rigidity is given")
-            modulus = _number(data["youngs_modulus"], "youngs_modulus")
-            outer = _number(data["outer_diameter"], "outer_diameter")
-            inner = _number(data.get("inner_diameter", 0.0), "inner_diameter", positive=False)
+            modulus = _positive(data["youngs_modulus"], "youngs_modulus")
+            outer = _positive(data["outer_diameter"], "outer_diameter")
+            inner = number(data.get("inner_diameter", 0.0), "inner_diameter")
             if inner < 0.0 or inner >= outer:
                 raise InputError(f"inner_diameter: expected 0 <= inner_diameter < outer_diameter "
                                  f"({outer!r} m), got {inner!r}")
@@ -123,17 +113,7 @@ class Tube:
     @classmethod
     def from_yaml(cls, path):
         """Read a tube YAML file (see the module docstring for the format)."""
-        import yaml
-
-        with open(path, encoding="utf-8") as stream:
-            try:
-                data = yaml.safe_load(stream)
-            except yaml.YAMLError as err:
-                raise InputError(f"{path}: not valid YAML ({err})") from None
-        try:
-            return cls.from_dict(data)
-        except InputError as err:
-            raise InputError(f"{path}: {err}") from None
+        return read_yaml(path, cls.from_dict)
 
     def to_dict(self):
         """The YAML mapping that ``from_dict`` reads back to an equal tube."""
@@ -174,11 +154,8 @@ class Tube:
         The exposed part keeps the precurvature and EI of the tube's last metres, so its base
         values are those of this tube at s = S - exposed_length.
         """
-        exposed_length = _number(exposed_length, "q3")
-        if exposed_length > self.length * (1.0 + 1e-12):
-            raise InputError(f"q3: expected 0 < q3 <= tube length ({self.length!r} m), "
-                             f"got {exposed_length!r}")
-        exposed_length = min(exposed_length, self.length)
+        exposed_length = min(number(exposed_length, "q3", 0.0, self.length * (1.0 + 1e-12),
+                                    low_open=True, unit="m (the tube length)"), self.length)
         start = self.length - exposed_length
         radius = (None, None) if self.is_straight else (
             float(1.0 / self.precurvature(start)), self.radius_tip)

@@ -1,0 +1,45 @@
+"""Input checks shared by every file format and API of ctr: errors name the field and the range."""
+import math
+
+from .cli_util import InputError
+
+
+def number(value, field, low=-math.inf, high=math.inf, *, low_open=False, unit=""):
+    """``value`` as a finite float in [low, high] (or (low, high] with ``low_open``).
+
+    Accepts what YAML gives for numbers people write: PyYAML (YAML 1.1) returns ``71.0e9`` or
+    ``1e-4`` as strings. Booleans and None are refused.
+    """
+    if isinstance(value, bool) or value is None:
+        raise InputError(f"{field}: expected a number, got {value!r}")
+    try:
+        result = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: expected a number, got {value!r}") from None
+    below = result <= low if low_open else result < low
+    if not math.isfinite(result) or below or result > high:
+        bracket = "(" if low_open else "["
+        unit = f" {unit}" if unit else ""
+        if math.isinf(low) and math.isinf(high):
+            expected = "a finite number"
+        elif math.isinf(high):
+            expected = f"a number {'>' if low_open else '>='} {low:g}{unit}"
+        else:
+            expected = f"a number in {bracket}{low:g}, {high:g}]{unit}"
+        raise InputError(f"{field}: expected {expected}, got {value!r}")
+    return result
+
+
+def read_yaml(path, build):
+    """Load the YAML file at ``path`` and return ``build(data)``; errors start with the path."""
+    import yaml
+
+    with open(path, encoding="utf-8") as stream:
+        try:
+            data = yaml.safe_load(stream)
+        except yaml.YAMLError as err:
+            raise InputError(f"{path}: not valid YAML ({err})") from None
+    try:
+        return build(data)
+    except InputError as err:
+        raise InputError(f"{path}: {err}") from None
