@@ -133,8 +133,9 @@ def values_to_yaml(values) -> str:
     """YAML block text of message values, field order kept (what ``ros2 topic echo`` prints)."""
     import yaml
 
-    text = yaml.safe_dump(values, sort_keys=False, allow_unicode=True, default_flow_style=False,
-                          width=1 << 30)
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml: 4x faster, same text
+    text = yaml.dump(values, Dumper=dumper, sort_keys=False, allow_unicode=True, default_flow_style=False,
+                     width=1 << 30)
     return text[:-4] if text.endswith("\n...\n") else text  # a lone scalar gets a document end mark
 
 

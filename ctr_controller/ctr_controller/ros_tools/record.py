@@ -17,13 +17,15 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
+from rclpy.qos import ReliabilityPolicy
+
 from ctr_sim.cli_util import InputError, emit
 
 from .graph import CliSession, Tap, is_hidden, log, stop_signals, subscriber_qos
 from .messages import get_message
 from .typestore import BagTypes
 
-GRAPH_POLL_PERIOD = 0.5  # s between looks for new topics
+GRAPH_POLL_PERIOD = 0.1  # s between looks for new topics (a look costs ~20 us)
 PAUSE = 0.005  # s after each drain: fewer wake-ups, same messages (the reader queue holds them)
 CLOSE_GRACE = 0.5  # s at most spent taking late messages when closing
 BAG_VERSION = 8  # rosbag2 metadata version that Jazzy's rosbag2 reads
@@ -74,6 +76,8 @@ class Recorder:
         self._tap = Tap(node)
         self._skipped: set[str] = set()
         self.subscribed: dict[str, str] = {}  # topic -> type
+        self._publishers: dict[str, int] = {}  # topic -> publisher count last seen
+        self._reliable: dict[str, bool] = {}  # topic -> subscribed reliable
         self.counts: dict[str, int] = {}
         self._writer = Writer(self.path, version=BAG_VERSION,
                               storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
@@ -93,7 +97,10 @@ class Recorder:
         """Subscribe to the wanted topics that have appeared since the last call; returns them."""
         new = []
         for topic, types in self.node.get_topic_names_and_types():
-            if topic in self.subscribed or topic in self._skipped or not self._wanted(topic):
+            if topic in self.subscribed:
+                self._check_new_publishers(topic)
+                continue
+            if topic in self._skipped or not self._wanted(topic):
                 continue
             if self.node.count_publishers(topic) == 0:
                 continue  # nothing to record yet; a publisher's QoS decides the subscription's
@@ -125,10 +132,24 @@ class Recorder:
             write(connection, info["received_timestamp"] or time.time_ns(), data)
             counts[topic] += 1
 
-        self._tap.add(topic, msg_type, subscriber_qos(self.node, topic, depth=self.queue_depth), record,
-                      raw=True)
+        qos = subscriber_qos(self.node, topic, depth=self.queue_depth)
+        self._tap.add(topic, msg_type, qos, record, raw=True)
         self.subscribed[topic] = type_name
+        self._publishers[topic] = len(offered)
+        self._reliable[topic] = qos.reliability == ReliabilityPolicy.RELIABLE
         self._event(f"subscribed to {topic} [{type_name}]")
+
+    def _check_new_publishers(self, topic: str) -> None:
+        """Warn when a best-effort publisher joins a topic recorded reliable: it cannot match."""
+        count = self.node.count_publishers(topic)
+        if count == self._publishers[topic]:
+            return
+        self._publishers[topic] = count
+        if self._reliable[topic] and any(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                                         for info in self.node.get_publishers_info_by_topic(topic)):
+            self._event(f"a best-effort publisher joined {topic}, which is recorded reliable: its "
+                        "messages are not recorded (start the recorder after it to get them)")
+            self._reliable[topic] = False  # said once
 
     # ------------------------------------------------------------------ loop
     def run(self, stop: threading.Event, duration: float | None = None) -> None:
