@@ -120,7 +120,7 @@ def test_record_selected_topics_until_duration_and_sigterm(tmp_path):
     from std_msgs.msg import Float64
 
     domain = fresh_domain()
-    timed = ctr_process(domain, "bag", "record", tmp_path / "timed", "/ctr_test/wanted", "-d", "4", "--json")
+    timed = ctr_process(domain, "bag", "record", tmp_path / "timed", "/ctr_test/wanted", "--duration", "4", "--json")
     terminated = ctr_process(domain, "bag", "record", tmp_path / "terminated", "-a", "--exclude", "other")
     with RosNode(domain, "ctr_test_graph") as ros:
         wanted = ros.node.create_publisher(Float64, "/ctr_test/wanted", 10)

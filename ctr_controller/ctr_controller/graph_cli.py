@@ -166,7 +166,8 @@ def _register_bag(subparsers):
     p.add_argument("-e", "--exclude", default=None, metavar="REGEX",
                    help="with -a: leave out topics matching this regular expression")
     p.add_argument("--include-hidden-topics", action="store_true", help="with -a: hidden topics too")
-    p.add_argument("-d", "--duration", type=float, default=None, metavar="S", help="stop after S s")
+    # No -d: in ros2 bag record it splits the bag; here the recording stops.
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s")
     p.add_argument("-s", "--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="storage plugin (default %(default)s)")
     p.add_argument("--queue-depth", type=int, default=10000, metavar="N",

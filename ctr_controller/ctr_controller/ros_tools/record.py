@@ -172,6 +172,7 @@ class Recorder:
         if self.closed:
             return self.summary()
         end = time.monotonic() + CLOSE_GRACE
+        time.sleep(0.05)  # the last messages may still be on their way
         while self._tap.drain() and time.monotonic() < end:
             time.sleep(0.02)  # late messages still arriving: take them too, within the grace time
         self._tap.destroy()
@@ -210,8 +211,8 @@ def bag_record(args) -> int:
     if args.topics and args.all:
         raise InputError("topics: give either TOPICs or -a, not both")
     if args.duration is not None and not args.duration > 0:
-        raise InputError(f"-d/--duration: {args.duration} must be > 0 s")
-    with CliSession("bag_record", args.domain_id) as session, stop_signals() as stop:
+        raise InputError(f"--duration: {args.duration} must be > 0 s")
+    with stop_signals() as stop, CliSession("bag_record", args.domain_id) as session:
         topics = [session.full_name(t) for t in args.topics] if args.topics else None
         recorder = Recorder(session.node, args.output, topics=topics, exclude=args.exclude,
                             include_hidden=args.include_hidden_topics, storage=args.storage,

@@ -29,7 +29,7 @@ def _not_found(err: TopicNotFound, args) -> int:
 
 # ----------------------------------------------------------------------------- list / info
 def topic_list(args) -> int:
-    with CliSession("topic_list", args.domain_id) as session, stop_signals() as stop:
+    with stop_signals() as stop, CliSession("topic_list", args.domain_id) as session:
         stop.wait(args.spin_time)
         topics = {name: types for name, types in sorted(session.topic_types().items())
                   if args.include_hidden_topics or not is_hidden(name)}
@@ -44,7 +44,7 @@ def topic_list(args) -> int:
 
 
 def topic_info(args) -> int:
-    with CliSession("topic_info", args.domain_id) as session, stop_signals() as stop:
+    with stop_signals() as stop, CliSession("topic_info", args.domain_id) as session:
         topic = session.full_name(args.topic)
         deadline = time.monotonic() + args.spin_time
         while topic not in session.topic_types() and time.monotonic() < deadline and not stop.is_set():
@@ -86,7 +86,7 @@ def topic_echo(args) -> int:
     options = {"truncate_length": args.truncate_length or None, "no_arr": args.no_arr, "no_str": args.no_str}
     msg_type = get_message(args.type) if args.type else None
 
-    with CliSession("topic_echo", args.domain_id) as session, stop_signals() as stop:
+    with stop_signals() as stop, CliSession("topic_echo", args.domain_id) as session:
         topic = session.full_name(args.topic)
         if msg_type is None:
             try:
@@ -152,7 +152,7 @@ def topic_pub(args) -> int:
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.qos_depth,
                      reliability=ReliabilityPolicy[args.qos_reliability.upper()],
                      durability=DurabilityPolicy[args.qos_durability.upper()])
-    with CliSession("topic_pub", args.domain_id) as session, stop_signals() as stop:
+    with stop_signals() as stop, CliSession("topic_pub", args.domain_id) as session:
         topic = session.full_name(args.topic)
         node = session.node
         publisher = node.create_publisher(msg_type, topic, qos)
@@ -241,7 +241,7 @@ def topic_hz(args) -> int:
     if args.duration is not None and args.duration <= 0:
         raise InputError(f"-n/--duration: {args.duration} must be > 0 s")
     window = RateWindow(args.window)
-    with CliSession("topic_hz", args.domain_id) as session, stop_signals() as stop:
+    with stop_signals() as stop, CliSession("topic_hz", args.domain_id) as session:
         topic = session.full_name(args.topic)
         try:
             types = session.wait_for_topic(topic, args.timeout, stop)
