@@ -77,7 +77,8 @@ class ControlStep:
         Environment stiffness used in K_r, N/m.
     desired_force, desired_position : float
     commanded_force : float
-        Normal force the command leads to one tick ahead by the contact model (<= ceiling).
+        Normal force the contact model predicts once the joints reach ``setpoint``
+        (<= the force ceiling).
     task_velocity : ndarray (2,)
         Commanded task velocity (X, Y) after the limits, m/s.
     tip_base : ndarray (3,)
@@ -345,6 +346,11 @@ class HybridController:
         if not in_contact:
             velocity = velocity + np.array([self.approach_speed, 0.0])
 
+        jacobian = tip_jacobian(self.tube, joints, tip_base, estimate.wrench,
+                                compliance_base)[:2]
+        # free-tip motion the servos still owe the last setpoint (lag; latency of the pose)
+        pending = jacobian @ (self.setpoint - paired)
+
         # safety: speed, then the force ceiling (it must hold), then the joints
         command_bound = False
         velocity, bound = limit_tip_speed(velocity, self.limits.tip_speed)
@@ -352,15 +358,14 @@ class HybridController:
             active_limits.append("tip_speed")
             command_bound = True
         velocity, bound, commanded = limit_force(velocity, normal_force, compliance[0, 0],
-                                                 self.limits.force_ceiling, dt)
+                                                 self.limits.force_ceiling, dt, pending[0])
         if bound:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")
             command_bound = True
 
-        jacobian = tip_jacobian(self.tube, joints, tip_base, estimate.wrench,
-                                compliance_base)[:2, self.active]
-        inverse, condition = weighted_pseudo_inverse(jacobian, self.joint_weights[self.active])
+        inverse, condition = weighted_pseudo_inverse(jacobian[:, self.active],
+                                                     self.joint_weights[self.active])
         if not condition < MAX_CONDITION:
             self.law.commit(dt, integrate=False)
             return self.hold("singular_jacobian", time)

@@ -45,23 +45,28 @@ def limit_tip_speed(velocity, limit):
     return velocity * (limit / speed), True
 
 
-def commanded_force(force, velocity_x, normal_compliance, dt):
-    """Normal force the contact model predicts one tick ahead: f + dt u_X / (K_r^-1)_XX."""
-    return force + dt * velocity_x / normal_compliance
+def commanded_force(force, velocity_x, normal_compliance, dt, pending_x=0.0):
+    """Normal force the contact model predicts once the joints reach the new setpoint.
+
+    f + (pending_X + dt u_X) / (K_r^-1)_XX, where ``pending_x`` is the free-tip X motion still
+    owed by the servos to the previous setpoint (servo lag, tracker latency).
+    """
+    return force + (pending_x + dt * velocity_x) / normal_compliance
 
 
-def limit_force(velocity, force, normal_compliance, ceiling, dt):
+def limit_force(velocity, force, normal_compliance, ceiling, dt, pending_x=0.0):
     """Cap the X velocity so that the commanded force stays <= ``ceiling`` (N).
 
     ``normal_compliance`` is (K_r^-1)_XX, the free-tip X travel per newton of normal force.
     When the estimate is already above the ceiling the cap is negative: the tip backs off.
     Returns (velocity, bound, commanded force).
     """
-    cap = (ceiling - force) * normal_compliance / dt
+    cap = ((ceiling - force) * normal_compliance - pending_x) / dt
     if velocity[0] <= cap:
-        return velocity, False, commanded_force(force, velocity[0], normal_compliance, dt)
+        return velocity, False, commanded_force(force, velocity[0], normal_compliance, dt,
+                                                pending_x)
     limited = np.array([cap, velocity[1]])
-    return limited, True, commanded_force(force, cap, normal_compliance, dt)
+    return limited, True, commanded_force(force, cap, normal_compliance, dt, pending_x)
 
 
 def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):

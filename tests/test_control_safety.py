@@ -1,0 +1,184 @@
+"""HybridController on the real plant: safety limits, anti-windup, hold, estimates, overrides."""
+import math
+
+import numpy as np
+import pytest
+
+from ctr_controller.scenario import load_scenario
+from ctr_controller.trajectory import Reference
+from ctr_sim.cli_util import InputError
+
+
+@pytest.fixture(scope="module")
+def soft():
+    scenario = load_scenario("case1-soft-a")
+    scenario.prb_model()
+    return scenario
+
+
+def loop(scenario, seconds, controller=None, plant=None, each=None):
+    """Plant <-> controller for ``seconds``; returns the ControlSteps and plant states."""
+    plant = plant or scenario.make_plant()
+    controller = controller or scenario.make_controller(scenario.make_estimator())
+    steps, states = [], []
+    state = plant.state
+    for _ in range(int(round(seconds * scenario.rate))):
+        step = controller.step(state.time, state.joints, state.tracked_tip,
+                               tracked_time=state.tracked_time)
+        if each:
+            each(controller, step)
+        steps.append(step)
+        state = plant.step(step.setpoint)
+        states.append(state)
+    return steps, states, controller
+
+
+@pytest.mark.parametrize("name, ceiling", [("case1-soft-a", 1.0e-3), ("case1-hard", 0.5e-3)])
+def test_force_ceiling_is_never_commanded_past(name, ceiling):
+    scenario = load_scenario(name).with_changes(
+        safety={"force_ceiling": ceiling},
+        reference={"force": {"type": "exponential", "start": 2e-5, "final": 20e-3,
+                             "time_constant": 0.2}})
+    steps, states, _ = loop(scenario, 0.9 if name == "case1-soft-a" else 0.6)
+    commanded = np.array([s.commanded_force for s in steps])
+    assert commanded.max() <= ceiling * (1 + 1e-12)
+    assert max(s.desired_force for s in steps) <= ceiling
+    assert any("force_ceiling" in s.active_limits for s in steps)
+    true_force = np.array([s.force for s in states])
+    assert true_force.max() > 0.95 * ceiling            # it did press up to the ceiling
+    assert true_force.max() < ceiling * 1.02            # and no further (estimate ~0.2 % off)
+
+
+def test_tip_speed_limit_binds_and_freezes_the_integrators(soft):
+    scenario = soft.with_changes(reference={"position": {"type": "constant", "value": 5e-4}})
+    integrals = []
+    steps, states, controller = loop(
+        scenario, 0.5, each=lambda c, s: integrals.append(c.law.position_integral[1]))
+    speeds = np.array([np.hypot(*s.task_velocity) for s in steps])
+    assert speeds.max() <= scenario.safety.tip_speed * (1 + 1e-12)
+    bound = np.array(["tip_speed" in s.active_limits for s in steps])
+    assert bound.sum() > 100
+    # while bound the tangential integrator does not move (it was zero in the approach)
+    frozen = np.array(integrals)[bound]
+    assert np.ptp(frozen) == 0.0
+    # the tip really moved at the limit: 0.5 mm needs > 1 s at 500 um/s
+    y = np.array([s.tip[1] for s in states])
+    assert np.max(np.abs(np.diff(y))) <= scenario.safety.tip_speed * 1e-3 * 1.05
+
+
+def test_joint_limit_saturates_without_windup(soft):
+    q1 = soft.initial_joints[0]
+    scenario = soft.with_changes(joints={"limits": [[0.0, q1 + 0.3e-3], [-1.0, 0.5],
+                                                    [0.010, 0.027]]})
+    integrals = []
+    steps, states, controller = loop(
+        scenario, 2.5, each=lambda c, s: integrals.append(c.law.force_integral[0]))
+    bound = np.array(["joint_q1" in s.active_limits for s in steps])
+    assert bound.any()
+    assert max(s.setpoint[0] for s in steps) <= q1 + 0.3e-3
+    assert max(s.joints[0] for s in states) <= q1 + 0.3e-3 + 1e-15
+    # the force integrator stops while the joint is at its stop
+    first = int(np.argmax(bound))
+    held = np.array(integrals)[first:][bound[first:]]
+    assert np.ptp(held) < 1e-12 + 1e-6 * np.max(np.abs(held))
+    assert all(s.saturated for s, b in zip(steps, bound) if b)
+
+
+def test_hold_returns_the_last_setpoint_and_freezes(soft):
+    steps, states, controller = loop(soft, 0.3)
+    integrals = (controller.law.force_integral, controller.law.position_integral)
+    held = controller.hold("stale_input", time=0.31)
+    np.testing.assert_array_equal(held.setpoint, steps[-1].setpoint)
+    assert held.phase == "hold" and held.active_limits == ["stale_input"] and held.saturated
+    assert (controller.law.force_integral, controller.law.position_integral) == integrals
+    assert math.isfinite(held.estimated_force) and held.in_contact
+
+
+def test_bad_input_holds_instead_of_raising(soft):
+    controller = soft.make_controller(soft.make_estimator())
+    step = controller.step(0.0, [np.nan, 0.0, 0.02], [0.03, 0.0, 0.0])
+    assert step.active_limits == ["bad_input"]
+    np.testing.assert_array_equal(step.setpoint, soft.initial_joints)
+    step = controller.step(0.0, soft.initial_joints, [0.03, np.inf, 0.0])
+    assert step.active_limits == ["bad_input"]
+
+
+def test_precomputed_estimate_gives_bit_identical_setpoints(soft):
+    """The graph's estimator node and the controller's own estimate must agree exactly."""
+    plant = soft.make_plant()
+    own = soft.make_controller(soft.make_estimator())
+    given = soft.make_controller(soft.make_estimator())
+    node_estimator = soft.make_estimator()
+    previous = None
+    state = plant.state
+    for _ in range(300):
+        mine = own.step(state.time, state.joints, state.tracked_tip)
+        estimate = node_estimator.estimate(mine.tip_base, state.joints[2], warm_start=previous)
+        previous = estimate
+        theirs = given.step(state.time, state.joints, state.tracked_tip, estimate=estimate)
+        assert np.array_equal(mine.setpoint, theirs.setpoint)
+        state = plant.step(mine.setpoint)
+    assert mine.in_contact
+
+
+def test_reference_override_is_tracked_and_checked(soft):
+    controller = soft.make_controller(soft.make_estimator())
+    steps, states, _ = loop(soft, 0.3, controller=controller)
+    y0 = states[-1].tip[1]
+    controller.set_reference_override({"desired_force": 1.5e-3, "desired_force_rate": 0.0,
+                                       "desired_position": y0 + 20e-6,
+                                       "desired_velocity": 0.0})
+    plant_steps, plant_states, _ = loop(soft, 1.0, controller=controller,
+                                        plant=_plant_at(soft, steps))
+    assert plant_steps[-1].desired_force == 1.5e-3
+    assert abs(plant_states[-1].force - 1.5e-3) < 10e-6
+    assert abs(plant_states[-1].tip[1] - (y0 + 20e-6)) < 0.05e-6
+    with pytest.raises(InputError, match="desired_force"):
+        controller.set_reference_override(Reference(-1e-3, 0.0, 0.0, 0.0))
+    with pytest.raises(InputError, match="desired_position"):
+        controller.set_reference_override({"desired_force": 1e-3, "desired_force_rate": 0.0,
+                                           "desired_position": math.nan,
+                                           "desired_velocity": 0.0})
+    with pytest.raises(InputError, match="force ceiling"):
+        controller.set_reference_override(Reference(8e-3, 0.0, 0.0, 0.0))
+    controller.set_reference_override(None)
+    assert controller.override is None
+
+
+def _plant_at(scenario, steps):
+    """A plant replayed through ``steps`` (same setpoints, so the same state as the run)."""
+    plant = scenario.make_plant()
+    for step in steps:
+        plant.step(step.setpoint)
+    return plant
+
+
+def test_architecture_switch_at_run_time(soft):
+    controller = soft.make_controller(soft.make_estimator())
+    steps, states, _ = loop(soft, 0.4, controller=controller)
+    controller.set_architecture("external_loop")
+    assert controller.architecture == "external_loop"
+    more, more_states, _ = loop(soft, 0.4, controller=controller, plant=_plant_at(soft, steps))
+    errors = [abs(s.desired_force - p.force) for s, p in zip(more[1:], more_states)]
+    assert max(errors) < 20e-6                     # bumpless: no jump in force
+    with pytest.raises(InputError, match="architecture"):
+        controller.set_architecture("admittance")
+
+
+def test_tracker_latency_pairs_the_pose_with_its_joints(soft):
+    """With 3 ms latency, pairing the delayed pose with the joints of its stamp keeps the
+    force estimate right; pairing it with the current joints does not."""
+    scenario = soft.with_changes(tracker={"latency": 3e-3})
+    steps, states, _ = loop(scenario, 1.0)
+    paired = max(abs(s.estimated_force - p.force) for s, p in zip(steps[300:], states[299:]))
+    plant = scenario.make_plant()
+    controller = scenario.make_controller(scenario.make_estimator())
+    state, unpaired = plant.state, 0.0
+    for k in range(1000):
+        step = controller.step(state.time, state.joints, state.tracked_tip)
+        previous_force = state.force
+        state = plant.step(step.setpoint)
+        if k >= 300:
+            unpaired = max(unpaired, abs(step.estimated_force - previous_force))
+    assert paired < 30e-6
+    assert unpaired > 3 * paired
