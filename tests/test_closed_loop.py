@@ -115,3 +115,19 @@ def test_summary_counts_errors_only_after_touchdown():
     assert summary["touchdown_max_force_error"] == pytest.approx(0.5e-3)
     assert summary["rms_force_error"] == pytest.approx(np.sqrt(0.1e-3**2 / 6))
     assert summarize(series, [[]] * 10, contact_time=None)["max_force_error"] is None
+
+
+def test_redundant_mode_tracks_and_the_weights_share_the_motion():
+    """All three joints with W^-1 J^T (J W^-1 J^T)^-1: a costly q3 barely moves."""
+    base = load_scenario("case1-soft-a")
+    moved = {}
+    for q3_weight in (1.0, 100.0):
+        scenario = base.with_changes(controller={"working_mode": "redundant",
+                                                 "joint_weights": [1.0, 1e-4, q3_weight]})
+        result = run_scenario(scenario, duration=0.8)
+        assert result.summary["max_force_error"] < 5e-6
+        assert result.summary["max_position_error"] < 0.05e-6
+        q3 = result.timeseries["q3_m"]
+        moved[q3_weight] = abs(q3[-1] - q3[0])
+    assert moved[1.0] > 1e-5
+    assert moved[100.0] < 0.05 * moved[1.0]

@@ -5,11 +5,15 @@ import numpy as np
 import pytest
 
 from ctr_controller.kinematics import base_curvature, tip_jacobian, world_compliance, \
-    world_to_base, rotation
+    world_force, world_to_base
 from ctr_controller.laws import resultant_compliance
 from ctr_sim.robot import Robot, base_to_world
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube, inner_tube
+
+def rotation(angle):
+    return np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+
 
 VARIABLE = Tube(0.027, 1.2e-4, 6.0e-5, 0.020, 0.040, "variable EI and curvature")
 
@@ -106,3 +110,14 @@ def test_world_compliance_rotates_the_force_block():
     rot = rotation(0.4)
     np.testing.assert_allclose(world_compliance(0.4, compliance),
                                rot @ compliance[:2, :2] @ rot.T, rtol=1e-13)
+    np.testing.assert_allclose(world_force(0.4, [1e-3, -2e-3, 5e-6]), rot @ [1e-3, -2e-3],
+                               rtol=1e-13)
+
+
+def test_inverse_3x3_matches_numpy_and_flags_singular():
+    from ctr_controller.kinematics import inverse_3x3
+
+    matrix = np.random.default_rng(7).normal(size=(3, 3)) + np.diag([3.0, 40.0, 1e-3])
+    np.testing.assert_allclose(inverse_3x3(matrix), np.linalg.inv(matrix), rtol=1e-12,
+                               atol=1e-12)
+    assert inverse_3x3(np.ones((3, 3))) is None

@@ -16,6 +16,8 @@ import time as wall_clock
 
 import numpy as np
 
+from ctr_sim.cli_util import InputError
+
 from .scenario import load_scenario
 
 #: Columns of the time series and of the CSV (SI units in the names).
@@ -55,7 +57,6 @@ def run_scenario(scenario, duration=None, progress=False, estimator_method=None)
     scenario = load_scenario(scenario)
     duration = scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0.0):
-        from ctr_sim.cli_util import InputError
         raise InputError(f"duration: expected a time > 0 in s, got {duration!r}")
     plant = scenario.make_plant()
     estimator = scenario.make_estimator(estimator_method)

@@ -27,7 +27,8 @@ import numpy as np
 from ctr_sim.cli_util import InputError
 
 from .environment import EnvironmentEstimator
-from .kinematics import rotation, tip_jacobian, world_compliance, world_to_base
+from .kinematics import inverse_3x3, tip_jacobian, world_compliance, world_force, \
+    world_to_base
 from .laws import Gains, IndirectHybridLaw, TaskInputs, resultant_compliance, \
     weighted_pseudo_inverse
 from .laws import architecture as architecture_named
@@ -318,8 +319,10 @@ class HybridController:
         self.last_estimate = estimate
         self._last_tip_world = tip_world
 
-        compliance_base = np.linalg.inv(estimate.stiffness)
-        on_wall = -(rotation(paired[1]) @ estimate.wrench[:2])      # force of the tip on the wall
+        compliance_base = inverse_3x3(estimate.stiffness)
+        if compliance_base is None:
+            return self.hold("estimate_invalid", time)
+        on_wall = -world_force(paired[1], estimate.wrench)          # force of the tip on the wall
         normal_force = float(on_wall[0])
         self._update_phase(time, tip_world[0], normal_force)
         in_contact = self.phase == "contact"
