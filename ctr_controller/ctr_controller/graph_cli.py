@@ -27,20 +27,26 @@ def register(subparsers):
 # ----------------------------------------------------------------------------- launch
 def _register_launch(subparsers):
     help_text = "run the node graph on a scenario (simulator, estimator, controller)"
+    problem = None
     if importlib.util.find_spec(LAUNCHER) is None:
-        parser = subparsers.add_parser("launch", help=help_text + " [not installed yet]")
-        parser.set_defaults(func=_launcher_missing)
+        problem = "ctr_controller/launcher.py is not installed"
+    else:
+        try:
+            launcher = importlib.import_module(LAUNCHER)  # its heavy imports live inside launch()
+        except Exception as err:  # a broken launcher must not take ctr topic/bag down with it
+            problem = f"importing {LAUNCHER} failed: {type(err).__name__}: {err}"
+    if problem is not None:
+        parser = subparsers.add_parser("launch", help=f"{help_text} [unavailable]")
+        parser.set_defaults(func=lambda args: _launcher_unavailable(problem))
         return
-    launcher = importlib.import_module(LAUNCHER)  # its heavy imports live inside launch()
     parser = subparsers.add_parser("launch", help=help_text, description=launcher.__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
     launcher.add_arguments(parser)
-    parser.set_defaults(func=lambda args: importlib.import_module(LAUNCHER).launch(args))
+    parser.set_defaults(func=launcher.launch)
 
 
-def _launcher_missing(args):
-    print("ctr: error: ctr launch is not available: ctr_controller/launcher.py is not installed",
-          file=sys.stderr)
+def _launcher_unavailable(problem):
+    print(f"ctr: error: ctr launch is not available: {problem}", file=sys.stderr)
     return 1
 
 

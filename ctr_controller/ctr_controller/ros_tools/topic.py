@@ -83,7 +83,9 @@ def topic_echo(args) -> int:
     if args.count is not None and args.count < 1:
         raise InputError(f"-n/--count: {args.count} must be >= 1")
     limit = 1 if args.once else args.count
-    options = {"truncate_length": args.truncate_length or None, "no_arr": args.no_arr, "no_str": args.no_str}
+    # JSON is for programs: whole values, never cut.
+    options = {"truncate_length": None if args.json else args.truncate_length or None,
+               "no_arr": args.no_arr, "no_str": args.no_str}
     msg_type = get_message(args.type) if args.type else None
 
     with stop_signals() as stop, CliSession("topic_echo", args.domain_id) as session:
