@@ -18,8 +18,10 @@ import numpy as np
 
 from ctr_sim import _kernels
 from ctr_sim.cli_util import InputError
-from ctr_sim.rod import DEFAULT_STEPS, integration_grid
+from ctr_sim.rod import DEFAULT_STEPS, integration_grid, required_steps
 
+#: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
+MAX_STEPS = 4096
 _COLUMNS = np.eye(3)            # tangent columns: d/dm0, d/dfx, d/dfy
 _NO_PATH = np.empty((0, _kernels.STATE))
 
@@ -90,19 +92,28 @@ class ContinuumInverse:
         return min(q3, self.tube.length)
 
     def exposed(self, q3):
-        """(grid, kernel parameters, unloaded tip pose) for exposed length q3 (cached)."""
+        """(exposed tube, kernel parameters, unloaded tip pose) for exposed length q3 (cached)."""
         entry = self._cache.get(q3)
         if entry is None:
             q3 = self.check_q3(q3)
-            steps = max(4, math.ceil(self.steps * q3 / self.tube.length))
-            grid, _ = integration_grid(q3, None, steps)
-            params = self.tube.exposed(q3).kernel_parameters()
-            free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, _COLUMNS[:0], 0, _NO_PATH)
-            entry = (grid, params, np.array([free[1], free[2], free[0]]))
+            exposed = self.tube.exposed(q3)
+            params = exposed.kernel_parameters()
+            free = _kernels.shoot(self.grid(exposed, np.zeros(3)), params, 0.0, 0.0, 0.0,
+                                  _COLUMNS[:0], 0, _NO_PATH)
+            entry = (exposed, params, np.array([free[1], free[2], free[0]]))
             if len(self._cache) > 256:
                 self._cache.clear()
             self._cache[q3] = entry
         return entry
+
+    def grid(self, exposed, wrench):
+        """The RK4 grid ctr_sim uses for this exposed tube and load (Robot / solve_rod rule)."""
+        force = math.hypot(wrench[0], wrench[1])
+        steps = max(math.ceil(self.steps * exposed.length / self.tube.length),
+                    required_steps(exposed, force, abs(wrench[2]) + force * exposed.length))
+        if not steps <= MAX_STEPS:
+            return None
+        return integration_grid(exposed.length, None, steps)[0]
 
     def unloaded_tip(self, q3):
         return self.exposed(q3)[2].copy()
@@ -111,59 +122,31 @@ class ContinuumInverse:
         """Wrench (fx, fy, m_t) that puts the tip of the exposed q3 at ``tip_pose`` (x, y, theta).
 
         ``wrench_guess`` warm-starts Newton (the last estimate in a loop, or a PRB estimate);
-        default zero. It changes the cost, not the answer.
+        default zero. It changes the cost, not the answer. The RK4 grid follows the load as in
+        ctr_sim, so a pose simulated there is inverted to round-off.
         """
-        grid, params, _ = self.exposed(q3)
+        exposed, params, _ = self.exposed(q3)
         target = np.asarray(tip_pose, dtype=float)
         wrench = np.zeros(3) if wrench_guess is None else np.array(wrench_guess, dtype=float)
         if not np.all(np.isfinite(wrench)):
             wrench = np.zeros(3)
-        length = params[0]
-        tx, ty, ttheta = target
-
-        def shoot(w):
-            m0 = w[2] + w[1] * tx - w[0] * ty
-            tip = _kernels.shoot(grid, params, m0, w[0], w[1], _COLUMNS, 3, _NO_PATH)
-            residual = np.array([tip[1] - tx, tip[2] - ty, tip[0] - ttheta])
-            return tip, residual
-
-        def size(residual):
-            return max(abs(residual[0]), abs(residual[1]), length * abs(residual[2]))
-
-        tip, residual = shoot(wrench)
-        shots = 1
-        converged = False
-        for _ in range(self.max_iter):
-            if not np.all(np.isfinite(residual)):
+        grid = self.grid(exposed, wrench)
+        if grid is None:                      # an absurd guess: start from no load instead
+            wrench = np.zeros(3)
+            grid = self.grid(exposed, wrench)
+        total = 0
+        for _ in range(3):
+            wrench, tip, final, shots = self._newton(grid, params, target, wrench)
+            total += shots
+            finer = self.grid(exposed, wrench) if np.all(np.isfinite(wrench)) else grid
+            if finer is None:
+                final = math.inf
                 break
-            # columns of d(x, y, theta)/d(m0, fx, fy); m0 depends on w through the balance
-            d_m0 = tip[[5, 6, 4]]
-            d_fx = tip[[9, 10, 8]]
-            d_fy = tip[[13, 14, 12]]
-            jac = np.column_stack([d_fx - ty * d_m0, d_fy + tx * d_m0, d_m0])
-            try:
-                step = np.linalg.solve(jac, -residual)
-            except np.linalg.LinAlgError:
+            if finer.size == grid.size:
                 break
-            # the tip change Newton predicts bounds the remaining error
-            if size(residual) <= self.xtol:
-                converged = True
-                break
-            merit = size(residual)
-            damping = 1.0
-            for _ in range(8):
-                trial = wrench + damping * step
-                trial_tip, trial_residual = shoot(trial)
-                shots += 1
-                if np.all(np.isfinite(trial_residual)) and size(trial_residual) < merit:
-                    break
-                damping *= 0.5
-            else:
-                break
-            wrench, tip, residual = trial, trial_tip, trial_residual
+            grid = finer          # the answer needs another grid: polish on it
+        converged = final <= self.xtol
         compliance = _tip_compliance(tip)
-        final = size(residual) if np.all(np.isfinite(residual)) else math.inf
-        converged = converged or final <= self.xtol
         try:
             stiffness = np.linalg.inv(compliance)
         except np.linalg.LinAlgError:
@@ -171,9 +154,62 @@ class ContinuumInverse:
             converged = False
         if converged and not (np.all(np.isfinite(wrench)) and np.all(np.isfinite(stiffness))):
             converged = False
-        message = (f"converged in {shots} shots (tip mismatch {final:.1e} m)" if converged else
-                   f"did not converge in {shots} shots (tip mismatch {final:.1e} m)")
-        return ContinuumSolution(wrench, compliance, stiffness, converged, shots, final, message)
+        message = (f"converged in {total} shots (tip mismatch {final:.1e} m)" if converged else
+                   f"did not converge in {total} shots (tip mismatch {final:.1e} m)")
+        return ContinuumSolution(wrench, compliance, stiffness, converged, total, final, message)
+
+    def _newton(self, grid, params, target, wrench):
+        """Damped Newton on one grid; returns (wrench, tip state, tip mismatch, shots)."""
+        length = params[0]
+        tx, ty, ttheta = target
+
+        def shoot(w):
+            m0 = w[2] + w[1] * tx - w[0] * ty
+            tip = _kernels.shoot(grid, params, m0, w[0], w[1], _COLUMNS, 3, _NO_PATH)
+            return tip, np.array([tip[1] - tx, tip[2] - ty, tip[0] - ttheta])
+
+        def size(residual):
+            if not np.all(np.isfinite(residual)):
+                return math.inf
+            return max(abs(residual[0]), abs(residual[1]), length * abs(residual[2]))
+
+        tip, residual = shoot(wrench)
+        shots = 1
+        polished = False
+        for _ in range(self.max_iter):
+            merit = size(residual)
+            if merit == math.inf:
+                break
+            # columns of d(x, y, theta)/d(m0, fx, fy); m0 depends on w through the balance
+            d_m0 = tip[[5, 6, 4]]
+            jac = np.column_stack([tip[[9, 10, 8]] - ty * d_m0, tip[[13, 14, 12]] + tx * d_m0,
+                                   d_m0])
+            try:
+                step = np.linalg.solve(jac, -residual)
+            except np.linalg.LinAlgError:
+                break
+            if merit <= self.xtol:
+                # one more full step takes a quadratically converging Newton to round-off
+                if polished:
+                    break
+                polished = True
+                trial_tip, trial_residual = shoot(wrench + step)
+                shots += 1
+                if size(trial_residual) <= merit:
+                    wrench, tip, residual = wrench + step, trial_tip, trial_residual
+                break
+            damping = 1.0
+            for _ in range(8):
+                trial = wrench + damping * step
+                trial_tip, trial_residual = shoot(trial)
+                shots += 1
+                if size(trial_residual) < merit:
+                    break
+                damping *= 0.5
+            else:
+                break
+            wrench, tip, residual = trial, trial_tip, trial_residual
+        return wrench, tip, size(residual), shots
 
 
 def _tip_compliance(tip):

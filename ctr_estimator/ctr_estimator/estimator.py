@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ctr_sim.cli_util import InputError
+from ctr_sim.rod import DEFAULT_STEPS
 
 from .continuum import ContinuumInverse
 from .prb import PRBModel, VariableLengthPRB, unloaded_points
@@ -85,10 +86,10 @@ class ForceEstimator:
     eta : float
         Tuning variable of Eq. (3.6).
     steps : int
-        RK4 steps over the whole tube for the continuum method.
+        Least RK4 steps over the whole tube for the continuum method (as ``ctr_sim``'s Robot).
     """
 
-    def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=64):
+    def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS):
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                              f"{type(model).__name__}")

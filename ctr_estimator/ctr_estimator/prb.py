@@ -83,11 +83,16 @@ def check_dof(dof):
 
 
 def check_segment_lengths(lengths, total, dof=None):
-    """Positive segment lengths that add up to the tube length ``total`` (m)."""
+    """Segment lengths (m) adding up to the tube length ``total``.
+
+    All must be positive except that the last may be zero: a zero-length last link is an elastic
+    joint at the tip (the thesis's virtual tip segment, Eq. 2.6, given a spring).
+    """
     lengths = np.atleast_1d(np.asarray(lengths, dtype=float))
     if lengths.ndim != 1 or lengths.size == 0 or not np.all(np.isfinite(lengths)) \
-            or np.any(lengths <= 0.0):
-        raise InputError("segment_lengths: expected positive lengths in m")
+            or np.any(lengths[:-1] <= 0.0) or lengths[-1] < 0.0 or lengths.sum() <= 0.0:
+        raise InputError("segment_lengths: expected positive lengths in m (the last may be 0, "
+                         "a tip joint)")
     if dof is not None and lengths.size != dof:
         raise InputError(f"segment_lengths: expected {dof} lengths (one per DoF), "
                          f"got {lengths.size}")
@@ -95,6 +100,15 @@ def check_segment_lengths(lengths, total, dof=None):
         raise InputError(f"segment_lengths: expected lengths adding up to the tube length "
                          f"{total!r} m, got {lengths.sum()!r} m")
     return lengths * (total / lengths.sum())
+
+
+def link_angles(x, y, end_angle, lengths):
+    """Absolute link angles: chord angles, Eq. (2.11); a zero-length tip link takes the tip
+    tangent angle (the limit of its chord)."""
+    angles = chord_angles(x, y)
+    if lengths[-1] == 0.0:
+        angles[..., -1] = end_angle
+    return angles
 
 
 @dataclass(frozen=True)
@@ -253,7 +267,7 @@ def rest_configuration(tube, segment_lengths):
     knots = np.concatenate([[0.0], np.cumsum(segment_lengths)])
     knots[-1] = tube.length
     x, y, tip_angle = unloaded_points(tube, knots)
-    absolute = chord_angles(x, y)
+    absolute = link_angles(x, y, tip_angle, segment_lengths)
     return relative_angles(absolute), tip_angle - absolute[-1]
 
 
@@ -317,7 +331,8 @@ def continuum_joint_angles(tube, segment_lengths, wrenches, progress=False, chun
     for start in parts:
         w = wrenches[start:start + chunk]
         solution = solve_rod(tube, w[:, 0], w[:, 1], w[:, 2], s_eval=knots, steps=steps)
-        phis.append(relative_angles(chord_angles(solution.x, solution.y)))
+        phis.append(relative_angles(link_angles(solution.x, solution.y, solution.tip[:, 2],
+                                                segment_lengths)))
         tips.append(solution.tip)
         oks.append(solution.converged)
     return np.concatenate(phis), np.concatenate(tips), np.concatenate(oks)
@@ -336,7 +351,8 @@ def optimal_stiffness(torques, deflections, groups=None):
             members = groups == label
             numerator[members] = numerator[members].sum()
             denominator[members] = denominator[members].sum()
-    if np.any(denominator <= 0.0):
+    # below 1e-8 rad rms a "deflection" is solver round-off, not a load response
+    if np.any(denominator <= (1e-8) ** 2 * deflections.shape[0]):
         raise InputError("loads: every joint must deflect under some load; the load set gives "
                          "zero deflection at a joint (add non-zero loads)")
     return numerator / denominator

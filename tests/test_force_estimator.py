@@ -1,0 +1,115 @@
+"""ForceEstimator: the interface the controller and the estimator node code against."""
+import math
+
+import numpy as np
+import pytest
+
+from ctr_sim.cli_util import InputError
+from ctr_sim.rod import DEFAULT_STEPS, solve_rod
+from ctr_sim.tube import inner_tube
+
+from ctr_estimator.estimator import ForceEstimator, WrenchEstimate
+from ctr_estimator.loads import LoadGrid
+from ctr_estimator.prb import fit_prb, fit_variable_length
+from ctr_estimator.prb_io import save_prb
+
+GRID = LoadGrid.from_spec((0.0, 7.5e-3, 6), 10, (0.0, 2e-4, 6))
+
+
+@pytest.fixture(scope="module")
+def fixed():
+    return fit_prb(inner_tube(), 20, GRID).model
+
+
+@pytest.fixture(scope="module")
+def variable():
+    return fit_variable_length(inner_tube(), 20, np.linspace(0.01, 0.027, 5), GRID)
+
+
+def _pose(q3, wrench):
+    """Tip pose simulated on the grid ctr_sim's Robot uses for an exposed length q3."""
+    steps = max(4, math.ceil(DEFAULT_STEPS * q3 / inner_tube().length))
+    return solve_rod(inner_tube().exposed(q3), *wrench, steps=steps, xtol=1e-15).tip
+
+
+@pytest.mark.parametrize("method", ["proposed", "constant", "prb_statics", "continuum"])
+def test_every_method_returns_a_valid_estimate(fixed, method):
+    estimator = ForceEstimator(fixed, method)
+    wrench = np.array([4e-3, -2e-3, 0.0])
+    result = estimator.estimate(_pose(0.027, wrench), 0.027)
+    assert isinstance(result, WrenchEstimate) and result.valid
+    assert result.wrench.shape == (3,) and result.stiffness.shape == (3, 3)
+    assert np.all(np.isfinite(result.wrench))
+    np.testing.assert_allclose(result.deflection, _pose(0.027, wrench) - estimator.unloaded_tip(0.027))
+    if method != "constant":   # Eq. (3.1) is the poor one (Table 3.1)
+        assert np.abs(result.wrench[:2] - wrench[:2]).max() < 0.1 * np.abs(wrench).max()
+
+
+def test_continuum_is_exact_and_proposed_close_on_a_variable_length_model(variable):
+    # force only, as in Table 3.1: with a tip moment the thesis PRB is far off (see reproduce)
+    wrench = np.array([3e-3, 5e-3, 0.0])
+    for q3 in (0.012, 0.02, 0.027):
+        pose = _pose(q3, wrench)
+        continuum = ForceEstimator(variable, "continuum").estimate(pose, q3)
+        assert continuum.valid
+        np.testing.assert_allclose(continuum.wrench, wrench, atol=1e-10)
+        proposed = ForceEstimator(variable, "proposed").estimate(pose, q3)
+        assert proposed.valid
+        assert np.abs(proposed.wrench[:2] - wrench[:2]).max() < 0.15 * np.abs(wrench).max()
+
+
+def test_unloaded_tip_and_zero_deflection(variable):
+    estimator = ForceEstimator(variable)
+    q3 = 0.02
+    np.testing.assert_allclose(estimator.unloaded_tip(q3), solve_rod(inner_tube().exposed(q3)).tip,
+                               atol=1e-9)
+    result = estimator.estimate(estimator.unloaded_tip(q3), q3)
+    assert result.valid
+    np.testing.assert_allclose(result.wrench, 0.0, atol=1e-15)
+    assert estimator.tube == inner_tube()
+
+
+def test_warm_start_with_previous_estimate(fixed):
+    estimator = ForceEstimator(fixed, "continuum")
+    pose = _pose(0.027, [2e-3, 2e-3, 0.0])
+    first = estimator.estimate(pose, 0.027)
+    second = estimator.estimate(pose, 0.027, warm_start=first)
+    assert second.iterations <= first.iterations
+    np.testing.assert_allclose(second.wrench, first.wrench, atol=1e-12)
+
+
+def test_non_finite_input_is_invalid_not_nan_valid(fixed):
+    for method in ("proposed", "continuum"):
+        result = ForceEstimator(fixed, method).estimate([math.nan, 0.0, 0.0], 0.027)
+        assert not result.valid and "finite" in result.message
+
+
+def test_unreachable_pose_is_invalid(fixed):
+    result = ForceEstimator(fixed, "continuum").estimate([0.2, 0.0, 0.0], 0.027)
+    assert not result.valid
+
+
+def test_bad_inputs_name_the_field(fixed, variable):
+    with pytest.raises(InputError, match="method"):
+        ForceEstimator(fixed, "magic")
+    with pytest.raises(InputError, match="eta"):
+        ForceEstimator(fixed, eta="x")
+    with pytest.raises(InputError, match="q3"):
+        ForceEstimator(fixed).estimate([0.0, 0.0, 0.0], 0.02)      # fixed-length model
+    with pytest.raises(InputError, match="q3"):
+        ForceEstimator(variable).estimate([0.0, 0.0, 0.0], 0.005)  # outside the fitted range
+    with pytest.raises(InputError, match="tip_pose_base"):
+        ForceEstimator(fixed).estimate([0.0, 0.0], 0.027)
+    with pytest.raises(InputError, match="model"):
+        ForceEstimator("model.yaml")
+
+
+def test_from_yaml(tmp_path, variable):
+    path = tmp_path / "prb.yaml"
+    save_prb(path, variable)
+    estimator = ForceEstimator.from_yaml(path, "proposed", 0.45)
+    assert estimator.eta == 0.45
+    pose = _pose(0.02, [1e-3, 1e-3, 0.0])
+    np.testing.assert_allclose(estimator.estimate(pose, 0.02).wrench,
+                               ForceEstimator(variable, eta=0.45).estimate(pose, 0.02).wrench,
+                               rtol=1e-12)
