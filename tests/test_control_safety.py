@@ -182,3 +182,24 @@ def test_tracker_latency_pairs_the_pose_with_its_joints(soft):
             unpaired = max(unpaired, abs(step.estimated_force - previous_force))
     assert paired < 30e-6
     assert unpaired > 3 * paired
+
+
+def test_above_the_ceiling_it_backs_off_at_the_speed_limit():
+    """Starting pressed in past the ceiling (a disturbance): retract, never faster than allowed."""
+    hard = load_scenario("case1-hard")
+    scenario = hard.with_changes(environment={"wall_x": hard.wall_x - 12e-6})
+    steps, states, _ = loop(scenario, 0.1)
+    assert steps[0].estimated_force > 10e-3 > scenario.safety.force_ceiling
+    speeds = np.array([np.hypot(*s.task_velocity) for s in steps])
+    assert speeds.max() <= scenario.safety.tip_speed * (1 + 1e-12)
+    above = [s for s in steps if s.estimated_force > scenario.safety.force_ceiling]
+    assert 3 <= len(above) < 30
+    assert "force_ceiling" in above[0].active_limits
+    for step in above:      # the ceiling or the force loop itself: back off at full speed
+        assert {"force_ceiling", "tip_speed"} & set(step.active_limits)
+        assert step.commanded_force < step.estimated_force
+        assert step.task_velocity[0] < -0.9 * scenario.safety.tip_speed
+        assert np.hypot(*step.task_velocity) == pytest.approx(scenario.safety.tip_speed)
+    below = steps[len(above) + 5:]
+    assert max(s.commanded_force for s in below) <= scenario.safety.force_ceiling
+    assert max(p.force for p in states[len(above) + 5:]) < scenario.safety.force_ceiling

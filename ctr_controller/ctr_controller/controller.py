@@ -78,8 +78,9 @@ class ControlStep:
         Environment stiffness used in K_r, N/m.
     desired_force, desired_position : float
     commanded_force : float
-        Normal force the contact model predicts once the joints reach ``setpoint``
-        (<= the force ceiling).
+        Normal force the contact model predicts once the joints reach ``setpoint``: <= the
+        force ceiling, or, when the estimate is above the ceiling, below the estimate (backing
+        off at the tip speed limit).
     task_velocity : ndarray (2,)
         Commanded task velocity (X, Y) after the limits, m/s.
     tip_base : ndarray (3,)
@@ -361,7 +362,8 @@ class HybridController:
             active_limits.append("tip_speed")
             command_bound = True
         velocity, bound, commanded = limit_force(velocity, normal_force, compliance[0, 0],
-                                                 self.limits.force_ceiling, dt, pending[0])
+                                                 self.limits.force_ceiling, dt, pending[0],
+                                                 self.limits.tip_speed)
         if bound:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")

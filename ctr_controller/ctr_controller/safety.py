@@ -3,8 +3,8 @@
 Each limit takes the task velocity of :mod:`ctr_controller.laws` (or the joint setpoint) and
 returns the limited value and whether it bound, so the controller can freeze its integrators
 (anti-windup) and report which limit is active. Order in the controller: tip speed, then force
-ceiling (so the ceiling always holds in command, even when backing off needs more than the
-speed limit), then joint limits.
+ceiling (which never commands a force increase past the ceiling and, when the estimate is
+already above it, backs off at the tip speed limit), then joint limits.
 """
 from dataclasses import dataclass
 import math
@@ -54,18 +54,24 @@ def commanded_force(force, velocity_x, normal_compliance, dt, pending_x=0.0):
     return force + (pending_x + dt * velocity_x) / normal_compliance
 
 
-def limit_force(velocity, force, normal_compliance, ceiling, dt, pending_x=0.0):
+def limit_force(velocity, force, normal_compliance, ceiling, dt, pending_x=0.0,
+                speed_limit=math.inf):
     """Cap the X velocity so that the commanded force stays <= ``ceiling`` (N).
 
     ``normal_compliance`` is (K_r^-1)_XX, the free-tip X travel per newton of normal force.
-    When the estimate is already above the ceiling the cap is negative: the tip backs off.
-    Returns (velocity, bound, commanded force).
+    When the estimate is already above the ceiling the cap is negative: the tip backs off, at
+    most at ``speed_limit`` (a jump away from the tissue is no safer than one into it), and the
+    tangential motion gives way so that the speed stays within the limit. Returns (velocity,
+    bound, commanded force).
     """
-    cap = ((ceiling - force) * normal_compliance - pending_x) / dt
+    cap = max(((ceiling - force) * normal_compliance - pending_x) / dt, -speed_limit)
     if velocity[0] <= cap:
         return velocity, False, commanded_force(force, velocity[0], normal_compliance, dt,
                                                 pending_x)
-    limited = np.array([cap, velocity[1]])
+    tangential = velocity[1]
+    room = math.sqrt(max(speed_limit**2 - cap**2, 0.0)) if math.isfinite(speed_limit) \
+        else abs(tangential)
+    limited = np.array([cap, math.copysign(min(abs(tangential), room), tangential)])
     return limited, True, commanded_force(force, cap, normal_compliance, dt, pending_x)
 
 
