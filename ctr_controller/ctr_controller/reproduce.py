@@ -25,7 +25,9 @@ KEYS = ("max_force_error", "max_position_error", "rms_force_error", "rms_positio
         "touchdown_max_position_error", "max_true_force", "contact_time", "errors_from",
         "saturated", "saturation_ticks", "ke_final_estimate", "steps_per_s")
 ARCHITECTURE_STUDY = "case1-soft-a"
-REALISTIC_TRACKER = {"noise": 1e-6, "angle_noise": 1e-4, "latency": 2e-3, "seed": 1}
+#: Tracker cases on case1-soft-a: (label, noise in m, latency in s); angle noise = noise / q3.
+TRACKERS = (("latency 2 ms", 0.0, 2e-3), ("noise 1 nm", 1e-9, 0.0), ("noise 10 nm", 1e-8, 0.0),
+            ("noise 100 nm", 1e-7, 0.0))
 
 
 def _uN(value):
@@ -52,10 +54,34 @@ def _runs(progress):
     for arch in ("hybrid", "partial_hybrid", "parallel", "external_loop"):
         plan.append((f"architecture {arch}",
                      base.with_changes(controller={"architecture": arch}), "proposed", None))
-    for method in ESTIMATORS:
-        plan.append((f"tracker {method}", base.with_changes(tracker=REALISTIC_TRACKER), method,
-                     f"closed_loop_realistic_tracker_{method}.png"))
+    for label, noise, latency in TRACKERS:
+        tracker = {"noise": noise, "angle_noise": noise / base.initial_joints[2],
+                   "latency": latency, "seed": 1}
+        for method in ESTIMATORS:
+            plan.append((f"tracker {label} / {method}", base.with_changes(tracker=tracker),
+                         method, None))
     return plan
+
+
+def noise_sensitivity(scenario, method):
+    """d(estimated normal force)/d(tracked tip X) near 2 mN of contact, N/m (|value|)."""
+    import numpy as np
+
+    from ctr_sim.robot import Robot
+
+    joints = scenario.initial_joints
+    robot = Robot(scenario.tube)
+    wall_x = robot.free_tip(*joints)[0] - 2e-3 * (1e-3 + 1.0 / scenario.ke)
+    contact = robot.solve_contact(*joints, wall_x, scenario.ke)
+    estimator = scenario.make_estimator(method)
+    c, s = np.cos(joints[1]), np.sin(joints[1])
+
+    def normal_force(dx_world):
+        pose = np.array(contact.tip_base) + np.array([c * dx_world, -s * dx_world, 0.0])
+        fx, fy = estimator.estimate(pose, joints[2]).wrench[:2]
+        return -(c * fx - s * fy)
+
+    return abs(normal_force(1e-9) - normal_force(-1e-9)) / 2e-9
 
 
 def run(out_dir, progress=True):
@@ -86,8 +112,12 @@ def run(out_dir, progress=True):
         "ke_unknown": {f"{g:g}": _row(results[f"ke_guess {g:g}"][0]) for g in (50.0, 0.5)},
         "architectures": {arch: _row(results[f"architecture {arch}"][0]) for arch in
                           ("hybrid", "partial_hybrid", "parallel", "external_loop")},
-        "realistic_tracker": {"tracker": REALISTIC_TRACKER,
-                              **{m: _row(results[f"tracker {m}"][0]) for m in ESTIMATORS}},
+        "tracker": {label: {"noise": noise, "latency": latency,
+                            **{m: _row(results[f"tracker {label} / {m}"][0])
+                               for m in ESTIMATORS}}
+                    for label, noise, latency in TRACKERS},
+        "force_per_tracked_x": {m: noise_sensitivity(load_scenario(ARCHITECTURE_STUDY), m)
+                                for m in ESTIMATORS},
     }
     return {"markdown": _markdown(tables, results), "tables": tables}
 
@@ -124,15 +154,21 @@ def _markdown(tables, results):
             f"{_um(continuum['max_position_error'])} | "
             f"{_uN(proposed['touchdown_max_force_error'])} / "
             f"{_uN(continuum['touchdown_max_force_error'])} |")
+    studies = tables["closed_loop_studies"]
+    feedback = max(s["proposed"]["max_estimated_force_error"] for s in studies)
+    relative = [s["proposed"]["max_estimation_error"] / s["proposed"]["max_true_force"]
+                for s in studies]
     lines += [
         "",
-        "With the PRB estimator the true-force error is the estimator's own error (the "
-        "controller's feedback error, `max_estimated_force_error`, is below "
-        f"{max(s['proposed']['max_estimated_force_error'] for s in tables['closed_loop_studies']) * 1e6:.2f}"
-        " uN in every study): Eq. 3.14 is about 0.1 % off in the loading direction of this "
-        "geometry (tip tangent 25 deg from the wall normal). The continuum inverse removes that "
-        "error; what is left is the loop's tracking error. On the stiffer walls the touch-down "
-        "(approach speed meeting the wall through the servo lag) is the largest error of the run.",
+        "With the PRB estimator the true-force error is the estimator's own error: the "
+        f"controller's feedback error (desired - estimated) stays below {feedback * 1e6:.2f} uN "
+        "in every study, while Eq. 3.14 is off by "
+        f"{min(relative) * 100:.2f}-{max(relative) * 100:.2f} % of the force in the loading "
+        "direction of this geometry (tip tangent 25 deg from the wall normal; in other "
+        "directions Eq. 3.14 is off by up to ~1 %, Table 3.1). The continuum inverse removes "
+        "that error; what is left is the loop's tracking error. On the stiffer walls the "
+        "touch-down (approach speed meeting the wall through the servo lag) is the largest "
+        "error of the run.",
         "",
         "Plots: " + ", ".join(f"`{results[f'{s} / {m}'][1]}`" for s in STUDIES
                               for m in ESTIMATORS),
@@ -164,7 +200,6 @@ def _markdown(tables, results):
         lines.append(f"| {arch} | {_uN(row['max_force_error'])} | "
                      f"{_um(row['max_position_error'])} | {_uN(row['rms_force_error'])} | "
                      f"{_um(row['rms_position_error'])} |")
-    tracker = tables["realistic_tracker"]
     lines += [
         "",
         "Partial hybrid and external loop add a proportional position loop along the normal; "
@@ -173,24 +208,43 @@ def _markdown(tables, results):
         "is only estimation error, which moves the tip tangentially against the position loop "
         "(proportional only in parallel, as in the thesis's PI-force/PD-position recipe).",
         "",
-        "### A realistic tracker (case1-soft-a)",
+        "### Tracker latency and noise (case1-soft-a)",
         "",
-        f"Tracker noise {tracker['tracker']['noise'] * 1e6:g} um (X, Y) and "
-        f"{tracker['tracker']['angle_noise']:g} rad, latency "
-        f"{tracker['tracker']['latency'] * 1e3:g} ms (the controller pairs each pose with the "
-        "joint readings of its time stamp).",
+        "The thesis's simulation feeds the exact tip pose back. A real tracker is late and "
+        "noisy; here the pose is delayed (the controller pairs it with the joint readings of "
+        "its time stamp) or noisy (X, Y standard deviation as given, angle noise = that / q3).",
         "",
-        "| estimator | max force error (uN) | rms force error (uN) | max position error (um) | "
-        "rms position error (um) |",
-        "|---|---|---|---|---|",
+        "| tracker | first contact (s) | PRB: max / rms force error (uN) | max position error "
+        "(um) | continuum: max / rms force error (uN) | max position error (um) |",
+        "|---|---|---|---|---|---|",
     ]
-    for method in ESTIMATORS:
-        row = tracker[method]
-        lines.append(f"| {method} | {_uN(row['max_force_error'])} | "
-                     f"{_uN(row['rms_force_error'])} | {_um(row['max_position_error'])} | "
-                     f"{_um(row['rms_position_error'])} |")
-    lines += ["", "A 1 um tracker error is a tip deflection error: through the robot stiffness "
-              "(~1/c_xx along the wall normal) it becomes a force estimate error, which the "
-              "force loop then follows. Tracker precision, not the control law, bounds the "
-              "force accuracy of intrinsic force sensing.", ""]
+    for label, row in tables["tracker"].items():
+        proposed, continuum = row["proposed"], row["continuum"]
+        lines.append(f"| {label} | {proposed['contact_time']:.3f} | "
+                     f"{_uN(proposed['max_force_error'])} / "
+                     f"{_uN(proposed['rms_force_error'])} | {_um(proposed['max_position_error'])}"
+                     f" | {_uN(continuum['max_force_error'])} / "
+                     f"{_uN(continuum['rms_force_error'])} | "
+                     f"{_um(continuum['max_position_error'])} |")
+    sensitivity = tables["force_per_tracked_x"]
+    late = tables["tracker"]["latency 2 ms"]
+    exact = tables["closed_loop_studies"][0]
+    lines += [
+        "",
+        "With the pose paired with its joints, 2 ms of latency costs "
+        f"{(late['proposed']['max_force_error'] - exact['proposed']['max_force_error']) * 1e6:.1f}"
+        f" uN (PRB) / {(late['continuum']['max_force_error'] - exact['continuum']['max_force_error']) * 1e6:.1f}"
+        f" uN (continuum) of force and {late['proposed']['max_position_error'] * 1e6:.2f} um of "
+        f"position error (noise-free first contact at {exact['proposed']['contact_time']:.3f} s"
+        "). Noise costs far more: both "
+        "estimators use the full tip pose (x, y, theta), and with the tip angle held the tube "
+        f"is stiff along the wall normal: {sensitivity['proposed'] / 1e3:.1f} kN/m (PRB) and "
+        f"{sensitivity['continuum'] / 1e3:.1f} kN/m (continuum) of estimated normal force per "
+        "metre of tracked X, i.e. about "
+        f"{sensitivity['proposed'] * 1e-9 * 1e6:.0f} uN per nanometre. The soft-wall force loop "
+        "(K_r^-1 ~ 0.2 m/N) turns that into commanded motion and the contact threshold is "
+        "crossed by noise. So the thesis's micro-newton figures need a nanometre tracker; a "
+        "force-only estimate (a point contact carries no moment: use the position deflection "
+        "and m = 0) and a filtered force feedback are the obvious next steps.",
+        ""]
     return "\n".join(lines)

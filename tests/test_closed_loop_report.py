@@ -1,0 +1,30 @@
+"""The `ctr reproduce` assembler: parts joined into report.md and tables.json, missing parts noted."""
+import json
+import math
+import sys
+import types
+
+from ctr_controller import report
+
+
+def test_assembler_writes_report_and_tables_and_skips_missing_parts(tmp_path, monkeypatch):
+    part = types.ModuleType("ctr_fake_reproduce")
+
+    def run(out_dir, progress=True):
+        (out_dir / "fake.png").write_bytes(b"png")
+        return {"markdown": "## Fake part\n\n| a | b |\n|---|---|\n| 1 | 2 |\n",
+                "tables": {"values": [1.0, math.nan], "nested": {"inf": math.inf}}}
+
+    part.run = run
+    monkeypatch.setitem(sys.modules, "ctr_fake_reproduce", part)
+    monkeypatch.setattr(report, "PARTS", {"fake": ("ctr_fake_reproduce", "Fake part"),
+                                          "absent": ("ctr_absent_reproduce", "Absent part")})
+    result = report.assemble(tmp_path / "out", parts=("fake", "absent"), progress=False)
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "## Fake part" in text and "| 1 | 2 |" in text
+    assert "Absent part" in text and "skipped" in text
+    assert result["skipped"] == ["Absent part: `ctr_absent_reproduce` is not available yet; "
+                                 "this part was skipped."]
+    tables = json.loads((tmp_path / "out" / "tables.json").read_text())
+    assert tables == {"fake": {"values": [1.0, None], "nested": {"inf": None}}}
+    assert (tmp_path / "out" / "fake.png").exists()
