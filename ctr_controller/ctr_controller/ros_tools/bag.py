@@ -107,7 +107,3 @@ def read_topics(path, topics) -> Iterator[tuple[str, int, object]]:
         for conn, timestamp, raw in reader.messages(connections=connections):
             yield conn.topic, timestamp, reader.deserialize(raw, conn.msgtype)
 
-
-def topic_types(path) -> dict[str, str]:
-    """``{topic: type}`` of a bag."""
-    return {t["name"]: t["type"] for t in bag_summary(path)["topics"]}
