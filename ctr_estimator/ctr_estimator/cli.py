@@ -28,6 +28,9 @@ def register(subparsers):
     fit.add_argument("--segments", default=None,
                      help="comma-separated segment lengths in m (sum = tube length); "
                           "default equal segments")
+    fit.add_argument("--tip-joint", action="store_true",
+                     help="make the last joint an elastic tip joint (dof - 1 links): the better "
+                          "PRB of the reproduction, much closer under tip moments")
     fit.add_argument("-o", "--output", required=True, help="model YAML to write")
     add_json_flag(fit)
     fit.set_defaults(func=_fit)
@@ -73,8 +76,8 @@ def _fit(args):
             raise InputError("--segments: not available with --lengths (variable-length models "
                              "use equal segments q3/n)")
         lengths = parse_range(args.lengths, "lengths")
-        model = fit_variable_length(tube, args.dof, lengths, loads,
-                                    progress=not args.json)
+        model = fit_variable_length(tube, args.dof, lengths, loads, progress=not args.json,
+                                    tip_joint=args.tip_joint)
         stiffness = model.stiffness_at(model.length_range[1])
         errors = model.samples["errors"][-1]
         info["errors_at_longest"] = errors
@@ -97,7 +100,8 @@ def _fit(args):
             except ValueError:
                 raise InputError(f"segments: expected comma-separated lengths in m, got "
                                  f"{args.segments!r}") from None
-        fit = fit_prb(tube, args.dof, loads, segments, progress=not args.json)
+        fit = fit_prb(tube, args.dof, loads, segments, progress=not args.json,
+                      tip_joint=args.tip_joint)
         model = fit.model
         errors = fit.errors
         info.update({"errors": errors, "seconds": fit.seconds, "dropped_loads": fit.dropped})

@@ -271,8 +271,15 @@ def rest_configuration(tube, segment_lengths):
     return relative_angles(absolute), tip_angle - absolute[-1]
 
 
-def equal_segments(tube, dof):
-    return np.full(check_dof(dof), tube.length / dof)
+def equal_segments(tube, dof, tip_joint=False):
+    """Equal links S / n (Alg. 2 line 2); with ``tip_joint`` the last of the dof joints sits at
+    the tip on a zero-length link, so there are dof - 1 links of S / (dof - 1)."""
+    dof = check_dof(dof)
+    if not tip_joint:
+        return np.full(dof, tube.length / dof)
+    if dof < 2:
+        raise InputError(f"dof: expected >= 2 with a tip joint (links + the tip joint), got {dof}")
+    return np.concatenate([np.full(dof - 1, tube.length / (dof - 1)), [0.0]])
 
 
 @dataclass
@@ -386,8 +393,8 @@ def error_metrics(tube, wrenches, tip, prb_tip, estimated):
             "e_m": normalised(wrenches[:, 2] - estimated[:, 2], np.abs(wrenches[:, 2]).max())}
 
 
-def fit_prb(tube, dof, loads=None, segment_lengths=None, progress=False, *, groups=None,
-            steps=64):
+def fit_prb(tube, dof, loads=None, segment_lengths=None, progress=False, *, tip_joint=False,
+            groups=None, steps=64):
     """Fit an n-DoF PRB model to ``tube`` by Algorithm 2 (Ch. 2.3).
 
     Parameters
@@ -401,6 +408,10 @@ def fit_prb(tube, dof, loads=None, segment_lengths=None, progress=False, *, grou
         Arc lengths of the segments (sum = tube length); default equal, S / n.
     progress : bool
         Show a tqdm bar over chunks of loads.
+    tip_joint : bool
+        Make the last joint an elastic tip joint on a zero-length link (the "better PRB" of the
+        reproduction: it carries the bending of the last half segment that the thesis layout
+        leaves out, which matters under tip moments). Ignored when segment_lengths is given.
     groups : array_like (n,), optional
         Joints with the same label share one stiffness (pooled Eq. 2.15).
     steps : int
@@ -412,7 +423,7 @@ def fit_prb(tube, dof, loads=None, segment_lengths=None, progress=False, *, grou
     """
     started = time.perf_counter()
     dof = check_dof(dof)
-    lengths = (equal_segments(tube, dof) if segment_lengths is None
+    lengths = (equal_segments(tube, dof, tip_joint) if segment_lengths is None
                else check_segment_lengths(segment_lengths, tube.length, dof))
     wrenches = as_wrenches(loads)
     rest, tip_offset = rest_configuration(tube, lengths)
@@ -468,7 +479,9 @@ class VariableLengthPRB:
     length_range : tuple of float
         (q3_min, q3_max) in m over which the laws were fitted.
     samples : dict
-        Fitted lengths, k1, k2 and per-length errors (for plots and reports).
+        Fitted lengths, k1, k2 (and k_tip) and per-length errors (for plots and reports).
+    tip_law : PowerLaw or None
+        Stiffness law of an elastic tip joint (see :func:`fit_prb`); None for the thesis layout.
     """
 
     tube: Tube
@@ -477,6 +490,7 @@ class VariableLengthPRB:
     k2_law: PowerLaw
     length_range: tuple
     samples: dict = field(default_factory=dict, compare=False)
+    tip_law: PowerLaw | None = None
 
     def __post_init__(self):
         check_dof(self.dof)
@@ -488,9 +502,15 @@ class VariableLengthPRB:
         # a per-instance cache: the estimator asks for the same q3 every tick
         object.__setattr__(self, "_cached", functools.lru_cache(maxsize=256)(self._build))
 
+    @property
+    def tip_joint(self):
+        return self.tip_law is not None
+
     def stiffness_at(self, q3):
         k = np.full(self.dof, float(self.k2_law(q3)))
         k[0] = float(self.k1_law(q3))
+        if self.tip_law is not None:
+            k[-1] = float(self.tip_law(q3))
         return k
 
     def check_length(self, q3):
@@ -507,7 +527,7 @@ class VariableLengthPRB:
 
     def _build(self, q3):
         exposed = self.tube.exposed(q3)
-        lengths = np.full(self.dof, q3 / self.dof)
+        lengths = equal_segments(exposed, self.dof, self.tip_joint)
         rest, tip_offset = rest_configuration(exposed, lengths)
         return PRBModel(exposed, lengths, self.stiffness_at(q3), rest, tip_offset)
 
@@ -516,7 +536,8 @@ class VariableLengthPRB:
         return self._cached(self.check_length(q3))
 
 
-def fit_variable_length(tube, dof, lengths, loads=None, progress=False, *, steps=64):
+def fit_variable_length(tube, dof, lengths, loads=None, progress=False, *, tip_joint=False,
+                        steps=64):
     """Fit k_1, k_2 at each exposed length and the power laws of Eq. (2.18).
 
     Parameters
@@ -530,6 +551,8 @@ def fit_variable_length(tube, dof, lengths, loads=None, progress=False, *, steps
         Default: the 6820-load grid.
     progress : bool
         tqdm bar over the lengths.
+    tip_joint : bool
+        Last joint an elastic tip joint with a power law of its own (see :func:`fit_prb`).
 
     Returns
     -------
@@ -543,22 +566,28 @@ def fit_variable_length(tube, dof, lengths, loads=None, progress=False, *, steps
                          f"(0, {tube.length!r}] m")
     wrenches = as_wrenches(loads)
     groups = np.minimum(np.arange(dof), 1)      # joint 1 alone, joints 2..n pooled
+    if tip_joint:
+        equal_segments(tube, dof, True)         # checks dof >= 2
+        groups[-1] = 2                          # the tip joint has its own law
     iterator = lengths
     if progress:
         from tqdm import tqdm
         iterator = tqdm(lengths, desc=f"{dof}-DoF fits over lengths", unit="length")
-    k1, k2, errors = [], [], []
+    k1, k2, k_tip, errors = [], [], [], []
     for length in iterator:
-        fit = fit_prb(tube.exposed(float(length)), dof, wrenches, groups=groups, steps=steps)
-        k1.append(fit.model.stiffness[0])
-        k2.append(fit.model.stiffness[-1])
+        fit = fit_prb(tube.exposed(float(length)), dof, wrenches, tip_joint=tip_joint,
+                      groups=groups, steps=steps)
+        k = fit.model.stiffness
+        k1.append(k[0])
+        k2.append(k[min(1, dof - 1)])
+        k_tip.append(k[-1])
         errors.append(fit.errors)
-    k1, k2 = np.array(k1), np.array(k2)
-    samples = {"lengths": lengths.tolist(), "k1": k1.tolist(), "k2": k2.tolist(),
-               "errors": errors}
-    return VariableLengthPRB(tube, dof, PowerLaw.fit(lengths, k1),
-                             PowerLaw.fit(lengths, k2) if dof > 1 else PowerLaw.fit(lengths, k1),
-                             (float(lengths.min()), float(lengths.max())), samples)
+    samples = {"lengths": lengths.tolist(), "k1": k1, "k2": k2, "errors": errors}
+    if tip_joint:
+        samples["k_tip"] = k_tip
+    return VariableLengthPRB(tube, dof, PowerLaw.fit(lengths, k1), PowerLaw.fit(lengths, k2),
+                             (float(lengths.min()), float(lengths.max())), samples,
+                             PowerLaw.fit(lengths, k_tip) if tip_joint else None)
 
 
 __all__ = ["LoadGrid", "PRBModel", "PRBFit", "PowerLaw", "VariableLengthPRB", "fit_prb",

@@ -13,6 +13,7 @@ One YAML file carries everything an estimator needs, SI units throughout::
     tip_offset: 0.0              # rad, phi_{n+1}
     # kind: variable_length
     length_range: [0.01, 0.027]  # m, exposed lengths q3 the power laws were fitted on
+    tip_joint: false             # true: last joint elastic at the tip, with power_law.k_tip
     power_law: {k1: {kappa: .., sigma: ..}, k2: {kappa: .., sigma: ..}}   # k = kappa q3^-sigma
     samples: {lengths: [...], k1: [...], k2: [...]}                       # the fitted points
     fit: {...}                   # optional: errors (Eq. 2.17, %), load grid, timing
@@ -41,11 +42,14 @@ def to_dict(model, fit_info=None):
     elif isinstance(model, VariableLengthPRB):
         data.update({"kind": "variable_length", "tube": model.tube.to_dict(), "dof": model.dof,
                      "length_range": [float(v) for v in model.length_range],
+                     "tip_joint": model.tip_joint,
                      "power_law": {name: {"kappa": float(law.kappa), "sigma": float(law.sigma)}
-                                   for name, law in (("k1", model.k1_law),
-                                                     ("k2", model.k2_law))},
+                                   for name, law in (("k1", model.k1_law), ("k2", model.k2_law),
+                                                     ("k_tip", model.tip_law))
+                                   if law is not None},
                      "samples": {key: [float(v) for v in model.samples[key]]
-                                 for key in ("lengths", "k1", "k2") if key in model.samples}})
+                                 for key in ("lengths", "k1", "k2", "k_tip")
+                                 if key in model.samples}})
     else:
         raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                          f"{type(model).__name__}")
@@ -116,8 +120,11 @@ def from_dict(data):
         laws = _field(data, "power_law", "")
         if not isinstance(laws, dict):
             raise InputError("power_law: expected {k1: {kappa, sigma}, k2: {kappa, sigma}}")
-        parsed = {}
-        for name in ("k1", "k2"):
+        tip_joint = data.get("tip_joint", False)
+        if not isinstance(tip_joint, bool):
+            raise InputError(f"tip_joint: expected true or false, got {tip_joint!r}")
+        parsed = {"k_tip": None}
+        for name in ("k1", "k2", "k_tip") if tip_joint else ("k1", "k2"):
             law = _field(laws, name, "power_law.")
             if not isinstance(law, dict):
                 raise InputError(f"power_law.{name}: expected {{kappa: number, sigma: number}}")
@@ -131,7 +138,7 @@ def from_dict(data):
         samples = data.get("samples") or {}
         return VariableLengthPRB(tube, dof, parsed["k1"], parsed["k2"], tuple(length_range),
                                  {k: list(v) for k, v in samples.items()}
-                                 if isinstance(samples, dict) else {})
+                                 if isinstance(samples, dict) else {}, parsed["k_tip"])
     raise InputError(f"kind: expected 'fixed' or 'variable_length', got {kind!r}")
 
 
