@@ -182,11 +182,14 @@ STATUS_WITH_DESIRED = (
     "bool in_contact\n")
 
 
-def _synthetic_run(path, *, with_desired=False, rate=1000.0, duration=2.0, contact_at=0.1):
-    """A bag as the graph would record it, with known errors: force 5 uN sin(7t), position 2 um cos(3t).
+def _synthetic_run(path, variant, rate=1000.0, duration=2.0, contact_at=0.1):
+    """A bag as the graph records it, with known errors: force 5 uN sin(7t), position 2 um cos(3t).
 
-    With ``with_desired`` the status type carries desired_force/desired_position, and the errors it
-    reports are wrong on purpose: the plot must use the desired fields then.
+    Stamps are simulation time from 0, receive times jitter. Variants:
+    ``errors``: the status reports errors only (desired = estimated + force_error, tracked +
+    position_error); ``desired_fields``: the status type carries desired_force/desired_position
+    and its error fields are wrong on purpose; ``true_pose``: the tracked tip is 30 um off the true
+    one (/ctr/true_tip_pose), and the actual position must be the true one.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg
@@ -195,44 +198,54 @@ def _synthetic_run(path, *, with_desired=False, rate=1000.0, duration=2.0, conta
 
     store = BagTypes()
     status_type = "ctr_interfaces/msg/ControllerStatus"
-    if with_desired:
+    if variant == "desired_fields":
         store.store.register(get_types_from_msg(STATUS_WITH_DESIRED, status_type))
     else:
         store.ensure(status_type)
     ts, T = store.store, store.store.types
     writer = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    conns = {topic: writer.add_connection(topic, kind, typestore=ts) for topic, kind in (
-        ("/ctr/controller_status", status_type), ("/ctr/true_wrench", "geometry_msgs/msg/WrenchStamped"),
-        ("/ctr/tip_pose", "geometry_msgs/msg/PoseStamped"))}
+    topics = {"/ctr/controller_status": status_type, "/ctr/true_wrench": "geometry_msgs/msg/WrenchStamped",
+              "/ctr/tip_pose": "geometry_msgs/msg/PoseStamped"}
+    if variant == "true_pose":
+        topics["/ctr/true_tip_pose"] = "geometry_msgs/msg/PoseStamped"
+    conns = {topic: writer.add_connection(topic, kind, typestore=ts) for topic, kind in topics.items()}
     zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+
+    def pose(header, y):
+        return T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=1e-3, y=y, z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
+
     for k in range(int(duration * rate)):
         t = k / rate
-        stamp = 50.0 + t
-        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
-            sec=int(stamp), nanosec=int(round((stamp % 1) * 1e9))), frame_id="world")
+        sec, nanosec = divmod(k * int(1e9 / rate), 1_000_000_000)
+        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+                                          frame_id="world")
         desired_force = 3e-3 * (1 - math.exp(-t / 0.5))
         true_force = desired_force - 5e-6 * math.sin(7 * t)
         estimated = true_force + 1e-6
         desired_y = 1e-4 * math.cos(2 * math.pi * t / 4)
         y = desired_y - 2e-6 * math.cos(3 * t)
+        tracked_y = y + 3e-5 if variant == "true_pose" else y
         common = dict(header=header, architecture="hybrid", working_mode="contact",
                       estimated_force=estimated, in_contact=t >= contact_at - 1e-12)
-        if with_desired:
+        if variant == "desired_fields":
             status = T[status_type](**common, desired_force=desired_force, desired_position=desired_y,
                                     force_error=0.0, position_error=0.0)
         else:
-            status = T[status_type](**common, force_error=desired_force - estimated, position_error=desired_y - y,
-                                    environment_stiffness_estimate=5.0, saturated=False, active_limits=[],
-                                    stale_input=False, loop_latency=1e-4, missed_cycles=0, step=k)
-        wrench = T["geometry_msgs/msg/WrenchStamped"](header=header, wrench=T["geometry_msgs/msg/Wrench"](
-            force=T["geometry_msgs/msg/Vector3"](x=-true_force, y=0.0, z=0.0), torque=zero))
-        pose = T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=1e-3, y=y, z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
-        received = int(stamp * 1e9) + 300_000 + (k % 7) * 10_000  # receive times jitter; stamps do not
-        for topic, msg in (("/ctr/controller_status", status), ("/ctr/true_wrench", wrench), ("/ctr/tip_pose", pose)):
-            writer.write(conns[topic], received, ts.serialize_cdr(msg, conns[topic].msgtype))
+            status = T[status_type](**common, force_error=desired_force - estimated,
+                                    position_error=desired_y - tracked_y, environment_stiffness_estimate=5.0,
+                                    saturated=False, active_limits=[], stale_input=False, loop_latency=1e-4,
+                                    missed_cycles=0, step=k)
+        messages = {"/ctr/controller_status": status, "/ctr/tip_pose": pose(header, tracked_y),
+                    "/ctr/true_wrench": T["geometry_msgs/msg/WrenchStamped"](
+                        header=header, wrench=T["geometry_msgs/msg/Wrench"](
+                            force=T["geometry_msgs/msg/Vector3"](x=-true_force, y=0.0, z=0.0), torque=zero)),
+                    "/ctr/true_tip_pose": pose(header, y)}
+        received = 1_800_000_000 * 10**9 + int(t * 1e9) + 300_000 + (k % 7) * 10_000
+        for topic, conn in conns.items():
+            writer.write(conn, received, ts.serialize_cdr(messages[topic], conn.msgtype))
     writer.close()
 
     time_s = np.arange(int(duration * rate)) / rate
@@ -245,18 +258,20 @@ def _synthetic_run(path, *, with_desired=False, rate=1000.0, duration=2.0, conta
             "max_estimation_error": 1e-6, "contact_time": contact_at}
 
 
-@pytest.mark.parametrize("with_desired", [False, True], ids=["errors", "desired_fields"])
-def test_plot_tracking_errors_from_a_bag(tmp_path, with_desired):
+@pytest.mark.parametrize("variant", ["errors", "desired_fields", "true_pose"])
+def test_plot_tracking_errors_from_a_bag(tmp_path, variant):
     bag = tmp_path / "run"
-    expected = _synthetic_run(bag, with_desired=with_desired)
+    expected = _synthetic_run(bag, variant)
     plot = tmp_path / "fig" / "tracking.png"
     done = ctr(fresh_domain(), "bag", "plot", bag, "-o", plot, "--json", timeout=120)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
     for key, value in expected.items():
         assert result[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
-    assert result["sources"]["time"] == "header stamps"
-    assert ("desired_force" in result["sources"]["desired"]) == with_desired
+    sources = result["sources"]
+    assert sources["time"] == "header stamps" and sources["start_time_s"] == 0.0
+    assert ("desired_force" in sources["desired"]) == (variant == "desired_fields")
+    assert sources["actual_position"].startswith("/ctr/true_tip_pose" if variant == "true_pose" else "/ctr/tip_pose")
     assert result["samples"] == 2000 and result["duration"] == pytest.approx(1.999)
     assert plot.stat().st_size > 20_000 and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -195,6 +195,8 @@ def _register_bag(subparsers):
                    help="plot file (default DIR/tracking.png)")
     p.add_argument("--status-topic", default="/ctr/controller_status")
     p.add_argument("--wrench-topic", default="/ctr/true_wrench")
-    p.add_argument("--pose-topic", default="/ctr/tip_pose")
+    p.add_argument("--pose-topic", default="/ctr/tip_pose", help="tracked tip (default %(default)s)")
+    p.add_argument("--true-pose-topic", default="/ctr/true_tip_pose",
+                   help="true tip, the actual position when recorded (default %(default)s)")
     add_json_flag(p)
     p.set_defaults(func=_handler("plot", "bag_plot"))

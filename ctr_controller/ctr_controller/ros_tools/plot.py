@@ -9,11 +9,12 @@ Sources in the bag (topic names as the nodes publish them; options override):
   ``measured position + position_error`` (the errors are desired - estimated/measured).
 - ``/ctr/true_wrench`` (``geometry_msgs/msg/WrenchStamped``, world): actual normal force
   ``-force.x`` (the wall pushes the tip towards -X).
-- ``/ctr/tip_pose`` (``geometry_msgs/msg/PoseStamped``, world): actual tangential position
-  ``position.y`` (the tracked tip: the true tip when the scenario's tracker has no noise/latency).
+- ``/ctr/true_tip_pose`` (``geometry_msgs/msg/PoseStamped``, world, evaluation only): actual
+  tangential position ``position.y``; without it, the tracked ``/ctr/tip_pose`` (the same when the
+  scenario's tracker has no noise or latency).
 
-Times are the header stamps (sim time in lockstep runs), or the receive times when a topic has
-unstamped messages. Force and position are interpolated onto the status times. Errors count from
+Times are the header stamps (simulation time from 0), or the receive times for all when a topic
+is unstamped. Force and position are interpolated onto the status times. Errors count from
 the first status in contact, as in ``ctr sim run``; the summary uses the same names.
 """
 
@@ -29,59 +30,75 @@ from .bag import bag_summary, read_topics
 
 
 def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/ctr/true_wrench",
-                    pose_topic="/ctr/tip_pose") -> tuple[dict, dict]:
-    """Time series on the status times (``closed_loop.COLUMNS`` names) and where each came from."""
-    present = {t["name"]: t for t in bag_summary(bag)["topics"]}
-    for role, topic in (("status", status_topic), ("true wrench", wrench_topic), ("tip pose", pose_topic)):
-        if topic not in present or present[topic]["count"] == 0:
-            recorded = ", ".join(f"{n} ({t['count']})" for n, t in present.items()) or "none"
-            raise InputError(f"bag {str(bag)!r}: no {role} messages on {topic} (recorded: {recorded})")
+                    pose_topic="/ctr/tip_pose", true_pose_topic="/ctr/true_tip_pose") -> tuple[dict, dict]:
+    """Time series on the status times (``closed_loop.COLUMNS`` names) and where each came from.
 
+    The actual position is the true tip (``true_pose_topic``) when the bag has it, else the tracked
+    one (``pose_topic``); a desired position rebuilt from ``position_error`` uses the tracked tip,
+    which is what the controller measured.
+    """
     from tqdm import tqdm
 
-    rows = {status_topic: [], wrench_topic: [], pose_topic: []}
-    stamped = {topic: True for topic in rows}
+    present = {t["name"]: t["count"] for t in bag_summary(bag)["topics"]}
+
+    def recorded(topic):
+        return present.get(topic, 0) > 0
+
+    poses = [t for t in (pose_topic, true_pose_topic) if recorded(t)]
+    for role, topic, ok in (("status", status_topic, recorded(status_topic)),
+                            ("true wrench", wrench_topic, recorded(wrench_topic)),
+                            ("tip pose", f"{pose_topic} or {true_pose_topic}", bool(poses))):
+        if not ok:
+            listing = ", ".join(f"{n} ({c})" for n, c in present.items()) or "none"
+            raise InputError(f"bag {str(bag)!r}: no {role} messages on {topic} (recorded: {listing})")
+
     has_desired = None
-    total = sum(present[topic]["count"] for topic in rows)
-    messages = tqdm(read_topics(bag, rows), total=total, desc=f"reading {Path(bag).name}", unit="msg",
-                    unit_scale=True, mininterval=0.5, disable=None, leave=False)
+
+    def status_row(msg):
+        nonlocal has_desired
+        if has_desired is None:
+            has_desired = hasattr(msg, "desired_force") and hasattr(msg, "desired_position")
+        desired = (msg.desired_force, msg.desired_position) if has_desired else (np.nan, np.nan)
+        return (msg.estimated_force, msg.force_error, msg.position_error, float(msg.in_contact), *desired)
+
+    extract = {status_topic: status_row, wrench_topic: lambda msg: (-msg.wrench.force.x,),
+               **{topic: (lambda msg: (msg.pose.position.y,)) for topic in poses}}
+    rows = {topic: [] for topic in extract}
+    messages = tqdm(read_topics(bag, rows), total=sum(present[t] for t in rows), unit="msg",
+                    desc=f"reading {Path(bag).name}", unit_scale=True, mininterval=0.5, disable=None,
+                    leave=False)
     for topic, received, msg in messages:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        stamped[topic] &= stamp > 0
-        if topic == status_topic:
-            if has_desired is None:
-                has_desired = hasattr(msg, "desired_force") and hasattr(msg, "desired_position")
-            desired = (msg.desired_force, msg.desired_position) if has_desired else (np.nan, np.nan)
-            rows[topic].append((stamp, received * 1e-9, msg.estimated_force, msg.force_error,
-                                msg.position_error, float(msg.in_contact), *desired))
-        elif topic == wrench_topic:
-            rows[topic].append((stamp, received * 1e-9, -msg.wrench.force.x))
-        else:
-            rows[topic].append((stamp, received * 1e-9, msg.pose.position.y))
-    column = 0 if all(stamped.values()) else 1  # header stamps, or receive times for all
-    data = {topic: np.array(values) for topic, values in rows.items()}
-    status, wrench, pose = data[status_topic], data[wrench_topic], data[pose_topic]
-    order = [np.argsort(a[:, column], kind="stable") for a in (status, wrench, pose)]
-    status, wrench, pose = (a[o] for a, o in zip((status, wrench, pose), order))
+        rows[topic].append((stamp, received * 1e-9, *extract[topic](msg)))
+    tables = {topic: np.array(values) for topic, values in rows.items()}
+    # Header stamps (sim time from 0) unless a topic is unstamped: then receive times for all.
+    column = 0 if all(table[:, 0].max() > 0 for table in tables.values()) else 1
+    tables = {topic: t[np.argsort(t[:, column], kind="stable")] for topic, t in tables.items()}
 
+    status = tables[status_topic]
     time = status[:, column]
-    true_force = np.interp(time, wrench[:, column], wrench[:, 2])
-    position = np.interp(time, pose[:, column], pose[:, 2])
+
+    def on_status_times(topic):
+        return np.interp(time, tables[topic][:, column], tables[topic][:, 2])
+
+    actual_pose_topic = true_pose_topic if recorded(true_pose_topic) else pose_topic
     estimated = status[:, 2]
     if has_desired:
         desired_force, desired_position = status[:, 6], status[:, 7]
+        desired_source = f"{status_topic} desired_force, desired_position"
+    elif recorded(pose_topic):
+        desired_force, desired_position = estimated + status[:, 3], on_status_times(pose_topic) + status[:, 4]
+        desired_source = f"{status_topic} estimated_force + force_error, {pose_topic} y + position_error"
     else:
-        desired_force, desired_position = estimated + status[:, 3], position + status[:, 4]
-    series = {"time_s": time - time[0], "desired_force_N": desired_force, "true_force_N": true_force,
-              "estimated_force_N": estimated, "desired_position_m": desired_position,
-              "position_m": position, "controller_in_contact": status[:, 5]}
-    sources = {
-        "time": "header stamps" if column == 0 else "receive times",
-        "desired": (f"{status_topic} desired_force, desired_position" if has_desired else
-                    f"{status_topic} estimated_force + force_error, {pose_topic} y + position_error"),
-        "actual_force": f"-{wrench_topic} wrench.force.x", "actual_position": f"{pose_topic} pose.position.y",
-        "start_time_s": float(time[0]),
-    }
+        raise InputError(f"bag {str(bag)!r}: the status has no desired_position and there is no "
+                         f"{pose_topic} to rebuild it from position_error")
+    series = {"time_s": time - time[0], "desired_force_N": desired_force,
+              "true_force_N": on_status_times(wrench_topic), "estimated_force_N": estimated,
+              "desired_position_m": desired_position, "position_m": on_status_times(actual_pose_topic),
+              "controller_in_contact": status[:, 5]}
+    sources = {"time": "header stamps" if column == 0 else "receive times", "desired": desired_source,
+               "actual_force": f"-{wrench_topic} wrench.force.x",
+               "actual_position": f"{actual_pose_topic} pose.position.y", "start_time_s": float(time[0])}
     return series, sources
 
 
@@ -121,7 +138,8 @@ def bag_plot(args) -> int:
     output = Path(args.output) if args.output else bag / "tracking.png"
     if output.suffix.lower() != ".png":
         raise InputError(f"-o/--output: {str(output)!r} must be a .png file")
-    series, sources = tracking_series(bag, args.status_topic, args.wrench_topic, args.pose_topic)
+    series, sources = tracking_series(bag, args.status_topic, args.wrench_topic, args.pose_topic,
+                                      args.true_pose_topic)
     summary = tracking_summary(series)
     if not np.all(np.isfinite(np.column_stack(list(series.values())))):
         raise InputError(f"bag {str(bag)!r}: the recorded values are not all finite; cannot plot them")
