@@ -64,7 +64,7 @@ def world_compliance(q2, compliance_base):
     no moment, so only the force columns and position rows enter: R C R^T.
     """
     c, s = math.cos(q2), math.sin(q2)
-    (a, b), (d, e) = compliance_base[0][:2], compliance_base[1][:2]
+    (a, b, _), (d, e, _), _ = np.asarray(compliance_base, dtype=float).tolist()
     # R C: rows (c a - s d, c b - s e), (s a + c d, s b + c e); then times R^T
     ra, rb = c * a - s * d, c * b - s * e
     rd, re = s * a + c * d, s * b + c * e
@@ -105,9 +105,9 @@ def tip_jacobian(tube, joints, tip_base, wrench_base, compliance_base):
     c, s = math.cos(q2), math.sin(q2)
     x, y = float(tip_base[0]), float(tip_base[1])
     fx, fy = float(wrench_base[0]), float(wrench_base[1])
-    compliance = np.asarray(compliance_base, dtype=float)
     # response of the tip pose to the load turning by -1 rad in the base frame: C (-ẑ×f)
-    turn_x, turn_y, turn_theta = compliance[:, :2] @ (fy, -fx)
+    turn_x, turn_y, turn_theta = (row[0] * fy - row[1] * fx for row in
+                                  np.asarray(compliance_base, dtype=float).tolist())
     kappa = base_curvature(tube, q3, tip_base, wrench_base)
     world_x, world_y = c * (q1 + x) - s * y, s * (q1 + x) + c * y
     # base-frame columns, then rotated by R(q2)

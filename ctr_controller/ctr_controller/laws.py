@@ -105,20 +105,24 @@ def weighted_pseudo_inverse(jacobian, weights=None):
     For a square, non-singular J it is J^-1 whatever the weights; for a redundant robot it is
     the joint increment of least weighted norm dq^T W dq. ``weights`` are the diagonal of W
     (cost of each joint's motion); default 1. Returns (inverse, condition number of
-    J W^-1 J^T); the inverse is NaN when that matrix is singular.
+    J W^-1 J^T); the inverse is NaN when that matrix is singular. (Scalar arithmetic: a 2 x 2
+    Gram matrix does not need LAPACK, and this runs every tick.)
     """
-    jacobian = np.asarray(jacobian, dtype=float)
-    inverse_weights = np.ones(jacobian.shape[1]) if weights is None else \
-        1.0 / np.asarray(weights, dtype=float)
-    scaled = jacobian.T * inverse_weights[:, None]
-    (a, b), (c, d) = (jacobian @ scaled).tolist()   # symmetric positive semi-definite 2 x 2
-    det = a * d - b * c
+    first, second = np.asarray(jacobian, dtype=float).tolist()
+    inverse_weights = [1.0] * len(first) if weights is None else \
+        [1.0 / float(w) for w in weights]
+    a = sum(u * u * w for u, w in zip(first, inverse_weights))
+    b = sum(u * v * w for u, v, w in zip(first, second, inverse_weights))
+    d = sum(v * v * w for v, w in zip(second, inverse_weights))
+    det = a * d - b * b
     half_trace = 0.5 * (a + d)
     spread = math.sqrt(max(half_trace**2 - det, 0.0))
     smallest = half_trace - spread
-    if det == 0.0 or smallest <= 0.0:
-        return np.full(scaled.shape, np.nan), math.inf
-    return scaled @ np.array([[d / det, -b / det], [-c / det, a / det]]), \
+    if det <= 0.0 or smallest <= 0.0:
+        return np.full((len(first), 2), np.nan), math.inf
+    g00, g01, g11 = d / det, -b / det, a / det            # (J W^-1 J^T)^-1, symmetric
+    return np.array([[w * (u * g00 + v * g01), w * (u * g01 + v * g11)]
+                     for u, v, w in zip(first, second, inverse_weights)]), \
         (half_trace + spread) / smallest
 
 
@@ -159,17 +163,17 @@ class TaskCommand:
     """Output of one law evaluation, before the safety limits.
 
     velocity : ndarray (2,), task velocity u of Eq. (4.10) in m/s.
-    force_part, position_part : ndarray (2,), delta_x_f and delta_x_p (m/s).
-    force_rate : ndarray (2,), delta_f of Eq. (4.7) (N/s).
-    force_error, position_error : ndarray (2,)
+    force_part, position_part : (X, Y) floats, delta_x_f and delta_x_p (m/s).
+    force_rate : (X, Y) floats, delta_f of Eq. (4.7) (N/s).
+    force_error, position_error : (X, Y) floats (N, m).
     """
 
     velocity: np.ndarray
-    force_part: np.ndarray
-    position_part: np.ndarray
-    force_rate: np.ndarray
-    force_error: np.ndarray
-    position_error: np.ndarray
+    force_part: tuple
+    position_part: tuple
+    force_rate: tuple
+    force_error: tuple
+    position_error: tuple
 
 
 @dataclass
@@ -249,8 +253,8 @@ class IndirectHybridLaw:
                          force_error)
         return TaskCommand(np.array([force_part[0] + position_part[0],
                                      force_part[1] + position_part[1]]),
-                           np.array(force_part), np.array(position_part), np.array(delta_f),
-                           np.array(force_error), np.array(position_error))
+                           force_part, position_part, tuple(delta_f), force_error,
+                           position_error)
 
     def commit(self, dt, integrate=True):
         """Advance the integrators by this tick's errors, unless a limit bound (anti-windup)."""
