@@ -493,7 +493,9 @@ def run(out_dir, progress=True):
            "lower, i.e. EI/l for a 60 mm catheter: fitting S = 60 mm gives k2 = "
            + ", ".join(f"{cat60[n]:.4f}" for n in DOFS) + " for n = 3, 4, 10, 15, 20 "
            "(thesis 0.0009, 0.0011, 0.0029, 0.0043, 0.0057), so the thesis fitted a longer "
-           "catheter than the 50 mm it states.", ""]
+           "catheter than the 50 mm it states. The huge e_fx is physics, not a bug: fx is "
+           "along the straight catheter and bends it only through the other loads, so it is "
+           "barely observable from joint deflections.", ""]
 
     text, tables["2.7-2.10_segments"] = _segment_study(cat, loads, out_dir, progress)
     md += ["### Fig. 2.7-2.10: 3-DoF catheter models over 82 segment-length combinations", "",
@@ -533,8 +535,10 @@ def run(out_dir, progress=True):
         nonuniform, loads, "2.9", "2.10", progress, ("k1", "k2", "k_n"))
     tables["2.9"], tables["2.10"] = k_json, e_json
     md += ["### Tables 2.9-2.10: catheter with EI(s) = EI (1 - s / 2S)", "", k_text, "", e_text,
-           "", "The stiffnesses fall linearly along the tube as in the thesis; the same ~17 % "
-           "offset as Table 2.2 (catheter length) applies.", ""]
+           "", "The profile matches (k_n / k_1: thesis 0.264, ours 0.263 at n = 20; linear "
+           "decrease along the tube) but the thesis's scale is 3.3x ours. That is not the "
+           "catheter-length reading of Table 2.2 (which gives 1.2x); the thesis must have used "
+           "a different EI for this case, which it does not state.", ""]
 
     text, tables["fig2_11"] = _variable_length(out_dir, progress)
     md += ["### Fig. 2.11 and Eq. (2.18): 30-DoF variable-length model, q3 in [5, 27] mm", "",
@@ -544,10 +548,12 @@ def run(out_dir, progress=True):
     text, tables["algorithm1"] = _algorithm1_vs_2()
     md += ["### Algorithm 1 vs Algorithm 2 (3-DoF, inner tube, 160 loads)", "", text, "",
            "Algorithm 1 solves for l, k and all joint angles (n (N + 2) unknowns) by "
-           "least squares of both objectives (sparse finite-difference Jacobian); it is "
-           "orders of magnitude slower, its answer depends on the start and the budget "
-           "(several local minima), and because it may move the joint angles off the "
-           "continuum shape it trades tip accuracy for a smaller force-mapping residual.", ""]
+           "least squares of both objectives (sparse finite-difference Jacobian). On its own "
+           "training loads its Eq. (2.17) errors are lower, because the joint angles of every "
+           "load are free parameters, but its stiffnesses are unphysical (k1 ~ 50x 2 EI/l, "
+           "joint 1 nearly rigid), it stopped at its evaluation budget with an answer that "
+           "depends on the start (local minima), it costs ~500x the time, and its angles say "
+           "nothing about a new load. Algorithm 2's k are Hencky's 2 EI/l and EI/l.", ""]
 
     t31, eta_text, ik_error, t31_json, deflections = _table_3_1(out_dir, progress)
     tables["3.1"] = t31_json
@@ -594,6 +600,9 @@ def run(out_dir, progress=True):
            "(our reading of a tracker's angle noise), seeded. MAE in % of 10 mN.", "", text, "",
            "Both estimators amplify noise the same way: the tip is stiff along the tube "
            "(~3e3 N/m), so 20 um of noise already means several mN along that direction; "
-           "noise, not the model, limits intrinsic sensing at tens of micrometres.", ""]
+           "noise, not the model, limits intrinsic sensing already at 5 um (position noise "
+           "dominates: 5 um x 2.7e3 N/m ~ 14 mN, against 0.5 mrad x 7 N/rad ~ 3.5 mN from the "
+           "angle). A useful tracker for this tube needs sub-micrometre precision along the "
+           "tube axis, or filtering.", ""]
     md.append(f"Chapters 2-3 regenerated in {time.perf_counter() - started:.0f} s.")
     return {"markdown": "\n".join(md), "tables": tables}
