@@ -9,6 +9,8 @@ set(CTR_INTERFACE_FILES
   "msg/TipDeflection.msg"
   "srv/SetReference.srv"
   "srv/SetArchitecture.srv"
+  "msg/WrenchEstimate.msg"
+  "msg/LoopTiming.msg"
 )
 
 enable_language(C CXX)

@@ -6,6 +6,8 @@ std_msgs/Header header
 string architecture
 # Working mode of the controller state machine (names defined by ctr_controller).
 string working_mode
+# Phase of the contact state machine: "approach" | "contact" | "hold".
+string phase
 
 # Estimated normal contact force, N.
 float64 estimated_force
@@ -13,6 +15,12 @@ float64 estimated_force
 float64 force_error
 # Tangential position error (desired - measured), m.
 float64 position_error
+# Desired normal contact force this cycle, N.
+float64 desired_force
+# Desired tangential tip position (world Y) this cycle, m.
+float64 desired_position
+# Normal force the contact model predicts once the joints reach this cycle's setpoint, N.
+float64 commanded_force
 # Online estimate of the environment (wall) stiffness, N/m.
 float64 environment_stiffness_estimate
 
