@@ -238,7 +238,13 @@ class HybridController:
         self.override = reference
 
     def hold(self, reason="hold", time=None):
-        """Freeze: the last setpoint again, integrators untouched (stale or bad data)."""
+        """Freeze: the last setpoint again, integrators untouched (stale or bad data).
+
+        No new motion is commanded; the servos settle on the setpoint already sent (at most
+        the servo lag's worth of travel, tip speed x time constant: 0.5 um at 500 um/s and
+        1 ms). Resuming with :meth:`step` continues from it, so the commanded force does not
+        jump.
+        """
         last = self.last_step
         step = ControlStep(
             time=float(time if time is not None else (last.time if last else 0.0)),
