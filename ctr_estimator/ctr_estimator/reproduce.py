@@ -407,18 +407,55 @@ def _table_3_1(out_dir, progress):
     return table, _table(["", "thesis", "ours"], eta_rows), ik_error, data, deflections
 
 
+def _optimised_lengths(tube, dof, sets, progress):
+    """Fig. 2.7 idea for force sensing: the first and last segment lengths (as fractions a, b
+    of the others) that minimise the proposed estimate's MAE over ``sets``; Nelder-Mead."""
+    from scipy.optimize import minimize
+
+    fit_loads = LoadGrid.from_spec((0.0, 7.5e-3, 6), 20, (0.0, 2e-4, 11))
+
+    def lengths(z):
+        shape = np.ones(dof)
+        shape[0], shape[-1] = z
+        return shape * tube.length / shape.sum()
+
+    def objective(z):
+        model = fit_prb(tube, dof, fit_loads, segment_lengths=lengths(z)).model
+        proposed = ProposedModel(model)
+        return float(np.mean([sum(v for v in _force_mae(proposed.wrench(d), w) if v is not None)
+                              for w, d in sets]))
+
+    bar = _progress(range(60), progress, desc="optimising segment lengths", leave=False)
+    bar_iter = iter(bar)
+
+    def tracked(z):
+        next(bar_iter, None)
+        return objective(z)
+
+    result = minimize(tracked, x0=[1.0, 1.0], method="Nelder-Mead",
+                      bounds=[(0.05, 3.0), (0.05, 3.0)],
+                      options={"maxfev": 60, "xatol": 1e-3, "fatol": 1e-3})
+    return lengths(result.x), result.x
+
+
 def _better_prb(deflections, progress):
     """Issue part (b): does a better PRB bring the PRB-based estimate below Table 3.1?"""
     tube = inner_tube()
     loads = table31_loads().wrenches
     moment_loads = LoadGrid.from_spec((0.0, 7.5e-3, 6), 20, (-2e-4, 2e-4, 5)).wrenches
     moment_deflections = _deflections(tube, moment_loads)
-    variants = [("thesis layout, 20 links", 20, False), ("tip joint, 19 links + tip", 20, True),
-                ("thesis layout, 40 links", 40, False), ("tip joint, 39 links + tip", 40, True)]
-    rows, data = [], {}
+    optimised, fractions = _optimised_lengths(
+        tube, 20, [(loads, deflections), (moment_loads, moment_deflections)], progress)
+    variants = [("thesis layout, 20 links", 20, False, None),
+                ("tip joint, 19 links + tip", 20, True, None),
+                (f"20 links, first/last = {fractions[0]:.2f}/{fractions[1]:.2f} x the others "
+                 "(optimised)", 20, False, optimised),
+                ("thesis layout, 40 links", 40, False, None),
+                ("tip joint, 39 links + tip", 40, True, None)]
+    rows, data = [], {"optimised_fractions": [float(v) for v in fractions]}
     stride = 5
-    for name, dof, tip in _progress(variants, progress, desc="better PRB", unit="model"):
-        model = fit_prb(tube, dof, tip_joint=tip).model
+    for name, dof, tip, lengths in _progress(variants, progress, desc="better PRB", unit="model"):
+        model = fit_prb(tube, dof, segment_lengths=lengths, tip_joint=tip).model
         proposed = _force_mae(ProposedModel(model).wrench(deflections), loads)
         exact = _force_mae(_prb_statics_estimates(model, deflections, stride), loads[::stride])
         proposed_m = _force_mae(ProposedModel(model).wrench(moment_deflections), moment_loads)
@@ -590,9 +627,12 @@ def run(out_dir, progress=True):
            "the force estimate from deflection fails (~100 % fx error with moments). An "
            "elastic tip joint on a zero-length link (k_tip ~ 2 EI/l, fitted by the same "
            "Eq. 2.15) fixes that for the same DoF count; it is kept as the option "
-           "`fit_prb(..., tip_joint=True)` / `ctr prb fit --tip-joint`. Optimised segment lengths "
-           "were not pursued: the 82-combination study shows no layout that removes the "
-           "missing tip bending. (3) The "
+           "`fit_prb(..., tip_joint=True)` / `ctr prb fit --tip-joint`. Optimising the first and last "
+           "segment lengths (Nelder-Mead on the proposed MAE of both sets, 20 links) runs "
+           "both to the lower bound, 0.05 x the others: the optimum is the limit of a "
+           "zero-length last link, i.e. the tip joint, and it is no better than the tip joint "
+           "itself. With the tip joint the exact PRB statics at 40 DoF is below Table 3.1 "
+           "with and without moments. (3) The "
            "continuum inverse is exact to the solver tolerance with or without moments.", ""]
     text, tables["noise"] = _noise_study(deflections)
     md += ["### Tracker noise (20-DoF tip-joint PRB, Table 3.1 set)", "",

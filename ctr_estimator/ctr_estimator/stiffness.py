@@ -88,17 +88,22 @@ class ProposedModel:
         self.jacobian0_pinv = _pinv(self.jacobian0)                       # n x 3
         self.force_map = self.jacobian0_pinv.T                           # (J_0^T)^+, 3 x n
         self.compliance_joint = 1.0 / model.stiffness                       # K_phi^-1
+        _, _, self._link_x, self._link_y = model._tip_arms(model.rest_angles)
 
     def deformed_jacobian(self, tip_deflection):
         """J_d = J_0 + eta (dJ/dphi) dphi_0 with dphi_0 = J_0^+ dp, Eq. (3.6)-(3.7)."""
         dphi0 = np.asarray(tip_deflection, dtype=float) @ self.jacobian0_pinv.T
-        return self.jacobian0 + self.eta * jacobian_directional_derivative(
-            self.model, self.model.rest_angles, dphi0)
+        cumulative = np.cumsum(dphi0, axis=-1)
+        jac_d = np.broadcast_to(self.jacobian0, dphi0.shape[:-1] + self.jacobian0.shape).copy()
+        # Eq. (3.7) at the rest configuration: suffix sums of l_j (cos, sin) theta_j^0 dPhi_j
+        jac_d[..., 0, :] -= self.eta * suffix_sum(self._link_x * cumulative)
+        jac_d[..., 1, :] -= self.eta * suffix_sum(self._link_y * cumulative)
+        return jac_d
 
     def _gain(self, jac_d):
         """J_d^T (J_d K^-1 J_d^T)^-1, shape (..., n, 3)."""
-        weighted = jac_d * self.compliance_joint                            # J_d K^-1
-        return np.swapaxes(jac_d, -1, -2) @ np.linalg.inv(weighted @ np.swapaxes(jac_d, -1, -2))
+        jac_d_t = np.swapaxes(jac_d, -1, -2)
+        return jac_d_t @ np.linalg.inv((jac_d * self.compliance_joint) @ jac_d_t)
 
     def solve(self, tip_deflection):
         """Stiffness (Eq. 3.14) and joint deflection (Eq. 3.11) for tip deflections (..., 3).
