@@ -113,3 +113,34 @@ def test_from_yaml(tmp_path, variable):
     np.testing.assert_allclose(estimator.estimate(pose, 0.02).wrench,
                                ForceEstimator(variable, eta=0.45).estimate(pose, 0.02).wrench,
                                rtol=1e-12)
+
+
+def test_point_contact_recovers_a_contact_force(fixed):
+    wrench = np.array([3e-3, -4e-3, 0.0])
+    pose = _pose(0.027, wrench)
+    continuum = ForceEstimator(fixed, "continuum", point_contact=True).estimate(pose, 0.027)
+    assert continuum.valid and continuum.wrench[2] == 0.0
+    np.testing.assert_allclose(continuum.wrench, wrench, atol=1e-9)
+    proposed = ForceEstimator(fixed, "proposed", point_contact=True).estimate(pose, 0.027)
+    assert proposed.valid and proposed.wrench[2] == 0.0
+    assert np.abs(proposed.wrench - wrench).max() < 0.05 * np.abs(wrench).max()
+
+
+def test_point_contact_damps_tracker_noise(fixed):
+    """With a tracker's noise, using m = 0 beats reading all three components (measured ~7x)."""
+    wrench = np.array([3e-3, 5e-3, 0.0])
+    pose = _pose(0.027, wrench)
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 1.0, (40, 3)) * [20e-6, 20e-6, 2e-3]
+    errors = {}
+    for point_contact in (False, True):
+        estimator = ForceEstimator(fixed, "proposed", point_contact=point_contact,
+                                   tracker_noise=(20e-6, 2e-3))
+        errors[point_contact] = np.mean([np.abs(estimator.estimate(pose + n, 0.027).wrench[:2]
+                                                - wrench[:2]).sum() for n in noise])
+    assert errors[True] < errors[False] / 3
+
+
+def test_tracker_noise_is_checked(fixed):
+    with pytest.raises(InputError, match="tracker_noise"):
+        ForceEstimator(fixed, point_contact=True, tracker_noise=(0.0, 1e-3))

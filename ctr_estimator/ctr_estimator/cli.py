@@ -52,6 +52,8 @@ def register(subparsers):
     estimate.add_argument("--method", default="proposed",
                           choices=("proposed", "constant", "prb_statics", "continuum"))
     estimate.add_argument("--eta", type=float, default=0.5, help="tuning variable of Eq. (3.6)")
+    estimate.add_argument("--point-contact", action="store_true",
+                          help="the load is a contact force with m = 0: fit (fx, fy) only")
     add_json_flag(estimate)
     # let "--dx -1e-4" through: argparse's own pattern only knows plain negative decimals
     estimate._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
@@ -155,7 +157,10 @@ def _estimate(args):
         raise InputError("--deflections: give either a CSV file or --dx/--dy/--dtheta, not both")
     else:
         deflections = _read_deflections(args.deflections)
-    estimator = ForceEstimator.from_yaml(args.model, method=args.method, eta=args.eta)
+    from .prb_io import load_prb
+
+    estimator = ForceEstimator(load_prb(args.model), method=args.method, eta=args.eta,
+                               point_contact=args.point_contact)
     model = estimator.model
     q3 = args.q3
     if q3 is None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ctr_sim import _kernels
 from ctr_sim.cli_util import InputError
-from ctr_sim.rod import DEFAULT_STEPS, integration_grid, required_steps
+from ctr_sim.rod import DEFAULT_STEPS, integration_grid, required_steps, solve_rod
 
 #: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
 MAX_STEPS = 4096
@@ -210,6 +210,54 @@ class ContinuumInverse:
                 break
             wrench, tip, residual = trial, trial_tip, trial_residual
         return wrench, tip, size(residual), shots
+
+
+    def solve_point_contact(self, tip_pose, q3, weights, force_guess=None, max_iter=20):
+        """Tip force (fx, fy) with m_t = 0 that best explains a noisy tip pose.
+
+        Gauss-Newton on the weighted residual diag(weights) (tip(f) - tip_pose), with the exact
+        compliance columns d tip / d(fx, fy). For a point contact (Ch. 4) this uses the known
+        m_t = 0 instead of reading it from the (noisy) deflection, which damps the noise the
+        stiff directions of the tube amplify.
+        """
+        exposed, _, _ = self.exposed(q3)
+        target = np.asarray(tip_pose, dtype=float)
+        weights = np.asarray(weights, dtype=float)
+        force = np.zeros(2) if force_guess is None else np.array(force_guess[:2], dtype=float)
+        m0 = None
+        converged, shots, cost = False, 0, math.inf
+        compliance = np.full((3, 3), np.nan)
+        for _ in range(max_iter):
+            grid = self.grid(exposed, (force[0], force[1], 0.0))
+            if grid is None:
+                break
+            solution = solve_rod(exposed, force[0], force[1], 0.0, compliance=True,
+                                 steps=grid.size - 1, xtol=self.xtol, m0_guess=m0)
+            shots += int(solution.iterations)
+            if not solution.success:
+                break
+            m0 = solution.base_moment
+            compliance = solution.compliance
+            residual = weights * (solution.tip - target)
+            jac = weights[:, None] * solution.compliance[:, :2]
+            step = np.linalg.lstsq(jac, -residual, rcond=None)[0]
+            cost = float(residual @ residual)
+            force = force + step
+            if np.max(np.abs(step)) <= 1e-12 * max(1.0, np.max(np.abs(force))):
+                converged = True
+                break
+        wrench = np.array([force[0], force[1], 0.0])
+        try:
+            stiffness = np.linalg.inv(compliance)
+        except np.linalg.LinAlgError:
+            stiffness = np.full((3, 3), np.nan)
+            converged = False
+        converged = converged and bool(np.all(np.isfinite(stiffness)))
+        message = (f"point-contact fit converged ({shots} shots, weighted residual "
+                   f"{math.sqrt(cost):.2g})" if converged else
+                   f"point-contact fit did not converge ({shots} shots)")
+        return ContinuumSolution(wrench, compliance, stiffness, converged, shots,
+                                 math.sqrt(cost), message)
 
 
 def _tip_compliance(tip):

@@ -87,9 +87,16 @@ class ForceEstimator:
         Tuning variable of Eq. (3.6).
     steps : int
         Least RK4 steps over the whole tube for the continuum method (as ``ctr_sim``'s Robot).
+    point_contact : bool
+        The tip load is a contact force with no moment (Ch. 4): estimate (fx, fy) with m = 0
+        by least squares on the deflection weighted by ``tracker_noise``, instead of reading
+        all three wrench components from a noisy deflection.
+    tracker_noise : (float, float)
+        Standard deviation of the tracked tip position (m) and angle (rad), for the weights.
     """
 
-    def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS):
+    def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS,
+                 point_contact=False, tracker_noise=(5e-6, 5e-4)):
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                              f"{type(model).__name__}")
@@ -98,6 +105,12 @@ class ForceEstimator:
         self.model = model
         self.method = method
         self.eta = check_eta(eta)
+        self.point_contact = bool(point_contact)
+        noise = np.asarray(tracker_noise, dtype=float)
+        if noise.shape != (2,) or not np.all(np.isfinite(noise)) or np.any(noise <= 0.0):
+            raise InputError(f"tracker_noise: expected (position m, angle rad) > 0, got "
+                             f"{tracker_noise!r}")
+        self._weights = 1.0 / noise[[0, 0, 1]]
         self._continuum = ContinuumInverse(self.tube, steps=steps)
         self._per_length = OrderedDict()
 
@@ -192,10 +205,10 @@ class ForceEstimator:
             return self._continuum_estimate(pose, q3, deflection, entry, warm_start)
         if self.method == "constant":
             stiffness = entry["constant"]
-            return self._checked(stiffness @ deflection, stiffness, deflection, 0, None,
-                                 "constant stiffness, Eq. (3.1)")
+            return self._checked(self._wrench(stiffness, deflection), stiffness, deflection, 0,
+                                 None, "constant stiffness, Eq. (3.1)")
         stiffness, joint_deflection = entry["proposed"].solve(deflection)
-        wrench = stiffness @ deflection
+        wrench = self._wrench(stiffness, deflection)
         if self.method == "proposed":
             return self._checked(wrench, stiffness, deflection, 0, joint_deflection,
                                  f"proposed stiffness, Eq. (3.14), eta = {self.eta:g}")
@@ -210,11 +223,29 @@ class ForceEstimator:
         return self._checked(wrench, stiffness, deflection, iterations, phi - prb.rest_angles,
                              f"PRB statics solved exactly in {iterations} iterations")
 
+    def _wrench(self, stiffness, deflection):
+        """w = K dp, or with a point contact the (fx, fy, 0) that best gives dp = K^-1 w."""
+        if not self.point_contact:
+            return stiffness @ deflection
+        try:
+            compliance = np.linalg.inv(stiffness)
+        except np.linalg.LinAlgError:
+            return np.full(3, np.nan)
+        force = np.linalg.lstsq(self._weights[:, None] * compliance[:, :2],
+                                self._weights * deflection, rcond=None)[0]
+        return np.array([force[0], force[1], 0.0])
+
     def _continuum_estimate(self, pose, q3, deflection, entry, warm_start):
         guess = _warm_wrench(warm_start)
         if guess is None and entry["proposed"] is not None:
             stiffness, _ = entry["proposed"].solve(deflection)
-            guess = stiffness @ deflection
+            guess = self._wrench(stiffness, deflection)
+        if self.point_contact:
+            solution = self._continuum.solve_point_contact(pose, q3, self._weights, guess)
+            if not solution.converged:
+                return _invalid(deflection, self.method, "continuum " + solution.message)
+            return self._checked(solution.wrench, solution.stiffness, deflection,
+                                 solution.iterations, None, "continuum " + solution.message)
         solution = self._continuum.solve(pose, q3, guess)
         if not solution.converged and guess is not None:
             solution = self._continuum.solve(pose, q3, None)     # retry from no load

@@ -477,24 +477,40 @@ def _better_prb(deflections, progress):
 
 
 def _noise_study(deflections):
+    from .estimator import ForceEstimator
+
     tube = inner_tube()
     loads = table31_loads().wrenches
     model = fit_prb(tube, 20, tip_joint=True).model
     rng = np.random.default_rng(2022)
     rows, data = [], {}
     stride = 4
+    unloaded = ContinuumInverse(tube).unloaded_tip(tube.length)
     for sigma in (0.0, 5e-6, 20e-6, 50e-6):
         noise = rng.normal(0.0, 1.0, deflections.shape) * np.array([sigma, sigma, sigma / 0.01])
         noisy = deflections + noise
         proposed = _force_mae(ProposedModel(model).wrench(noisy), loads)[:2]
         continuum, failures, _, _ = _continuum_estimates(tube, noisy[::stride])
         exact = _force_mae(continuum, loads[::stride])[:2]
+        weights = (max(sigma, 1e-6), max(sigma, 1e-6) / 0.01)
+        point = {}
+        for method in ("proposed", "continuum"):
+            estimator = ForceEstimator(model, method, point_contact=True, tracker_noise=weights)
+            results = [estimator.estimate(unloaded + dp, tube.length) for dp in noisy[::stride]]
+            point[method] = _force_mae(np.array([r.wrench for r in results]),
+                                       loads[::stride])[:2]
+            failures += sum(not r.valid for r in results)
         rows.append([f"{sigma * 1e6:g} um", proposed[0], proposed[1], exact[0], exact[1],
-                     str(failures)])
+                     point["proposed"][0], point["proposed"][1], point["continuum"][0],
+                     point["continuum"][1], str(failures)])
         data[f"{sigma * 1e6:g}um"] = {"proposed": proposed, "continuum": exact,
-                                      "continuum_failures": failures}
+                                      "point_contact_proposed": point["proposed"],
+                                      "point_contact_continuum": point["continuum"],
+                                      "failures": failures}
     return _table(["tracker noise (x, y; theta = sigma / 10 mm)", "proposed fx", "proposed fy",
-                   "continuum fx", "continuum fy", "continuum failures"], rows), data
+                   "continuum fx", "continuum fy", "point-contact proposed fx",
+                   "point-contact proposed fy", "point-contact continuum fx",
+                   "point-contact continuum fy", "failures"], rows), data
 
 
 def run(out_dir, progress=True):
@@ -642,7 +658,10 @@ def run(out_dir, progress=True):
            "(~3e3 N/m), so 20 um of noise already means several mN along that direction; "
            "noise, not the model, limits intrinsic sensing already at 5 um (position noise "
            "dominates: 5 um x 2.7e3 N/m ~ 14 mN, against 0.5 mrad x 7 N/rad ~ 3.5 mN from the "
-           "angle). A useful tracker for this tube needs sub-micrometre precision along the "
-           "tube axis, or filtering.", ""]
+           "angle). Knowing that a contact applies no moment (point contact, Ch. 4: "
+           "`ForceEstimator(..., point_contact=True, tracker_noise=(sigma_p, sigma_theta))`, a "
+           "noise-weighted least-squares fit of (fx, fy) with m = 0) cuts the error several "
+           "fold, but the tube's stiffness still turns 5 um into about a millinewton: a useful "
+           "tracker for this tube needs micrometre precision, or filtering over time.", ""]
     md.append(f"Chapters 2-3 regenerated in {time.perf_counter() - started:.0f} s.")
     return {"markdown": "\n".join(md), "tables": tables}

@@ -1,0 +1,217 @@
+"""The estimator node: the tip wrench from the tracked tip pose (``ctr_estimator.ForceEstimator``).
+
+For every ``/ctr/tip_pose`` it takes the joint reading at the time the pose was true (the tracker
+is late: the joints of that tick, as the controller pairs them), puts the pose into the tube base
+frame, and publishes the estimate three ways, all stamped with the pose's stamp:
+
+- ``/ctr/wrench_estimate`` (ctr_interfaces/WrenchEstimate): wrench, stiffness, deflection, for
+  the controller;
+- ``/ctr/estimated_wrench`` (geometry_msgs/WrenchStamped, ``tube_base``): force x, y, torque z;
+- ``/ctr/tip_deflection`` (ctr_interfaces/TipDeflection, ``tube_base``).
+
+A pose waits until the joint reading of its time has arrived, so the pairing does not depend on
+which message the middleware delivers first. An invalid estimate (a solver that did not converge,
+an exposed length outside the PRB model) is not published: it is counted and warned about once.
+``/ctr/estimator/rezero`` (std_srvs/Trigger) takes the current deflection as the new zero (a
+tare). The node holds no other state: a restarted estimator picks up where the old one stopped.
+"""
+from collections import deque
+import json
+import math
+import time
+
+import numpy as np
+from rclpy.node import Node
+
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from ctr_interfaces.msg import TipDeflection, WrenchEstimate
+
+from ctr_sim import topics
+from ctr_sim.cli_util import InputError
+
+from .estimator import METHODS, ForceEstimator
+
+JOINT_HISTORY = 256  # joint readings kept for pairing with delayed poses (0.26 s at 1 kHz)
+
+
+def world_to_base(joints, tip_world):
+    """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta).
+
+    The inverse of ``ctr_sim.robot.base_to_world``, written as ``ctr_controller.kinematics``
+    writes it (which this package may not import), so both give the same bits.
+    """
+    q1, q2 = joints[0], joints[1]
+    c, s = math.cos(q2), math.sin(q2)
+    x_world, y_world, theta = tip_world[0], tip_world[1], tip_world[2]
+    return np.array([c * x_world + s * y_world - q1, -s * x_world + c * y_world, theta - q2])
+
+
+def planar_pose(pose):
+    """(x, y, theta about z) of a geometry_msgs/Pose."""
+    q = pose.orientation
+    return (pose.position.x, pose.position.y,
+            2.0 * math.atan2(q.z, q.w) if (q.x == 0.0 and q.y == 0.0) else math.nan)
+
+
+class EstimatorNode(Node):
+    """Force estimation on the graph; see the module docstring. ``kwargs`` go to ``Node``."""
+
+    NODE_NAME = "estimator"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
+        declare = lambda *a, **k: topics.declare(self, *a, **k)  # noqa: E731
+        prb_file = declare("prb_file", "", "PRB model YAML (ctr prb fit -o)")
+        if not prb_file:
+            raise InputError("parameter prb_file: required (a PRB model YAML, ctr prb fit -o)")
+        self.method = declare("method", "proposed", "estimation method", choices=METHODS)
+        eta = declare("eta", 0.5, "tuning variable of Eq. (3.6)", low=-10.0, high=10.0)
+        self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
+        warmup_q3 = declare("warmup_q3", 0.0, "exposed length to prepare at start, 0: none",
+                            low=0.0, high=1.0, unit="m")
+        self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
+        self.estimator = ForceEstimator.from_yaml(prb_file, method=self.method, eta=eta)
+        if warmup_q3 > 0.0:  # per-length caches and compiled kernels before the first tick
+            self.estimator.estimate(self.estimator.unloaded_tip(warmup_q3), warmup_q3)
+
+        self.joints = deque(maxlen=JOINT_HISTORY)   # (stamp s, ndarray (3,))
+        self.poses = deque(maxlen=1 if self.mode == "realtime" else topics.LOCKSTEP_DEPTH)
+        self.last_estimate = None
+        self.offset = np.zeros(3)                   # deflection taken as zero (rezero)
+        self.last_deflection = None
+        self.counts = {"poses": 0, "estimates": 0, "invalid": 0, "bad_input": 0}
+        self.busy = 0.0                             # s spent estimating
+
+        stream = topics.stream_qos(self.mode)
+        self.estimate_pub = self.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
+        self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream)
+        self.deflection_pub = self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream)
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream)
+        self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream)
+        self.create_service(Trigger, "~/rezero", self.on_rezero)
+        self.estimate_msg = WrenchEstimate(method=self.method)
+        self.estimate_msg.header.frame_id = topics.TUBE_BASE_FRAME
+        self.wrench_msg = WrenchStamped()
+        self.wrench_msg.header.frame_id = topics.TUBE_BASE_FRAME
+        self.deflection_msg = TipDeflection()
+        self.deflection_msg.header.frame_id = topics.TUBE_BASE_FRAME
+        self.get_logger().info(f"{self.method} estimator (eta = {eta:g}) on {prb_file}, "
+                               f"{self.mode}")
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _warn_bad(self, what):
+        self.counts["bad_input"] += 1
+        self.get_logger().warning(f"dropped {what} (said once)", once=True)
+
+    def on_joints(self, msg):
+        values = np.array(msg.position)
+        if list(msg.name) != list(topics.JOINT_NAMES) or values.shape != (3,) or \
+                not np.all(np.isfinite(values)):
+            self._warn_bad(f"a joint state with names {list(msg.name)} and positions "
+                           f"{values.tolist()}: expected finite {list(topics.JOINT_NAMES)}")
+            return
+        seconds = topics.from_stamp(msg.header.stamp)
+        if self.joints and seconds < self.joints[-1][0]:  # time went back: a new run
+            self.joints.clear()
+            self.poses.clear()
+            self.last_estimate = None
+        self.joints.append((seconds, values))
+        self._process()
+
+    def on_pose(self, msg):
+        pose = np.array(planar_pose(msg.pose))
+        if msg.header.frame_id != topics.WORLD_FRAME or not np.all(np.isfinite(pose)):
+            self._warn_bad(f"a tip pose in frame {msg.header.frame_id!r} with (x, y, theta) = "
+                           f"{pose.tolist()}: expected a finite planar pose in "
+                           f"{topics.WORLD_FRAME!r}")
+            return
+        self.counts["poses"] += 1
+        self.poses.append((topics.from_stamp(msg.header.stamp), msg.header.stamp, pose))
+        self._process()
+
+    def _joints_at(self, stamp):
+        """The joint reading of the last tick not after ``stamp`` (as the controller pairs)."""
+        for joint_stamp, values in reversed(self.joints):
+            if joint_stamp <= stamp + 1e-9:
+                return values
+        return self.joints[0][1]
+
+    def _process(self):
+        """Estimate every waiting pose whose joint reading has arrived."""
+        while self.poses and self.joints and self.joints[-1][0] >= self.poses[0][0] - 1e-9:
+            seconds, stamp, pose = self.poses.popleft()
+            self._estimate(stamp, pose, self._joints_at(seconds))
+
+    # -- the estimate ---------------------------------------------------------------------------
+    def _estimate(self, stamp, tip_world, joints):
+        started = time.perf_counter()
+        q3 = float(joints[2])
+        tip_base = world_to_base(joints, tip_world) - self.offset
+        try:
+            estimate = self.estimator.estimate(tip_base, q3, warm_start=self.last_estimate)
+        except InputError as err:  # e.g. q3 outside the PRB model's lengths
+            self.counts["invalid"] += 1
+            self.get_logger().warning(f"no estimate: {err} (said once)", once=True)
+            return
+        self.last_deflection = estimate.deflection + self.offset
+        if not estimate.valid:
+            self.counts["invalid"] += 1
+            self.get_logger().warning(f"no estimate: {estimate.message} (said once)", once=True)
+            return
+        self.last_estimate = estimate
+        fx, fy, torque = (float(v) for v in estimate.wrench)
+        dx, dy, dtheta = (float(v) for v in estimate.deflection)
+        msg = self.estimate_msg
+        msg.header.stamp = stamp
+        msg.force_x, msg.force_y, msg.torque_z = fx, fy, torque
+        msg.stiffness = estimate.stiffness.ravel()
+        msg.dx, msg.dy, msg.dtheta, msg.q3 = dx, dy, dtheta, q3
+        msg.iterations = int(estimate.iterations)
+        self.estimate_pub.publish(msg)      # the controller's input first
+        wrench = self.wrench_msg
+        wrench.header.stamp = stamp
+        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.torque.z = fx, fy, torque
+        self.wrench_pub.publish(wrench)
+        deflection = self.deflection_msg
+        deflection.header.stamp = stamp
+        deflection.dx, deflection.dy, deflection.dtheta = dx, dy, dtheta
+        self.deflection_pub.publish(deflection)
+        self.counts["estimates"] += 1
+        self.busy += time.perf_counter() - started
+
+    def on_rezero(self, request, response):
+        if self.last_deflection is None:
+            response.success = False
+            response.message = "no tip pose estimated yet: nothing to take as zero"
+            return response
+        self.offset = np.array(self.last_deflection)
+        self.last_estimate = None
+        response.success = True
+        response.message = (f"deflection ({self.offset[0] * 1e6:.3f} um, "
+                            f"{self.offset[1] * 1e6:.3f} um, {self.offset[2]:.6f} rad) is the new "
+                            "zero")
+        self.get_logger().info(f"re-zeroed: {response.message}")
+        return response
+
+    def close(self):
+        """Write the statistics file (if asked) and destroy the node."""
+        if self.stats_file:
+            published = self.counts["estimates"]
+            stats = {"node": self.NODE_NAME, "counts": self.counts,
+                     "published": dict.fromkeys((topics.WRENCH_ESTIMATE, topics.ESTIMATED_WRENCH,
+                                                 topics.TIP_DEFLECTION), published),
+                     "busy_per_estimate": self.busy / published if published else None}
+            with open(self.stats_file, "w", encoding="utf-8") as stream:
+                json.dump(stats, stream, indent=1)
+        self.destroy_node()
+
+
+def main(args=None):
+    return topics.run_node(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
