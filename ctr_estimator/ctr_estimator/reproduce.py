@@ -660,8 +660,9 @@ def run(out_dir, progress=True):
            "dominates: 5 um x 2.7e3 N/m ~ 14 mN, against 0.5 mrad x 7 N/rad ~ 3.5 mN from the "
            "angle). Knowing that a contact applies no moment (point contact, Ch. 4: "
            "`ForceEstimator(..., point_contact=True, tracker_noise=(sigma_p, sigma_theta))`, a "
-           "noise-weighted least-squares fit of (fx, fy) with m = 0) cuts the error several "
-           "fold, but the tube's stiffness still turns 5 um into about a millinewton: a useful "
+           "noise-weighted least-squares fit of (fx, fy) with m = 0) cuts the error about 6x "
+           "(and, noise-free, halves the proposed model's own error), but 5 um still leaves "
+           "about 2 mN of mean error on a 10 mN range: a useful "
            "tracker for this tube needs micrometre precision, or filtering over time.", ""]
     md.append(f"Chapters 2-3 regenerated in {time.perf_counter() - started:.0f} s.")
     return {"markdown": "\n".join(md), "tables": tables}
