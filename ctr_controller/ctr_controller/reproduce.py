@@ -31,11 +31,11 @@ TRACKERS = (("latency 2 ms", 0.0, 2e-3), ("noise 1 nm", 1e-9, 0.0), ("noise 10 n
 
 
 def _uN(value):
-    return "–" if value is None else f"{value * 1e6:.2f}"
+    return "–" if value is None else f"{value * 1e6:.3g}"
 
 
 def _um(value):
-    return "–" if value is None else f"{value * 1e6:.3f}"
+    return "–" if value is None else f"{value * 1e6:.3g}"
 
 
 def _row(summary):
