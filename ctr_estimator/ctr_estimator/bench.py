@@ -67,8 +67,10 @@ def run(quick=False):
 
 
 def _changing_q3(estimator, q3_values, poses):
-    """Mean cost when every call brings a new q3 (each one pays the per-q3 precomputation)."""
+    """Mean cost when every call brings a new q3 (each one pays the per-q3 precomputation),
+    warm-started from the previous estimate as a 1 kHz loop would."""
+    previous = None
     started = time.perf_counter()
     for q, pose in zip(q3_values, poses):
-        estimator.estimate(pose, q)
+        previous = estimator.estimate(pose, q, warm_start=previous)
     return (time.perf_counter() - started) / len(q3_values)

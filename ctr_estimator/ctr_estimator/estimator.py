@@ -149,11 +149,8 @@ class ForceEstimator:
             self._continuum.check_q3(q3)
             if isinstance(self.model, VariableLengthPRB):
                 self.model.check_length(q3)
-            tip = self._continuum.unloaded_tip(q3)
-            entry = {"unloaded_tip": tip, "proposed": None}
-            prb = self._prb_or_none(q3)
-            if prb is not None:
-                entry["proposed"] = ProposedModel(prb, self.eta)
+            # the PRB (for a cold start only) is built when first needed
+            entry = {"unloaded_tip": self._continuum.unloaded_tip(q3), "proposed": None}
         else:
             prb = self._prb_at(q3)
             x, y, theta = unloaded_points(prb.tube, [0.0, prb.length])
@@ -237,9 +234,13 @@ class ForceEstimator:
 
     def _continuum_estimate(self, pose, q3, deflection, entry, warm_start):
         guess = _warm_wrench(warm_start)
-        if guess is None and entry["proposed"] is not None:
-            stiffness, _ = entry["proposed"].solve(deflection)
-            guess = self._wrench(stiffness, deflection)
+        if guess is None:
+            if entry["proposed"] is None:
+                prb = self._prb_or_none(q3)
+                entry["proposed"] = False if prb is None else ProposedModel(prb, self.eta)
+            if entry["proposed"]:
+                stiffness, _ = entry["proposed"].solve(deflection)
+                guess = self._wrench(stiffness, deflection)
         if self.point_contact:
             solution = self._continuum.solve_point_contact(pose, q3, self._weights, guess)
             if not solution.converged:
