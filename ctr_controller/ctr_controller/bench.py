@@ -7,7 +7,9 @@ Figures (SI units):
 * ``controller_law_s``: the same step with the estimate precomputed (law + Jacobian + safety);
 * ``controller_estimate_s``: the estimate alone (the baseline the step is measured against);
 * ``controller_step_continuum_s``: the step with the continuum-inverse estimator;
-* ``closed_loop_steps_per_s``: ticks per second of ``ctr sim run`` (plant solve included);
+* ``closed_loop_steps_per_s``: ticks per second of ``ctr sim run`` (plant solve included) on
+  case1-soft-a; ``closed_loop_case2_steps_per_s`` the same on case2-soft, where q3 moves every
+  tick (the estimator and the plant then rebuild their per-length data each tick);
 * ``plant_step_s``: one plant tick (servo + contact BVP + tracker), the loop's other half.
 
 The step figures are ratios-ready: the estimate and the plant tick are measured in the same
@@ -91,4 +93,6 @@ def run(quick=False):
     figures["closed_loop_steps_per_s"] = result.summary["steps_per_s"]
     figures["closed_loop_continuum_steps_per_s"] = run_scenario(
         scenario, duration=duration, estimator_method="continuum").summary["steps_per_s"]
+    figures["closed_loop_case2_steps_per_s"] = run_scenario(
+        "case2-soft", duration=duration).summary["steps_per_s"]
     return figures
