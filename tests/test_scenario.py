@@ -103,6 +103,7 @@ def test_to_dict_round_trips(base_data):
     ("prb.file", "nowhere.yaml", "prb.file"),
     ("prb.lengths", [0.02, 0.01, 5], "prb.lengths"),
     ("estimator.method", "kalman", "estimator.method"),
+    ("estimator.point_contact", "yes", "estimator.point_contact"),
     ("gains.force", {"kp": 1.0}, "gains.force.ki"),
     ("gains.position.ki", -1.0, "gains.position.ki"),
     ("gains.force.kq", 1.0, "gains.force: unknown field"),
@@ -182,3 +183,17 @@ def test_trajectories_values_and_rates(data, trajectory):
     else:
         assert built(2.0)[0] == pytest.approx(2e-4) and built(4.0)[0] == pytest.approx(0.0)
     assert math.isfinite(built(10.0)[1])
+
+
+def test_point_contact_estimator_uses_the_tracker_noise(base_data):
+    scenario = Scenario(base_data)
+    assert scenario.point_contact is False and scenario.make_estimator().point_contact is False
+    noisy = Scenario(changed(changed(base_data, "estimator.point_contact", True), "tracker",
+                             {"noise": 1e-8, "angle_noise": 5e-7}))
+    estimator = noisy.make_estimator("continuum")
+    assert estimator.point_contact and estimator.method == "continuum"
+    q3 = noisy.initial_joints[2]
+    pose = estimator.unloaded_tip(q3) + np.array([-2e-6, -8e-6, 3e-4])
+    assert estimator.estimate(pose, q3).wrench[2] == 0.0          # no moment at a contact
+    assert noisy.make_estimator("continuum", point_contact=False).estimate(pose, q3).wrench[2] \
+        != 0.0

@@ -25,9 +25,13 @@ KEYS = ("max_force_error", "max_position_error", "rms_force_error", "rms_positio
         "touchdown_max_position_error", "max_true_force", "contact_time", "errors_from",
         "saturated", "saturation_ticks", "ke_final_estimate", "steps_per_s")
 ARCHITECTURE_STUDY = "case1-soft-a"
-#: Tracker cases on case1-soft-a: (label, noise in m, latency in s); angle noise = noise / q3.
-TRACKERS = (("latency 2 ms", 0.0, 2e-3), ("noise 1 nm", 1e-9, 0.0), ("noise 10 nm", 1e-8, 0.0),
-            ("noise 100 nm", 1e-7, 0.0))
+#: Tracker cases on case1-soft-a: (label, noise in m, latency in s, point-contact estimate);
+#: angle noise = noise / q3.
+TRACKERS = (("latency 2 ms", 0.0, 2e-3, False), ("noise 1 nm", 1e-9, 0.0, False),
+            ("noise 10 nm", 1e-8, 0.0, False), ("noise 100 nm", 1e-7, 0.0, False),
+            ("no noise, point contact", 0.0, 0.0, True),
+            ("noise 10 nm, point contact", 1e-8, 0.0, True),
+            ("noise 100 nm, point contact", 1e-7, 0.0, True))
 
 
 def _uN(value):
@@ -54,12 +58,13 @@ def _runs(progress):
     for arch in ("hybrid", "partial_hybrid", "parallel", "external_loop"):
         plan.append((f"architecture {arch}",
                      base.with_changes(controller={"architecture": arch}), "proposed", None))
-    for label, noise, latency in TRACKERS:
+    for label, noise, latency, point_contact in TRACKERS:
         tracker = {"noise": noise, "angle_noise": noise / base.initial_joints[2],
                    "latency": latency, "seed": 1}
+        scenario = base.with_changes(tracker=tracker,
+                                     estimator={"point_contact": point_contact})
         for method in ESTIMATORS:
-            plan.append((f"tracker {label} / {method}", base.with_changes(tracker=tracker),
-                         method, None))
+            plan.append((f"tracker {label} / {method}", scenario, method, None))
     return plan
 
 
@@ -112,10 +117,10 @@ def run(out_dir, progress=True):
         "ke_unknown": {f"{g:g}": _row(results[f"ke_guess {g:g}"][0]) for g in (50.0, 0.5)},
         "architectures": {arch: _row(results[f"architecture {arch}"][0]) for arch in
                           ("hybrid", "partial_hybrid", "parallel", "external_loop")},
-        "tracker": {label: {"noise": noise, "latency": latency,
+        "tracker": {label: {"noise": noise, "latency": latency, "point_contact": point,
                             **{m: _row(results[f"tracker {label} / {m}"][0])
                                for m in ESTIMATORS}}
-                    for label, noise, latency in TRACKERS},
+                    for label, noise, latency, point in TRACKERS},
         "force_per_tracked_x": {m: noise_sensitivity(load_scenario(ARCHITECTURE_STUDY), m)
                                 for m in ESTIMATORS},
     }
@@ -243,8 +248,15 @@ def _markdown(tables, results):
         "metre of tracked X, i.e. about "
         f"{sensitivity['proposed'] * 1e-9 * 1e6:.0f} uN per nanometre. The soft-wall force loop "
         "(K_r^-1 ~ 0.2 m/N) turns that into commanded motion and the contact threshold is "
-        "crossed by noise. So the thesis's micro-newton figures need a nanometre tracker; a "
-        "force-only estimate (a point contact carries no moment: use the position deflection "
-        "and m = 0) and a filtered force feedback are the obvious next steps.",
+        "crossed by noise. The point-contact estimate (a contact carries no moment: fit "
+        "(fx, fy) with m = 0 to the noise-weighted deflection, ctr_estimator's option, "
+        "`estimator: {point_contact: true}` in a scenario) buys about a factor of ten in "
+        "tracker noise, but the micro-newton figures of the thesis still need a "
+        "nanometre-class tracker, or a lower force-loop bandwidth than the 50 rad/s used here. "
+        f"Noise-free, the point-contact PRB estimate is worse ("
+        f"{_uN(tables['tracker']['no noise, point contact']['proposed']['max_force_error'])} uN"
+        " against "
+        f"{_uN(exact['proposed']['max_force_error'])} uN): the moment Eq. 3.14 would assign "
+        "absorbs part of its model error.",
         ""]
     return "\n".join(lines)

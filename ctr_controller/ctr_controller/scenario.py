@@ -10,6 +10,7 @@ A scenario file (SI units; relative paths are relative to the file)::
       file: ../prb/ctr_inner_30dof.yaml   # optional `ctr prb fit` output; else fitted on load
       lengths: [0.010, 0.027, 18]    # q3_min, q3_max, count: a variable-length fit on load
     estimator: {method: proposed, eta: 0.5}   # proposed | constant | prb_statics | continuum
+                                     # point_contact: true estimates (fx, fy) with m = 0
     environment:
       wall_gap: 2.0e-5               # m from the unloaded tip at the initial joints (or wall_x)
       ke: 5.0                        # N/m, the true stiffness (the plant's)
@@ -61,7 +62,7 @@ STUDIES = ("case1-soft-a", "case1-soft-b", "case1-hard", "case2-soft", "case2-ha
 _SECTIONS = {
     "name": None, "description": None, "tube": None, "duration": None,
     "prb": {"dof", "file", "lengths"},
-    "estimator": {"method", "eta"},
+    "estimator": {"method", "eta", "point_contact"},
     "environment": {"wall_gap", "wall_x", "ke"},
     "controller": {"working_mode", "architecture", "rate", "ke_guess", "contact_threshold",
                    "approach_speed", "joint_weights"},
@@ -132,7 +133,8 @@ class Scenario:
     """A validated scenario; build the plant, estimator and controller from it.
 
     Attributes (SI units): ``name``, ``description``, ``tube`` (ctr_sim Tube), ``prb_dof``,
-    ``prb_file`` (Path or None), ``prb_lengths``, ``estimator_method``, ``eta``, ``wall_x``,
+    ``prb_file`` (Path or None), ``prb_lengths``, ``estimator_method``, ``eta``,
+    ``point_contact``, ``wall_x``,
     ``ke`` (true), ``ke_guess`` (None: known), ``working_mode``, ``architecture``, ``rate``,
     ``contact_threshold``, ``approach_speed``, ``joint_weights``, ``gains`` (laws.Gains),
     ``reference`` (ReferenceTrajectories), ``safety`` (SafetyLimits), ``initial_joints``,
@@ -244,6 +246,11 @@ class Scenario:
         self.estimator_method = _choice(estimator.get("method", "proposed"),
                                         "estimator.method", ESTIMATOR_METHODS)
         self.eta = _number(estimator.get("eta", 0.5), "estimator.eta", -10.0, 10.0)
+        point_contact = estimator.get("point_contact", False)
+        if not isinstance(point_contact, bool):
+            raise InputError(f"estimator.point_contact: expected true or false, got "
+                             f"{point_contact!r}")
+        self.point_contact = point_contact
 
     def _read_environment(self, data):
         environment = _section(data, "environment")
@@ -396,12 +403,21 @@ class Scenario:
                               tracker_latency=self.tracker_latency, dt=1.0 / self.rate,
                               seed=self.seed)
 
-    def make_estimator(self, method=None):
-        """A fresh ForceEstimator on the scenario's PRB model (``method`` overrides)."""
+    def make_estimator(self, method=None, point_contact=None):
+        """A fresh ForceEstimator on the scenario's PRB model (arguments override the file).
+
+        A point-contact estimator weighs the tracked position and angle by the scenario's
+        tracker noise (the estimator's defaults when the tracker is noise-free).
+        """
         from ctr_estimator.estimator import ForceEstimator
 
+        options = {}
+        if self.point_contact if point_contact is None else point_contact:
+            options["point_contact"] = True
+            if self.tracker_noise > 0.0 and self.tracker_angle_noise > 0.0:
+                options["tracker_noise"] = (self.tracker_noise, self.tracker_angle_noise)
         return ForceEstimator(self.prb_model(), method=method or self.estimator_method,
-                              eta=self.eta)
+                              eta=self.eta, **options)
 
     def make_controller(self, estimator):
         """A HybridController for this scenario, reset to the initial joints."""
