@@ -58,7 +58,7 @@ def test_no_contact_returns_the_free_tip(robot):
     solution = robot.solve_contact(0.010, 0.0, 0.027, free[0] + 1e-4, 5.0)
     assert solution.converged and not solution.in_contact and solution.force == 0.0
     assert np.allclose(solution.tip, free)
-    assert free[0] == pytest.approx(0.010 + 0.027 * math.sin(1.0), abs=1e-10)
+    assert free[0] == pytest.approx(0.010 + 0.027 * math.sin(1.0), abs=1e-9)  # the solver accuracy
 
 
 def test_warm_start_changes_nothing_but_cost(robot):

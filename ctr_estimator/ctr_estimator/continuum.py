@@ -18,7 +18,8 @@ import numpy as np
 
 from ctr_sim import _kernels
 from ctr_sim.cli_util import InputError
-from ctr_sim.rod import DEFAULT_STEPS, integration_grid, required_steps, solve_rod
+from ctr_sim.robot import exposed_steps
+from ctr_sim.rod import DEFAULT_STEPS, integration_grid, solve_rod
 
 #: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
 MAX_STEPS = 4096
@@ -107,10 +108,9 @@ class ContinuumInverse:
         return entry
 
     def grid(self, exposed, wrench):
-        """The RK4 grid ctr_sim uses for this exposed tube and load (Robot / solve_rod rule)."""
-        force = math.hypot(wrench[0], wrench[1])
-        steps = max(math.ceil(self.steps * exposed.length / self.tube.length),
-                    required_steps(exposed, force, abs(wrench[2]) + force * exposed.length))
+        """The RK4 grid ctr_sim's Robot uses for this exposed length and tip load."""
+        steps = exposed_steps(self.tube, exposed, math.hypot(wrench[0], wrench[1]), wrench[2],
+                              self.steps)
         if not steps <= MAX_STEPS:
             return None
         return integration_grid(exposed.length, None, steps)[0]

@@ -213,7 +213,7 @@ def solve_contact_one(grid, params, q1, q2, wall_x, ke, m0, force, xtol, max_ite
     Unknowns (m0, force): the tip moment vanishes (point contact) and the tip sits on the
     displaced wall, X_tip - wall_x - force / ke = 0 (Eq. 4.1-4.3). Written with 1/ke the
     Jacobian stays regular from soft walls to nearly rigid ones.
-    Returns (m0, force, converged, shots).
+    Returns (m0, force, converged, shots, tip state).
     """
     length = params[0]
     ei_ref = params[1]
@@ -224,6 +224,7 @@ def solve_contact_one(grid, params, q1, q2, wall_x, ke, m0, force, xtol, max_ite
     cols[1, 1] = -c  # d(fx)/d(force): the wall pushes the tip toward -X
     cols[1, 2] = sn
     no_path = np.empty((0, STATE))
+    tip = np.zeros(STATE + 2 * STATE)
     shots = 0
     steps = 1
     start_m0 = m0
@@ -283,8 +284,8 @@ def solve_contact_one(grid, params, q1, q2, wall_x, ke, m0, force, xtol, max_ite
             if not ok:
                 break
         if ok:
-            return m0, force, True, shots
+            return m0, force, True, shots, tip
         steps *= 2
         start_m0 = 0.0
         start_force = 0.0
-    return m0, force, False, shots
+    return m0, force, False, shots, tip

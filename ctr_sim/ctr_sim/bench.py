@@ -83,4 +83,7 @@ def run(quick=False):
         "batch_loads": int(fx.size),
         "batch_s": batch_time,
         "batch_loads_per_s": fx.size / batch_time,
+        # the compiled solver without the per-call Python API: one load of the batch
+        "rod_batch_solve_per_load_s": batch_time / fx.size,
+        "rod_batch_speedup_vs_solve_bvp": bvp_rod_time * fx.size / batch_time,
     }

@@ -24,6 +24,18 @@ from .rod import DEFAULT_STEPS, DEFAULT_XTOL, MAX_CONTINUATION, MAX_ITERATIONS, 
 KE_RANGE = (1e-3, 1e9)  # N/m; 5 N/m (soft retina) to 5e6 N/m (hard) sit well inside
 
 
+def exposed_steps(tube, exposed, force=0.0, moment=0.0, steps=DEFAULT_STEPS):
+    """RK4 steps over the ``exposed`` part of ``tube`` under a tip force (N) and moment (N m).
+
+    The one rule the robot, and anything that must reproduce its numbers (the continuum-inverse
+    estimator), uses: ``steps`` scaled to the exposed length, or what
+    :func:`ctr_sim.rod.required_steps` asks for the load; for the whole tube it is the rule of
+    :func:`ctr_sim.rod.solve_rod`.
+    """
+    return max(math.ceil(steps * exposed.length / tube.length),
+               required_steps(exposed, force, abs(moment) + abs(force) * exposed.length))
+
+
 def base_to_world(q1, q2, x, y, theta=0.0):
     """Map a tube-base-frame pose to the world frame."""
     c, s = math.cos(q2), math.sin(q2)
@@ -96,14 +108,19 @@ class Robot:
         self._cached_q3 = None
         self._cache = None
 
+    def grid(self, exposed, force):
+        """RK4 grid of the exposed tube under a tip force (cached by ctr_sim.rod)."""
+        return integration_grid(exposed.length, None,
+                                exposed_steps(self.tube, exposed, force, 0.0, self.steps))[0]
+
     def exposed(self, q3):
-        """(tube, grid, params, free tip state) for exposed length q3, cached for the last q3."""
+        """(tube, unloaded grid, params, free tip state) for exposed length q3, cached for the
+        last q3."""
         if q3 != self._cached_q3:
             q3 = number(q3, "q3", 0.0, self.tube.length, low_open=True,
                         unit="m (the tube length)")
             exposed = self.tube.exposed(q3)
-            steps = max(math.ceil(self.steps * q3 / self.tube.length), required_steps(exposed))
-            grid, _ = integration_grid(q3, None, steps)
+            grid = self.grid(exposed, 0.0)
             params = exposed.kernel_parameters()
             free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0,
                                   np.empty((0, 4)))
@@ -135,26 +152,24 @@ class Robot:
         m0, force = 0.0, 0.0
         if warm_start is not None and warm_start.in_contact and warm_start.converged:
             m0, force = warm_start.base_moment, warm_start.force
-        m0, force, ok, shots = _kernels.solve_contact_one(
-            grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
-            MAX_CONTINUATION, free_world[0])
-        needed = required_steps(exposed, force, force * exposed.length) if ok else 0
-        if needed > grid.size - 1:
-            # a force this large needs a finer grid than the cached one: solve again on it
-            grid, _ = integration_grid(exposed.length, None, needed)
-            m0, force, ok, more = _kernels.solve_contact_one(
+        shots = 0
+        for _ in range(3):
+            # the grid follows the force (exposed_steps); solve again until they agree
+            grid = self.grid(exposed, force)
+            m0, force, ok, used, tip = _kernels.solve_contact_one(
                 grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
                 MAX_CONTINUATION, free_world[0])
-            shots += more
+            shots += used
+            if not ok or self.grid(exposed, force) is grid:
+                break
         if not ok or force < 0.0:
             return ContactSolution(False, "contact BVP did not converge", True, math.nan,
                                    (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,
                                    int(shots), math.nan)
         fx, fy = -force * math.cos(q2), force * math.sin(q2)
-        tip = _kernels.shoot(grid, params, m0, fx, fy, np.zeros((0, 3)), 0, np.empty((0, 4)))
         world = base_to_world(q1, q2, tip[1], tip[2], tip[0])
         return ContactSolution(True, "in contact", True, force, world,
-                               (tip[1], tip[2], tip[0]), (fx, fy, 0.0), m0, int(shots) + 1,
+                               (tip[1], tip[2], tip[0]), (fx, fy, 0.0), m0, int(shots),
                                force / ke)
 
     def shape(self, q1, q2, q3, wrench_base=(0.0, 0.0, 0.0), points=32):

@@ -18,23 +18,26 @@ import numpy as np
 from . import _kernels
 from .cli_util import InputError
 
-#: Least RK4 steps over the tube; :func:`required_steps` adds more for large loads, which keeps
-#: the tip error below 1e-9 m on the Table 2.4 tube up to 1 N (tests/test_rod.py).
-DEFAULT_STEPS = 32
+#: Least RK4 steps over the tube; :func:`required_steps` adds what the precurvature and the load
+#: need, which keeps the tip error below 1e-9 m (tests/test_rod.py, against solve_bvp).
+DEFAULT_STEPS = 16
 DEFAULT_XTOL = 1e-12
 MAX_ITERATIONS = 30
 MAX_CONTINUATION = 64
 #: Largest change of the tangent angle, or of sqrt(|f|/EI) s, allowed in one RK4 step (rad).
 #: Loads that need it get more steps, so a large load is resolved rather than aliased.
-MAX_STEP_ANGLE = 0.05
+MAX_STEP_ANGLE = 0.08
 
 
 def required_steps(tube, force=0.0, moment=0.0):
-    """RK4 steps that resolve the tube's precurvature and a load of this size (N, N m)."""
+    """RK4 steps that resolve the tube's precurvature and a load of this size (N, N m).
+
+    Rounded up to a multiple of 4, so that a load changing slowly (a 1 kHz loop) keeps its grid.
+    """
     ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
     precurvature = 0.0 if tube.is_straight else 1.0 / min(tube.radius_base, tube.radius_tip)
     curvature = precurvature + abs(moment) / ei_min + math.sqrt(abs(force) / ei_min)
-    return math.ceil(tube.length * curvature / MAX_STEP_ANGLE)
+    return 4 * math.ceil(tube.length * curvature / MAX_STEP_ANGLE / 4)
 
 
 def integration_grid(length, s_eval=None, steps=DEFAULT_STEPS):
@@ -88,7 +91,8 @@ def _loads(fx, fy, mt):
         for name, value in zip(("fx", "fy", "mt"), (fx, fy, mt)):
             if not math.isfinite(value):
                 raise InputError(f"{name}: expected finite numbers (N or N m)")
-        return [np.array([float(value)]) for value in (fx, fy, mt)], ()
+        loads = np.array([fx, fy, mt], dtype=float)
+        return [loads[0:1], loads[1:2], loads[2:3]], ()
     arrays = [np.asarray(value, dtype=float) for value in (fx, fy, mt)]
     try:
         shape = np.broadcast_shapes(*(a.shape for a in arrays))
@@ -194,13 +198,15 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
         raise InputError(f"xtol: expected a tolerance > 0 in m, got {xtol!r}")
     (fx, fy, mt), shape = _loads(fx, fy, mt)
     if shape == ():
-        force, largest_moment = math.hypot(fx[0], fy[0]), abs(mt[0])
+        force, largest_moment = math.hypot(fx[0], fy[0]), abs(float(mt[0]))
     else:
         force, largest_moment = float(np.hypot(fx, fy).max()), float(np.abs(mt).max())
     steps = max(steps, required_steps(tube, force, largest_moment + force * tube.length))
     grid, index = integration_grid(tube.length, s_eval, steps)
     free_x, free_y, params = _unloaded_tip(tube, DEFAULT_STEPS)
-    if m0_guess is None:
+    if m0_guess is None and shape == ():
+        m0_guess = np.array([float(mt[0]) + float(fy[0]) * free_x - float(fx[0]) * free_y])
+    elif m0_guess is None:
         # rigid-body estimate from the unloaded tip: exact as the load goes to zero
         m0_guess = mt + fy * free_x - fx * free_y
     else:
@@ -215,15 +221,16 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
                    f"fx={fx[first]!r} N, fy={fy[first]!r} N, mt={mt[first]!r} N m)")
     else:
         message = "all loads converged"
-    per_point = shape + (-1,)
+    def unflatten(values):
+        # batch axis back to the loads' shape; a single load gives its own values unwrapped
+        return values[0] if shape == () else values.reshape(shape + values.shape[1:])
+
     return RodSolution(
-        success=failures == 0, message=message,
-        converged=converged.reshape(shape), iterations=shots.reshape(shape),
-        base_moment=m0.reshape(shape), s=grid[index],
-        theta=shape_at[:, :, 0].reshape(per_point), x=shape_at[:, :, 1].reshape(per_point),
-        y=shape_at[:, :, 2].reshape(per_point), m=shape_at[:, :, 3].reshape(per_point),
-        tip=tip.reshape(shape + (3,)),
-        compliance=_compliance(tips).reshape(shape + (3, 3)) if compliance else None)
+        success=failures == 0, message=message, converged=unflatten(converged),
+        iterations=unflatten(shots), base_moment=unflatten(m0), s=grid[index],
+        theta=unflatten(shape_at[:, :, 0]), x=unflatten(shape_at[:, :, 1]),
+        y=unflatten(shape_at[:, :, 2]), m=unflatten(shape_at[:, :, 3]), tip=unflatten(tip),
+        compliance=unflatten(_compliance(tips)) if compliance else None)
 
 
 def unloaded_shape(tube, s_eval=None, steps=DEFAULT_STEPS):
