@@ -68,6 +68,30 @@ def _runs(progress):
     return plan
 
 
+def plant_grid_effect(scenario, force=3e-3, fine_steps=1024):
+    """PRB (Eq. 3.14) normal-force error at ``force`` on the plant's RK4 grid and on a fine one.
+
+    The estimator's stiffness along the wall normal is ~15 kN/m, so a tenth of a nanometre of
+    plant discretisation error in the tip pose is over a micro-newton of apparent estimation
+    error. Returns {"plant_grid": N, "fine_grid": N} (absolute normal-force errors).
+    """
+    import numpy as np
+
+    from ctr_sim.robot import Robot
+
+    joints = scenario.initial_joints
+    estimator = scenario.make_estimator("proposed")
+    c, s = np.cos(joints[1]), np.sin(joints[1])
+    errors = {}
+    for label, robot in (("plant_grid", Robot(scenario.tube)),
+                         ("fine_grid", Robot(scenario.tube, steps=fine_steps))):
+        wall_x = robot.free_tip(*joints)[0] - force * (1e-3 + 1.0 / scenario.ke)
+        contact = robot.solve_contact(*joints, wall_x, scenario.ke)
+        fx, fy = estimator.estimate(np.array(contact.tip_base), joints[2]).wrench[:2]
+        errors[label] = abs(-(c * fx - s * fy) - contact.force)
+    return errors
+
+
 def noise_sensitivity(scenario, method):
     """d(estimated normal force)/d(tracked tip X) near 2 mN of contact, N/m (|value|)."""
     import numpy as np
@@ -121,6 +145,7 @@ def run(out_dir, progress=True):
                             **{m: _row(results[f"tracker {label} / {m}"][0])
                                for m in ESTIMATORS}}
                     for label, noise, latency, point in TRACKERS},
+        "prb_error_plant_grid": plant_grid_effect(load_scenario(ARCHITECTURE_STUDY)),
         "force_per_tracked_x": {m: noise_sensitivity(load_scenario(ARCHITECTURE_STUDY), m)
                                 for m in ESTIMATORS},
     }
@@ -170,8 +195,14 @@ def _markdown(tables, results):
         "in every study, while Eq. 3.14 is off by "
         f"{min(relative) * 100:.2f}-{max(relative) * 100:.2f} % of the force in the loading "
         "direction of this geometry (tip tangent 25 deg from the wall normal; in other "
-        "directions Eq. 3.14 is off by up to ~1 %, Table 3.1). The continuum inverse removes "
-        "that error; what is left is the loop's tracking error. On the stiffer walls the "
+        "directions Eq. 3.14 is off by up to ~1 %, Table 3.1). Part of that is the plant, not "
+        "the PRB: along the wall normal the estimate sees ~15 kN/m (below), so the plant's RK4 "
+        "discretisation of the tip pose (sub-nanometre on its default grid) counts. At "
+        "3 mN on case1-soft-a, Eq. 3.14 is off by "
+        f"{_uN(tables['prb_error_plant_grid']['plant_grid'])} uN against the plant's grid and "
+        f"{_uN(tables['prb_error_plant_grid']['fine_grid'])} uN against a 1024-step solution. "
+        "The continuum inverse integrates on the plant's own grid, so it inverts the plant "
+        "exactly; what is left with it is the loop's tracking error. On the stiffer walls the "
         "touch-down (approach speed meeting the wall through the servo lag) is the largest "
         "error of the run.",
         "",
