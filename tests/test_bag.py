@@ -176,13 +176,17 @@ def test_custom_types_described_like_rosidl():
 
 
 # ============================================================================ plot
+# Two generations of ControllerStatus, so the plot is tested against both, whatever is installed.
+STATUS_ERRORS_ONLY = (
+    "std_msgs/Header header\nstring architecture\nstring working_mode\nfloat64 estimated_force\n"
+    "float64 force_error\nfloat64 position_error\nbool in_contact\nstring[] active_limits\n")
 STATUS_WITH_DESIRED = (
-    "std_msgs/Header header\nstring architecture\nstring working_mode\nfloat64 desired_force\n"
-    "float64 desired_position\nfloat64 estimated_force\nfloat64 force_error\nfloat64 position_error\n"
-    "bool in_contact\n")
+    "std_msgs/Header header\nstring architecture\nfloat64 estimated_force\nfloat64 force_error\n"
+    "float64 position_error\nfloat64 desired_force\nfloat64 desired_position\nfloat64 commanded_force\n"
+    "bool in_contact\nstring[] active_limits\n")
 
 
-def _synthetic_run(path, variant, rate=1000.0, duration=2.0, contact_at=0.1):
+def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contact_at=0.1):
     """A bag as the graph records it, with known errors: force 5 uN sin(7t), position 2 um cos(3t).
 
     Stamps are simulation time from 0, receive times jitter. Variants:
@@ -198,10 +202,8 @@ def _synthetic_run(path, variant, rate=1000.0, duration=2.0, contact_at=0.1):
 
     store = BagTypes()
     status_type = "ctr_interfaces/msg/ControllerStatus"
-    if variant == "desired_fields":
-        store.store.register(get_types_from_msg(STATUS_WITH_DESIRED, status_type))
-    else:
-        store.ensure(status_type)
+    definition = STATUS_WITH_DESIRED if variant == "desired_fields" else STATUS_ERRORS_ONLY
+    store.store.register(get_types_from_msg(definition, status_type))
     ts, T = store.store, store.store.types
     writer = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
     writer.open()
@@ -228,16 +230,15 @@ def _synthetic_run(path, variant, rate=1000.0, duration=2.0, contact_at=0.1):
         desired_y = 1e-4 * math.cos(2 * math.pi * t / 4)
         y = desired_y - 2e-6 * math.cos(3 * t)
         tracked_y = y + 3e-5 if variant == "true_pose" else y
-        common = dict(header=header, architecture="hybrid", working_mode="contact",
-                      estimated_force=estimated, in_contact=t >= contact_at - 1e-12)
+        common = dict(header=header, architecture="hybrid", estimated_force=estimated,
+                      in_contact=t >= contact_at - 1e-12)
         if variant == "desired_fields":
             status = T[status_type](**common, desired_force=desired_force, desired_position=desired_y,
-                                    force_error=0.0, position_error=0.0)
+                                    commanded_force=desired_force + 1e-4, force_error=0.0, position_error=0.0,
+                                    active_limits=["tip_speed"] if 500 <= k < 510 else [])
         else:
-            status = T[status_type](**common, force_error=desired_force - estimated,
-                                    position_error=desired_y - tracked_y, environment_stiffness_estimate=5.0,
-                                    saturated=False, active_limits=[], stale_input=False, loop_latency=1e-4,
-                                    missed_cycles=0, step=k)
+            status = T[status_type](**common, working_mode="contact", force_error=desired_force - estimated,
+                                    position_error=desired_y - tracked_y, active_limits=[])
         messages = {"/ctr/controller_status": status, "/ctr/tip_pose": pose(header, tracked_y),
                     "/ctr/true_wrench": T["geometry_msgs/msg/WrenchStamped"](
                         header=header, wrench=T["geometry_msgs/msg/Wrench"](
@@ -249,25 +250,45 @@ def _synthetic_run(path, variant, rate=1000.0, duration=2.0, contact_at=0.1):
     writer.close()
 
     time_s = np.arange(int(duration * rate)) / rate
-    counted = time_s >= contact_at - 1e-12
-    force_error = 5e-6 * np.sin(7 * time_s[counted])
-    position_error = 2e-6 * np.cos(3 * time_s[counted])
-    return {"max_force_error": np.abs(force_error).max(), "rms_force_error": np.sqrt(np.mean(force_error**2)),
-            "max_position_error": np.abs(position_error).max(),
-            "rms_position_error": np.sqrt(np.mean(position_error**2)),
-            "max_estimation_error": 1e-6, "contact_time": contact_at}
+    counted = time_s >= contact_at + settle_time - 1e-9
+    touchdown = (time_s >= contact_at - 1e-9) & ~counted
+    force_error = 5e-6 * np.sin(7 * time_s)
+    position_error = 2e-6 * np.cos(3 * time_s)
+    expected = {"max_force_error": np.abs(force_error[counted]).max(),
+                "rms_force_error": np.sqrt(np.mean(force_error[counted] ** 2)),
+                "max_position_error": np.abs(position_error[counted]).max(),
+                "rms_position_error": np.sqrt(np.mean(position_error[counted] ** 2)),
+                "max_estimation_error": 1e-6, "contact_time": contact_at,
+                "errors_from": contact_at + settle_time,
+                "max_true_force": np.max(3e-3 * (1 - np.exp(-time_s / 0.5)) - force_error),
+                "contact_lost_ticks": 0}
+    if touchdown.any():
+        expected["touchdown_max_force_error"] = np.abs(force_error[touchdown]).max()
+    return expected
 
 
-@pytest.mark.parametrize("variant", ["errors", "desired_fields", "true_pose"])
-def test_plot_tracking_errors_from_a_bag(tmp_path, variant):
+@pytest.mark.parametrize("variant, settle", [("errors", ["--settle-time", "0"]), ("desired_fields", []),
+                                             ("true_pose", ["--scenario", "case1-soft-a"])])
+def test_plot_tracking_errors_from_a_bag(tmp_path, variant, settle):
+    from ctr_controller.scenario import load_scenario
+
+    settle_time = {"--settle-time": 0.0, "--scenario": None}.get(settle[0] if settle else None, 0.1)
+    if settle_time is None:
+        settle_time = load_scenario("case1-soft-a").settle_time
     bag = tmp_path / "run"
-    expected = _synthetic_run(bag, variant)
+    expected = _synthetic_run(bag, variant, settle_time)
     plot = tmp_path / "fig" / "tracking.png"
-    done = ctr(fresh_domain(), "bag", "plot", bag, "-o", plot, "--json", timeout=120)
+    done = ctr(fresh_domain(), "bag", "plot", bag, "-o", plot, "--json", *settle, timeout=120)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
+    assert result["settle_time"] == settle_time
     for key, value in expected.items():
         assert result[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
+    if variant == "desired_fields":
+        assert result["saturation_ticks"] == {"tip_speed": 10}
+        assert result["max_commanded_force"] == pytest.approx(3e-3 * (1 - math.exp(-1.999 / 0.5)) + 1e-4)
+    else:  # the older status has no commanded force
+        assert result["saturated"] is False and result["max_commanded_force"] is None
     sources = result["sources"]
     assert sources["time"] == "header stamps" and sources["start_time_s"] == 0.0
     assert ("desired_force" in sources["desired"]) == (variant == "desired_fields")

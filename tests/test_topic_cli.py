@@ -64,6 +64,9 @@ class RosNode:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
+        from ctr_controller.ros_tools.graph import fast_discovery_env
+
+        os.environ.update(fast_discovery_env())  # effective if this is the process's first participant
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
@@ -225,8 +228,9 @@ def test_list_info_and_echo():
     with RosNode(domain, "ctr_test_topic_talker") as ros:
         publisher = ros.node.create_publisher(ControllerStatus, "/ctr_test/status", 10)
         with publishing(publisher, _status, rate=20.0):
-            listing = ctr_process(domain, "topic", "list", "-t")
-            info = ctr_process(domain, "topic", "info", "/ctr_test/status", "--json")
+            # 5 s: this process's participant may announce itself only every 3 s (see graph.py).
+            listing = ctr_process(domain, "topic", "list", "-t", "--spin-time", "5")
+            info = ctr_process(domain, "topic", "info", "/ctr_test/status", "--json", "--spin-time", "5")
             echo = ctr_process(domain, "topic", "echo", "ctr_test/status", "-n", "2")  # relative name
             listed, info_out, echoed = finish(listing), finish(info), finish(echo)
     assert listed[0] == 0, listed[2]
@@ -317,3 +321,17 @@ def test_hz_reports_the_publishing_rate_and_ctrl_c_exits_cleanly():
     assert 50 <= stats["messages"] <= sent_by_then, (stats, sent_by_then)
     assert ctrl_c[0] == 0, ctrl_c[2]
     assert "average rate:" in ctrl_c[1] and "window:" in ctrl_c[1], ctrl_c
+
+
+def test_fast_discovery_profile_only_where_nothing_else_is_chosen():
+    import xml.etree.ElementTree as ET
+
+    from ctr_controller.ros_tools.graph import fast_discovery_env
+
+    env = fast_discovery_env({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"})
+    root = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()
+    period = root.find(".//{*}leaseAnnouncement")
+    assert float(period.find("{*}sec").text) + float(period.find("{*}nanosec").text) * 1e-9 == 0.25
+    assert fast_discovery_env({"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"}) == {}
+    assert fast_discovery_env({"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"}) == {}
+    assert fast_discovery_env({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}) == {}

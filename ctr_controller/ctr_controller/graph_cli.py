@@ -198,5 +198,10 @@ def _register_bag(subparsers):
     p.add_argument("--pose-topic", default="/ctr/tip_pose", help="tracked tip (default %(default)s)")
     p.add_argument("--true-pose-topic", default="/ctr/true_tip_pose",
                    help="true tip, the actual position when recorded (default %(default)s)")
+    settle = p.add_mutually_exclusive_group()
+    settle.add_argument("--scenario", default=None, metavar="NAME",
+                        help="take the settle time from this scenario (shipped name or YAML path)")
+    settle.add_argument("--settle-time", type=float, default=None, metavar="S",
+                        help="errors count from S s after the first contact (default 0.1)")
     add_json_flag(p)
     p.set_defaults(func=_handler("plot", "bag_plot"))

@@ -29,6 +29,48 @@ from ctr_sim.cli_util import InputError
 
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID the default DDS port mapping allows
 
+# Fast DDS (2.14, the Jazzy wheels) answers a newcomer only at its next periodic announcement,
+# every 3 s by default (measured here: a subscription started next to a running publisher is
+# matched after 0-3 s, in steps of the publisher's 3 s period). Announcing every 0.25 s makes
+# discovery take <= ~0.3 s. It helps whenever the participant that was there first has it: the
+# CLI when it starts before the graph (bag record, echo with a type), the nodes when they export
+# the same FASTRTPS_DEFAULT_PROFILES_FILE (see fast_discovery_env).
+FAST_DISCOVERY_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="ctr_fast_discovery" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+"""
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def fast_discovery_env(environ=None) -> dict:
+    """``{"FASTRTPS_DEFAULT_PROFILES_FILE": path}`` of the fast-discovery profile, or ``{}`` when
+    the environment already names a profile or picks another middleware than Fast DDS."""
+    import hashlib
+    import tempfile
+    from pathlib import Path
+
+    environ = os.environ if environ is None else environ
+    if any(environ.get(name) for name in PROFILE_VARIABLES):
+        return {}
+    if environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return {}
+    digest = hashlib.sha256(FAST_DISCOVERY_PROFILE.encode()).hexdigest()[:12]
+    path = Path(tempfile.gettempdir()) / f"ctr-fastdds-{digest}.xml"
+    if not path.is_file():
+        partial = path.with_suffix(f".{os.getpid()}.tmp")
+        partial.write_text(FAST_DISCOVERY_PROFILE)
+        partial.replace(path)  # atomic: concurrent CLIs never read half a file
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(path)}
+
 
 def check_domain_id(domain_id: int | None) -> int | None:
     if domain_id is not None and not 0 <= domain_id <= MAX_DOMAIN_ID:
@@ -58,6 +100,7 @@ class CliSession:
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
 
+        os.environ.update(fast_discovery_env())  # read by Fast DDS when the participant is made
         self.context = Context()
         # rclpy's own handlers would shut the context down on Ctrl-C, before queued messages are taken.
         rclpy.init(context=self.context, domain_id=self.domain_id,

@@ -14,8 +14,9 @@ Sources in the bag (topic names as the nodes publish them; options override):
   scenario's tracker has no noise or latency).
 
 Times are the header stamps (simulation time from 0), or the receive times for all when a topic
-is unstamped. Force and position are interpolated onto the status times. Errors count from
-the first status in contact, as in ``ctr sim run``; the summary uses the same names.
+is unstamped. Force and position are interpolated onto the status times. The summary is
+``ctr sim run``'s (``closed_loop.summarize``): errors count from the settle time (the scenario's,
+with ``--scenario``) after the first status in contact.
 """
 
 from __future__ import annotations
@@ -28,10 +29,13 @@ from ctr_sim.cli_util import InputError, emit
 
 from .bag import bag_summary, read_topics
 
+DEFAULT_SETTLE_TIME = 0.1  # s, the scenarios' default (evaluation.settle_time)
+
 
 def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/ctr/true_wrench",
                     pose_topic="/ctr/tip_pose", true_pose_topic="/ctr/true_tip_pose") -> tuple[dict, dict]:
-    """Time series on the status times (``closed_loop.COLUMNS`` names) and where each came from.
+    """``(series, limits, sources)``: time series on the status times (``closed_loop.COLUMNS``
+    names), the active limits of each status, and where each series came from.
 
     The actual position is the true tip (``true_pose_topic``) when the bag has it, else the tracked
     one (``pose_topic``); a desired position rebuilt from ``position_error`` uses the tracked tip,
@@ -52,14 +56,18 @@ def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/c
             listing = ", ".join(f"{n} ({c})" for n, c in present.items()) or "none"
             raise InputError(f"bag {str(bag)!r}: no {role} messages on {topic} (recorded: {listing})")
 
-    has_desired = None
+    has_desired = has_commanded = None
+    limits = []
 
     def status_row(msg):
-        nonlocal has_desired
+        nonlocal has_desired, has_commanded
         if has_desired is None:
             has_desired = hasattr(msg, "desired_force") and hasattr(msg, "desired_position")
+            has_commanded = hasattr(msg, "commanded_force")
         desired = (msg.desired_force, msg.desired_position) if has_desired else (np.nan, np.nan)
-        return (msg.estimated_force, msg.force_error, msg.position_error, float(msg.in_contact), *desired)
+        limits.append(list(msg.active_limits))
+        return (msg.estimated_force, msg.force_error, msg.position_error, float(msg.in_contact), *desired,
+                msg.commanded_force if has_commanded else np.nan)
 
     extract = {status_topic: status_row, wrench_topic: lambda msg: (-msg.wrench.force.x,),
                **{topic: (lambda msg: (msg.pose.position.y,)) for topic in poses}}
@@ -73,7 +81,9 @@ def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/c
     tables = {topic: np.array(values) for topic, values in rows.items()}
     # Header stamps (sim time from 0) unless a topic is unstamped: then receive times for all.
     column = 0 if all(table[:, 0].max() > 0 for table in tables.values()) else 1
-    tables = {topic: t[np.argsort(t[:, column], kind="stable")] for topic, t in tables.items()}
+    order = {topic: np.argsort(t[:, column], kind="stable") for topic, t in tables.items()}
+    tables = {topic: t[order[topic]] for topic, t in tables.items()}
+    limits = [limits[i] for i in order[status_topic]]
 
     status = tables[status_topic]
     time = status[:, column]
@@ -92,43 +102,29 @@ def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/c
     else:
         raise InputError(f"bag {str(bag)!r}: the status has no desired_position and there is no "
                          f"{pose_topic} to rebuild it from position_error")
-    series = {"time_s": time - time[0], "desired_force_N": desired_force,
-              "true_force_N": on_status_times(wrench_topic), "estimated_force_N": estimated,
+    true_force = on_status_times(wrench_topic)
+    series = {"time_s": time - time[0], "desired_force_N": desired_force, "true_force_N": true_force,
+              "estimated_force_N": estimated, "commanded_force_N": status[:, 8],
               "desired_position_m": desired_position, "position_m": on_status_times(actual_pose_topic),
-              "controller_in_contact": status[:, 5]}
+              "controller_in_contact": status[:, 5], "plant_in_contact": (true_force > 0).astype(float)}
     sources = {"time": "header stamps" if column == 0 else "receive times", "desired": desired_source,
                "actual_force": f"-{wrench_topic} wrench.force.x",
                "actual_position": f"{actual_pose_topic} pose.position.y", "start_time_s": float(time[0])}
-    return series, sources
+    return series, limits, sources
 
 
-def tracking_summary(series: dict) -> dict:
-    """Max and RMS errors from the first contact on (names as ``ctr sim run`` reports them)."""
+def tracking_summary(series: dict, limits: list, settle_time: float) -> dict:
+    """``ctr sim run``'s summary of the recorded run (``closed_loop.summarize``): errors from
+    ``settle_time`` after the controller's first contact."""
+    from ctr_controller.closed_loop import summarize
+
     contact = np.flatnonzero(series["controller_in_contact"] > 0)
-    keys = ("max_force_error", "rms_force_error", "max_position_error", "rms_position_error",
-            "max_estimated_force_error", "rms_estimated_force_error", "max_estimation_error")
-    summary = {"samples": int(series["time_s"].size), "duration": float(series["time_s"][-1]),
-               "contact_time": None, "errors_from": None}
-    if contact.size == 0:
-        return {**summary, **{key: None for key in keys}}
-    first = contact[0]
-    counted = slice(first, None)
-    force_error = (series["desired_force_N"] - series["true_force_N"])[counted]
-    position_error = (series["desired_position_m"] - series["position_m"])[counted]
-    feedback_error = (series["desired_force_N"] - series["estimated_force_N"])[counted]
-    estimation_error = (series["estimated_force_N"] - series["true_force_N"])[counted]
-
-    def rms(values):
-        return float(np.sqrt(np.mean(values**2)))
-
-    contact_time = float(series["time_s"][first])
-    return {**summary, "contact_time": contact_time, "errors_from": contact_time,
-            "max_force_error": float(np.max(np.abs(force_error))), "rms_force_error": rms(force_error),
-            "max_position_error": float(np.max(np.abs(position_error))),
-            "rms_position_error": rms(position_error),
-            "max_estimated_force_error": float(np.max(np.abs(feedback_error))),
-            "rms_estimated_force_error": rms(feedback_error),
-            "max_estimation_error": float(np.max(np.abs(estimation_error)))}
+    contact_time = float(series["time_s"][contact[0]]) if contact.size else None
+    summary = summarize(series, limits, contact_time, settle_time)
+    if not np.isfinite(summary["max_commanded_force"]):  # a status definition without it
+        summary["max_commanded_force"] = None
+    return {"samples": int(series["time_s"].size), "duration": float(series["time_s"][-1]),
+            "settle_time": settle_time, **summary}
 
 
 def bag_plot(args) -> int:
@@ -138,10 +134,18 @@ def bag_plot(args) -> int:
     output = Path(args.output) if args.output else bag / "tracking.png"
     if output.suffix.lower() != ".png":
         raise InputError(f"-o/--output: {str(output)!r} must be a .png file")
-    series, sources = tracking_series(bag, args.status_topic, args.wrench_topic, args.pose_topic,
-                                      args.true_pose_topic)
-    summary = tracking_summary(series)
-    if not np.all(np.isfinite(np.column_stack(list(series.values())))):
+    settle_time = args.settle_time
+    if settle_time is None:
+        from ctr_controller.scenario import load_scenario
+
+        settle_time = load_scenario(args.scenario).settle_time if args.scenario else DEFAULT_SETTLE_TIME
+    if not (np.isfinite(settle_time) and settle_time >= 0):
+        raise InputError(f"--settle-time: expected a time >= 0 in s, got {settle_time!r}")
+    series, limits, sources = tracking_series(bag, args.status_topic, args.wrench_topic, args.pose_topic,
+                                              args.true_pose_topic)
+    summary = tracking_summary(series, limits, settle_time)
+    checked = [v for k, v in series.items() if k != "commanded_force_N"]  # NaN when not recorded
+    if not np.all(np.isfinite(np.column_stack(checked))):
         raise InputError(f"bag {str(bag)!r}: the recorded values are not all finite; cannot plot them")
     output.parent.mkdir(parents=True, exist_ok=True)
     plot(RunResult(series, summary, limits=[], scenario=None), output,
@@ -156,8 +160,13 @@ def _summary_text(p: dict) -> str:
     if p["contact_time"] is None:
         lines.append("no contact in the run: no tracking errors")
         return "\n".join(lines)
+    if p["max_force_error"] is None:
+        lines.append(f"first contact at {p['contact_time']:.3f} s: the run ended within the "
+                     f"{p['settle_time']:g} s settle time, no tracking errors")
+        return "\n".join(lines)
     lines += [
-        f"errors from first contact at t = {p['contact_time']:.3f} s:",
+        f"errors from t = {p['errors_from']:.3f} s (first contact {p['contact_time']:.3f} s "
+        f"+ settle {p['settle_time']:g} s):",
         f"  force      max {p['max_force_error'] * 1e6:9.3f} uN   rms {p['rms_force_error'] * 1e6:9.3f} uN"
         "   (desired - actual)",
         f"  position   max {p['max_position_error'] * 1e6:9.3f} um   rms {p['rms_position_error'] * 1e6:9.3f} um",
