@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 
-from ctr_sim import topics
+from ctr_sim import graph_wire, topics
 from ctr_sim.cli_util import InputError
 
 from .estimator import METHODS, ForceEstimator
@@ -47,13 +47,6 @@ def world_to_base(joints, tip_world):
     c, s = math.cos(q2), math.sin(q2)
     x_world, y_world, theta = tip_world[0], tip_world[1], tip_world[2]
     return np.array([c * x_world + s * y_world - q1, -s * x_world + c * y_world, theta - q2])
-
-
-def planar_pose(pose):
-    """(x, y, theta about z) of a geometry_msgs/Pose."""
-    q = pose.orientation
-    return (pose.position.x, pose.position.y,
-            2.0 * math.atan2(q.z, q.w) if (q.x == 0.0 and q.y == 0.0) else math.nan)
 
 
 class EstimatorNode(Node):
@@ -89,15 +82,17 @@ class EstimatorNode(Node):
         self.estimate_pub = self.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
         self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream)
         self.deflection_pub = self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream)
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream)
-        self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream)
+        # per-tick messages as CDR bytes (graph_wire), both ways
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
+                                 raw=True)
+        self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
         self.create_service(Trigger, "~/rezero", self.on_rezero)
-        self.estimate_msg = WrenchEstimate(method=self.method)
-        self.estimate_msg.header.frame_id = topics.TUBE_BASE_FRAME
-        self.wrench_msg = WrenchStamped()
-        self.wrench_msg.header.frame_id = topics.TUBE_BASE_FRAME
-        self.deflection_msg = TipDeflection()
-        self.deflection_msg.header.frame_id = topics.TUBE_BASE_FRAME
+        self.joint_wire = graph_wire.joint_state_layout()
+        self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
+        self.estimate_wire = graph_wire.wrench_estimate_layout(self.method)
+        self.wrench_wire = graph_wire.planar_wrench_layout(topics.TUBE_BASE_FRAME)
+        self.deflection_wire = graph_wire.tip_deflection_layout()
+        self.cpu_at_start = time.process_time()
         self.get_logger().info(f"{self.method} estimator (eta = {eta:g}) on {prb_file}, "
                                f"{self.mode}")
 
@@ -106,14 +101,13 @@ class EstimatorNode(Node):
         self.counts["bad_input"] += 1
         self.get_logger().warning(f"dropped {what} (said once)", once=True)
 
-    def on_joints(self, msg):
-        values = np.array(msg.position)
-        if list(msg.name) != list(topics.JOINT_NAMES) or values.shape != (3,) or \
-                not np.all(np.isfinite(values)):
-            self._warn_bad(f"a joint state with names {list(msg.name)} and positions "
-                           f"{values.tolist()}: expected finite {list(topics.JOINT_NAMES)}")
+    def on_joints(self, data):
+        try:
+            sec, nanosec, values = graph_wire.decode_joint_state(self.joint_wire, data)
+        except graph_wire.BadMessage as problem:
+            self._warn_bad(f"a joint state: {problem}")
             return
-        seconds = topics.from_stamp(msg.header.stamp)
+        seconds = sec + nanosec * 1e-9
         if self.joints and seconds < self.joints[-1][0]:  # time went back: a new run
             self.joints.clear()
             self.poses.clear()
@@ -121,15 +115,15 @@ class EstimatorNode(Node):
         self.joints.append((seconds, values))
         self._process()
 
-    def on_pose(self, msg):
-        pose = np.array(planar_pose(msg.pose))
-        if msg.header.frame_id != topics.WORLD_FRAME or not np.all(np.isfinite(pose)):
-            self._warn_bad(f"a tip pose in frame {msg.header.frame_id!r} with (x, y, theta) = "
-                           f"{pose.tolist()}: expected a finite planar pose in "
-                           f"{topics.WORLD_FRAME!r}")
+    def on_pose(self, data):
+        try:
+            sec, nanosec, x, y, theta = graph_wire.decode_planar_pose(self.pose_wire, data,
+                                                                      topics.WORLD_FRAME)
+        except graph_wire.BadMessage as problem:
+            self._warn_bad(f"a tip pose: {problem}")
             return
         self.counts["poses"] += 1
-        self.poses.append((topics.from_stamp(msg.header.stamp), msg.header.stamp, pose))
+        self.poses.append((sec + nanosec * 1e-9, (sec, nanosec), np.array([x, y, theta])))
         self._process()
 
     def _joints_at(self, stamp):
@@ -164,21 +158,11 @@ class EstimatorNode(Node):
         self.last_estimate = estimate
         fx, fy, torque = (float(v) for v in estimate.wrench)
         dx, dy, dtheta = (float(v) for v in estimate.deflection)
-        msg = self.estimate_msg
-        msg.header.stamp = stamp
-        msg.force_x, msg.force_y, msg.torque_z = fx, fy, torque
-        msg.stiffness = estimate.stiffness.ravel()
-        msg.dx, msg.dy, msg.dtheta, msg.q3 = dx, dy, dtheta, q3
-        msg.iterations = int(estimate.iterations)
-        self.estimate_pub.publish(msg)      # the controller's input first
-        wrench = self.wrench_msg
-        wrench.header.stamp = stamp
-        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.torque.z = fx, fy, torque
-        self.wrench_pub.publish(wrench)
-        deflection = self.deflection_msg
-        deflection.header.stamp = stamp
-        deflection.dx, deflection.dy, deflection.dtheta = dx, dy, dtheta
-        self.deflection_pub.publish(deflection)
+        self.estimate_pub.publish(self.estimate_wire.pack(   # the controller's input first
+            *stamp, fx, fy, torque, *(float(k) for k in estimate.stiffness.ravel()), dx, dy,
+            dtheta, q3, int(estimate.iterations)))
+        self.wrench_pub.publish(self.wrench_wire.pack(*stamp, fx, fy, torque))
+        self.deflection_pub.publish(self.deflection_wire.pack(*stamp, dx, dy, dtheta))
         self.counts["estimates"] += 1
         self.busy += time.perf_counter() - started
 
@@ -200,7 +184,8 @@ class EstimatorNode(Node):
         """Write the statistics file (if asked) and destroy the node."""
         if self.stats_file:
             published = self.counts["estimates"]
-            stats = {"node": self.NODE_NAME, "counts": self.counts,
+            stats = {"node": self.NODE_NAME,
+                     "cpu_time_running_s": time.process_time() - self.cpu_at_start, "counts": self.counts,
                      "published": dict.fromkeys((topics.WRENCH_ESTIMATE, topics.ESTIMATED_WRENCH,
                                                  topics.TIP_DEFLECTION), published),
                      "busy_per_estimate": self.busy / published if published else None}

@@ -1,0 +1,389 @@
+"""The controller node: ``ctr_controller.controller.HybridController`` on the graph.
+
+Inputs: ``/ctr/wrench_estimate`` (the estimator's wrench and stiffness), ``/ctr/tip_pose``,
+``/ctr/joint_states`` and ``/ctr/reference``; never the evaluation-only truth. Outputs:
+``/ctr/joint_setpoint`` (stamped with the tick it answers) and ``/ctr/controller_status``.
+
+A control step runs when the estimate of a tip pose has arrived together with that pose and the
+joint reading of its tick (in lockstep mode: of a tick not answered yet), and calls
+``HybridController.step(tick time, joints, tracked tip, estimate, tracked_time=pose stamp)``,
+exactly as ``ctr_controller.closed_loop`` does.
+
+Safety on the graph:
+
+- Stale data: on every joint reading, if the newest tip pose or estimate is older than
+  ``stale_timeout`` (in stamps, so tracker latency counts), the node answers with
+  ``HybridController.hold`` (the last setpoint again, no motion toward the tissue), reports
+  ``stale_input`` and ``phase: hold``, and resumes when both are fresh again.
+- (Re)start and resume: the first setpoint is the measured joints; when the node starts in
+  contact or resumes after a hold, the reference ramps from the present force and tip position to
+  the scenario's over ``ramp_time``, so the commanded force does not jump. ``contact_time``
+  (given by the launcher when it restarts a controller) keeps the scenario's time base.
+- ``/ctr/reference`` and ``/ctr/set_reference`` override the scenario: ``desired_force`` (NaN:
+  the scenario's) always, the position fields only with ``header.frame_id: world`` (a position
+  needs a frame). A reference outside the limits is refused with the reason.
+"""
+import json
+import math
+import time
+
+import numpy as np
+from rclpy.node import Node
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+
+from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
+from ctr_interfaces.srv import SetArchitecture, SetReference
+
+from ctr_estimator.estimator import WrenchEstimate as Estimate
+from ctr_sim import graph_wire, topics
+from ctr_sim.cli_util import InputError
+
+from .kinematics import world_force
+from .scenario import load_scenario
+from .trajectory import Reference
+
+POSE_KEEP = 8  # tip poses kept for matching their estimates (real-time mode)
+
+
+class ShapedReference:
+    """The scenario's reference (callable tau -> Reference) with an override and a ramp-in.
+
+    ``force`` / ``position``: (value, rate) replacing the scenario's, or None. ``ramp``:
+    (tau0, duration, force0, position0): from tau0 the result blends linearly from (force0,
+    position0) to the (overridden) reference over ``duration`` s; rates follow the blend.
+    """
+
+    def __init__(self, base):
+        self.base = base
+        self.force = None
+        self.position = None
+        self.ramp = None
+
+    def __call__(self, tau):
+        reference = self.base(tau)
+        if self.force is None and self.position is None and self.ramp is None:
+            return reference
+        force, force_rate = self.force or (reference.desired_force,
+                                           reference.desired_force_rate)
+        position, velocity = self.position or (reference.desired_position,
+                                               reference.desired_velocity)
+        if self.ramp is not None:
+            tau0, duration, force0, position0 = self.ramp
+            progress = (tau - tau0) / duration
+            if progress >= 1.0:
+                self.ramp = None
+            else:
+                weight, weight_rate = (0.0, 0.0) if progress <= 0.0 else (progress,
+                                                                          1.0 / duration)
+                force_rate = weight * force_rate + weight_rate * (force - force0)
+                force = force0 + weight * (force - force0)
+                velocity = weight * velocity + weight_rate * (position - position0)
+                position = position0 + weight * (position - position0)
+        return Reference(force, force_rate, position, velocity)
+
+
+class ControllerNode(Node):
+    """Hybrid force/position control on the graph; see the module docstring."""
+
+    NODE_NAME = "controller"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
+        declare = lambda *a, **k: topics.declare(self, *a, **k)  # noqa: E731
+        scenario_name = declare("scenario", "", "scenario YAML path or shipped name")
+        if not scenario_name:
+            raise InputError("parameter scenario: required (a scenario YAML or shipped name)")
+        self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
+        self.stale_timeout = declare("stale_timeout", 0.05,
+                                     "hold when the tip pose or estimate is older than this",
+                                     low=1e-4, high=10.0, unit="s")
+        self.ramp_time = declare("ramp_time", 0.2, "ramp-in after a (re)start or a hold",
+                                 low=1e-3, high=100.0, unit="s")
+        contact_time = declare("contact_time", -1.0, "scenario time of the first contact when "
+                               "resuming a run, -1: not known", low=-1.0, high=1e6, unit="s")
+        self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
+        self.status_file = declare("status_log", "", "write the references and estimates per "
+                                   "tick (.npz) here on exit, for the evaluation of the run")
+
+        self.scenario = load_scenario(scenario_name)
+        self.controller = self.scenario.make_controller(self.scenario.make_estimator())
+        self.reference = ShapedReference(self.controller.reference)
+        self.controller.reference = self.reference
+        self.resume_contact_time = contact_time if contact_time >= 0.0 else None
+        self.rate = self.scenario.rate
+
+        self.joints = None          # (stamp s, ndarray (3,), arrival perf_counter)
+        self.poses = {}             # stamp ns -> (stamp s, ndarray (3,))
+        self.pose_limit = POSE_KEEP if self.mode == "realtime" else topics.LOCKSTEP_DEPTH
+        self.newest_pose = -math.inf
+        self.newest_estimate = -math.inf
+        self.pending = None         # (stamp ns, estimate numbers, iterations)
+        self.last_answer = -math.inf
+        self.started = False
+        self.holding = False
+        self.counts = {"steps": 0, "holds": 0, "missed": 0, "bad_input": 0,
+                       "references": 0, "references_refused": 0}
+        self.latencies = topics.LatencyHistogram()   # joint reading in -> setpoint out
+        self.log = topics.RowLog(("stamp_ns", "desired_force", "estimated_force",
+                                  "commanded_force", "desired_position", "phase", "limits",
+                                  "ke_estimate"))
+        self.phases = {}            # phase name -> code in the log
+        self.limit_sets = {}        # active limits (joined) -> code in the log
+
+        stream = topics.stream_qos(self.mode)
+        self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, stream)
+        self.status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS,
+                                                stream)
+        # per-tick messages as CDR bytes (graph_wire), both ways
+        self.create_subscription(WrenchEstimate, topics.WRENCH_ESTIMATE, self.on_estimate, stream,
+                                 raw=True)
+        self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
+                                 raw=True)
+        self.joint_wire = graph_wire.joint_state_layout()
+        self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
+        self.estimate_wire = graph_wire.wrench_estimate_layout(
+            self.scenario.estimator_method)
+        self.create_subscription(TaskReference, topics.REFERENCE, self.on_reference,
+                                 topics.command_qos())
+        self.contact_pub = self.create_publisher(Time, topics.CONTACT_TIME, topics.latched_qos())
+        self.create_service(SetReference, topics.SET_REFERENCE, self.on_set_reference)
+        self.create_service(SetArchitecture, topics.SET_ARCHITECTURE, self.on_set_architecture)
+        self.status_msg = ControllerStatus(working_mode=self.controller.working_mode)
+        self.status_msg.header.frame_id = topics.WORLD_FRAME
+        self.cpu_at_start = time.process_time()
+        self.get_logger().info(
+            f"{self.scenario.name}: {self.controller.architecture}, "
+            f"{self.controller.working_mode} at {self.rate:g} Hz, {self.mode}; stale after "
+            f"{self.stale_timeout * 1e3:g} ms")
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _warn_bad(self, what):
+        self.counts["bad_input"] += 1
+        self.get_logger().warning(f"dropped {what} (said once)", once=True)
+
+    def on_joints(self, data):
+        try:
+            sec, nanosec, values = graph_wire.decode_joint_state(self.joint_wire, data)
+        except graph_wire.BadMessage as problem:
+            self._warn_bad(f"a joint state: {problem}")
+            return
+        seconds = sec + nanosec * 1e-9
+        self.joints = (seconds, values, time.perf_counter())
+        if not self.started:
+            self.controller.reset(values)   # the first setpoint is where the joints are
+            self.controller.contact_time = self.resume_contact_time
+            self.started = True
+        elif self.counts["steps"] and seconds > self.last_answer and \
+                max(seconds - self.newest_pose, seconds - self.newest_estimate) > \
+                self.stale_timeout:
+            self._hold(seconds)
+            return
+        self._try_step()
+
+    def on_pose(self, data):
+        try:
+            sec, nanosec, x, y, theta = graph_wire.decode_planar_pose(self.pose_wire, data,
+                                                                      topics.WORLD_FRAME)
+        except graph_wire.BadMessage as problem:
+            self._warn_bad(f"a tip pose: {problem}")
+            return
+        seconds = sec + nanosec * 1e-9
+        self.newest_pose = max(self.newest_pose, seconds)
+        self.poses[sec * 1_000_000_000 + nanosec] = (seconds, np.array([x, y, theta]))
+        if len(self.poses) > self.pose_limit:
+            del self.poses[min(self.poses)]
+        self._try_step()
+
+    def on_estimate(self, data):
+        values = self.estimate_wire.unpack(data)
+        if values is None:   # another layout (e.g. another method's name): the slow way
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(data, WrenchEstimate)
+            values = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.force_x, msg.force_y,
+                      msg.torque_z, *msg.stiffness, msg.dx, msg.dy, msg.dtheta, msg.q3,
+                      msg.iterations)
+        numbers = np.array(values[2:-1])
+        if not np.all(np.isfinite(numbers)):
+            self._warn_bad("a non-finite wrench estimate")
+            return
+        sec, nanosec = values[0], values[1]
+        self.newest_estimate = max(self.newest_estimate, sec + nanosec * 1e-9)
+        self.pending = (sec * 1_000_000_000 + nanosec, numbers, values[-1])
+        self._try_step()
+
+    # -- the step -------------------------------------------------------------------------------
+    def _try_step(self):
+        """Step when the pending estimate, its pose and the joints of its tick are all here."""
+        if self.pending is None or self.joints is None or not self.started:
+            return
+        key, numbers, iterations = self.pending
+        pose = self.poses.get(key)
+        tick, joints, arrival = self.joints
+        if pose is None or tick < pose[0] - 1e-9:
+            return
+        if self.mode == "lockstep" and tick <= self.last_answer:
+            return      # wait for the next tick's joints
+        self.pending = None
+        for old in [k for k in self.poses if k <= key]:
+            del self.poses[old]
+        estimate = Estimate(numbers[0:3], numbers[3:12].reshape(3, 3), numbers[12:15], True, "",
+                            self.scenario.estimator_method, iterations)
+        if self.holding or self.counts["steps"] == 0:
+            self._ramp_in(tick, joints, pose[1], estimate)
+        had_contact = self.controller.contact_time is not None
+        step = self.controller.step(tick, joints, pose[1], estimate=estimate,
+                                    tracked_time=pose[0])
+        self.counts["steps"] += 1
+        if not had_contact and self.controller.contact_time is not None:
+            sec, nanosec = graph_wire.split_time(self.controller.contact_time)
+            self.contact_pub.publish(Time(sec=sec, nanosec=nanosec))
+        self._publish(step, tick, arrival, stale=False)
+
+    def _ramp_in(self, tick, joints, tip, estimate):
+        """Start a ramp from the present force and position (after a (re)start or a hold)."""
+        force = float(-world_force(joints[1], estimate.wrench)[0])
+        how = "resumed after a hold" if self.holding else "started"
+        self.holding = False
+        if force < self.controller.contact_threshold:
+            self.get_logger().info(f"t = {tick:.4f} s: {how}, not in contact")
+            return      # before contact the approach phase holds the reference anyway
+        contact_time = self.controller.contact_time
+        tau0 = 0.0 if contact_time is None else tick - contact_time
+        self.reference.ramp = (tau0, self.ramp_time, force, float(tip[1]))
+        self.get_logger().info(f"t = {tick:.4f} s: {how} in contact ({force * 1e3:.4g} mN): "
+                               f"ramping in over {self.ramp_time:g} s")
+
+    def _hold(self, tick):
+        if not self.holding:
+            self.holding = True
+            self.get_logger().warning(
+                f"t = {tick:.4f} s: tip pose {1e3 * (tick - self.newest_pose):.1f} ms and "
+                f"estimate {1e3 * (tick - self.newest_estimate):.1f} ms old (timeout "
+                f"{self.stale_timeout * 1e3:g} ms): holding the last setpoint")
+        self.counts["holds"] += 1
+        self._publish(self.controller.hold("stale_input", tick), tick, self.joints[2],
+                      stale=True)
+
+    def _publish(self, step, tick, arrival, stale):
+        if self.last_answer > -math.inf:
+            skipped = int(round((tick - self.last_answer) * self.rate)) - 1
+            if skipped > 0:
+                self.counts["missed"] += skipped
+        self.last_answer = tick
+        sec, nanosec = graph_wire.split_time(tick)
+        self.setpoint_pub.publish(self.joint_wire.pack(sec, nanosec, *step.setpoint))
+        latency = time.perf_counter() - arrival
+        self.latencies.add(latency)
+        status = self.status_msg
+        status.header.stamp.sec, status.header.stamp.nanosec = sec, nanosec
+        status.architecture = self.controller.architecture
+        status.phase = step.phase
+        status.estimated_force = step.estimated_force
+        status.force_error = step.force_error
+        status.position_error = step.position_error
+        status.desired_force = step.desired_force
+        status.desired_position = step.desired_position
+        status.commanded_force = step.commanded_force
+        status.environment_stiffness_estimate = float(step.ke_estimate)
+        status.in_contact = bool(step.in_contact)
+        status.saturated = bool(step.saturated)
+        status.active_limits = list(step.active_limits)
+        status.stale_input = stale
+        status.loop_latency = latency
+        status.missed_cycles = self.counts["missed"]
+        status.step = self.counts["steps"]
+        self.status_pub.publish(status)
+        limits = ",".join(step.active_limits)
+        self.log.add(sec * 1_000_000_000 + nanosec, step.desired_force, step.estimated_force,
+                     step.commanded_force, step.desired_position,
+                     self.phases.setdefault(step.phase, len(self.phases)),
+                     self.limit_sets.setdefault(limits, len(self.limit_sets)),
+                     step.ke_estimate)
+
+    # -- commands -------------------------------------------------------------------------------
+    def _apply_reference(self, msg):
+        """Apply a TaskReference (see the module docstring); returns (accepted, message)."""
+        ceiling = self.controller.limits.force_ceiling
+        frame = msg.header.frame_id
+        try:
+            if frame not in ("", topics.WORLD_FRAME):
+                raise InputError(f"header.frame_id: expected '{topics.WORLD_FRAME}' (with a "
+                                 f"position) or empty (force only), got {frame!r}")
+            force = None
+            if not math.isnan(msg.desired_force):
+                checked = Reference.checked(msg.desired_force, msg.desired_force_rate, 0.0, 0.0)
+                if checked.desired_force > ceiling:
+                    raise InputError(f"desired_force: expected <= the force ceiling "
+                                     f"({ceiling!r} N), got {checked.desired_force!r}")
+                force = (checked.desired_force, checked.desired_force_rate)
+            position = None
+            if frame == topics.WORLD_FRAME and not math.isnan(msg.desired_position):
+                checked = Reference.checked(0.0, 0.0, msg.desired_position, msg.desired_velocity)
+                position = (checked.desired_position, checked.desired_velocity)
+        except InputError as err:
+            self.counts["references_refused"] += 1
+            return False, f"reference refused: {err}"
+        self.reference.force, self.reference.position = force, position
+        self.counts["references"] += 1
+        what = []
+        if force is not None:
+            what.append(f"force {force[0] * 1e3:.4g} mN")
+        if position is not None:
+            what.append(f"position Y {position[0] * 1e3:.6g} mm")
+        text = ("tracking " + " and ".join(what) + (", the rest from the scenario"
+                                                    if len(what) < 2 else "")
+                if what else "tracking the scenario's reference again")
+        self.get_logger().info(text)
+        return True, text
+
+    def on_reference(self, msg):
+        accepted, text = self._apply_reference(msg)
+        if not accepted:
+            self.get_logger().warning(f"/ctr/reference: {text}")
+
+    def on_set_reference(self, request, response):
+        response.accepted, response.message = self._apply_reference(request.reference)
+        return response
+
+    def on_set_architecture(self, request, response):
+        try:
+            self.controller.set_architecture(request.architecture)
+        except InputError as err:
+            response.accepted, response.message = False, str(err)
+            return response
+        response.accepted = True
+        response.message = f"architecture {self.controller.architecture}"
+        self.get_logger().info(response.message)
+        return response
+
+    def close(self):
+        """Write the statistics file (if asked) and destroy the node."""
+        if self.stats_file:
+            published = self.counts["steps"] + self.counts["holds"]
+            stats = {"node": self.NODE_NAME,
+                     "cpu_time_running_s": time.process_time() - self.cpu_at_start, "counts": self.counts,
+                     "published": {topics.JOINT_SETPOINT: published,
+                                   topics.CONTROLLER_STATUS: published},
+                     "contact_time": self.controller.contact_time,
+                     "latency_p50": self.latencies.percentile(50),
+                     "latency_p99": self.latencies.percentile(99)}
+            with open(self.stats_file, "w", encoding="utf-8") as stream:
+                json.dump(stats, stream, indent=1)
+        if self.status_file:
+            self.log.save(self.status_file, phase_names=np.array(list(self.phases)),
+                          limit_names=np.array(list(self.limit_sets)),
+                          architecture=np.array(self.controller.architecture))
+        self.destroy_node()
+
+
+def main(args=None):
+    return topics.run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

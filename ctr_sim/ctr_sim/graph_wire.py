@@ -1,0 +1,273 @@
+"""The per-tick messages as CDR bytes: fill a template instead of building Python messages.
+
+At 1 kHz the Python side of rclpy costs more than the work: building and converting a message
+takes 20-40 us, taking one as a Python object ~50 us more than taking its bytes (measured on this
+machine). The graph's per-tick messages have a fixed layout (same frame, same joint names), so a
+:class:`Layout` serializes a template once with rclpy, finds where each numeric field sits in the
+bytes (by writing distinct sentinel values), and then packs or unpacks only those fields.
+
+Unpacking checks that everything else in the bytes (encapsulation, frame, names, sequence
+lengths) equals the template, except the alignment padding, which serializers leave undefined
+(found once per layout: the bytes whose change the deserializer does not see); a message that differs (another frame, other joint names, another
+length) is not misread: :meth:`Layout.unpack` returns None and the caller deserializes it the
+ordinary way (``rclpy.serialization.deserialize_message``).
+"""
+import contextlib
+import os
+import struct
+import sys
+
+from rclpy.serialization import deserialize_message, serialize_message
+
+_KINDS = {float: "<d", int: "<I"}
+
+
+@contextlib.contextmanager
+def _native_stderr_silenced():
+    """File descriptor 2 to /dev/null for the block (C code prints there, not to sys.stderr)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _resolve(msg, path):
+    """(parent object, attribute or index) of a dotted path like ``pose.position.x`` or
+    ``position[2]``."""
+    *parents, last = path.split(".")
+    obj = msg
+    for name in parents:
+        obj = getattr(obj, name)
+    if last.endswith("]"):
+        name, index = last[:-1].split("[")
+        return getattr(obj, name), int(index)
+    return obj, last
+
+
+def _set(msg, path, value):
+    parent, key = _resolve(msg, path)
+    if isinstance(key, int):
+        parent[key] = value
+    else:
+        setattr(parent, key, value)
+
+
+class Layout:
+    """Pack/unpack the numeric ``fields`` of messages shaped like ``template``.
+
+    Parameters
+    ----------
+    template : message
+        A message with the constant parts (frame, names, sequence lengths) set.
+    fields : sequence of str
+        Dotted paths of float64, int32 or uint32 fields (``header.stamp.sec`` is int32 but holds
+        non-negative times here and is packed as unsigned), in the order of pack/unpack values.
+    """
+
+    def __init__(self, template, fields):
+        self.msg_type = type(template)
+        self.fields = tuple(fields)
+        kinds = []
+        for i, path in enumerate(self.fields):
+            parent, key = _resolve(template, path)
+            current = parent[key] if isinstance(key, int) else getattr(parent, key)
+            kind = float if isinstance(current, float) else int
+            kinds.append(kind)
+            # distinct values whose 4/8-byte patterns occur nowhere else in the message
+            _set(template, path, 1234567.0 + 0.001 * (i + 1) if kind is float
+                 else 0x5A3C0000 + i)
+        data = serialize_message(template)
+        self.offsets = []
+        for i, (path, kind) in enumerate(zip(self.fields, kinds)):
+            pattern = struct.pack(_KINDS[kind], 1234567.0 + 0.001 * (i + 1) if kind is float
+                                  else 0x5A3C0000 + i)
+            offset = data.find(pattern)
+            if offset < 0 or data.find(pattern, offset + 1) >= 0:
+                raise ValueError(f"{self.msg_type.__name__}.{path}: cannot locate it in the "
+                                 "serialized template")
+            self.offsets.append(offset)
+        self.structs = [struct.Struct(_KINDS[kind]) for kind in kinds]
+        for path, kind in zip(self.fields, kinds):
+            _set(template, path, 0.0 if kind is float else 0)
+        data = bytearray(serialize_message(template))
+        self.size = len(data)
+        fields = set()
+        for offset, packer in zip(self.offsets, self.structs):
+            fields.update(range(offset, offset + packer.size))
+        with _native_stderr_silenced():  # the C deserializer prints on corrupted lengths
+            meaningful = [i for i in range(self.size)
+                          if i not in fields and not self._is_padding(data, i, template)]
+        for i in set(range(self.size)) - fields - set(meaningful):
+            data[i] = 0
+        self.template = bytes(data)
+        # runs of bytes that must equal the template for the fast unpack to apply
+        self.constant = []
+        for i in meaningful:
+            if self.constant and self.constant[-1][1] == i:
+                self.constant[-1][1] = i + 1
+            else:
+                self.constant.append([i, i + 1])
+        self.constant = [(begin, end, self.template[begin:end]) for begin, end in self.constant]
+        self._buffer = bytearray(self.template)
+        self._pack = tuple(zip(self.structs, self.offsets))
+
+    def _is_padding(self, data, index, reference):
+        """True when flipping byte ``index`` of ``data`` leaves the message the same."""
+        mutated = bytearray(data)
+        mutated[index] ^= 0xFF
+        try:
+            return deserialize_message(bytes(mutated), self.msg_type) == reference
+        except Exception:  # a corrupted length: the byte matters
+            return False
+
+    def pack(self, *values):
+        """CDR bytes of the template with ``values`` in ``fields`` order."""
+        buffer = self._buffer
+        for (packer, offset), value in zip(self._pack, values):
+            packer.pack_into(buffer, offset, value)
+        return bytes(buffer)
+
+    def unpack(self, data):
+        """The field values of ``data`` (a tuple), or None when its layout is not the template's."""
+        if len(data) != self.size:
+            return None
+        for begin, end, expected in self.constant:
+            if data[begin:end] != expected:
+                return None
+        return tuple(packer.unpack_from(data, offset)[0] for packer, offset in self._pack)
+
+
+def split_time(seconds):
+    """(sec, nanosec) of a time in s (>= 0), rounded to the nanosecond."""
+    return divmod(int(round(seconds * 1e9)), 1_000_000_000)
+
+
+STAMP = ("header.stamp.sec", "header.stamp.nanosec")
+
+
+def joint_state_layout():
+    """sensor_msgs/JointState with names q1, q2, q3: (sec, nanosec, q1, q2, q3)."""
+    from sensor_msgs.msg import JointState
+
+    from .topics import JOINT_NAMES
+
+    return Layout(JointState(name=list(JOINT_NAMES), position=[0.0] * 3),
+                  STAMP + ("position[0]", "position[1]", "position[2]"))
+
+
+def planar_pose_layout(frame_id):
+    """geometry_msgs/PoseStamped in ``frame_id``, z = 0, rotation about z only:
+    (sec, nanosec, x, y, qz, qw)."""
+    from geometry_msgs.msg import PoseStamped
+
+    msg = PoseStamped()
+    msg.header.frame_id = frame_id
+    return Layout(msg, STAMP + ("pose.position.x", "pose.position.y", "pose.orientation.z",
+                                "pose.orientation.w"))
+
+
+def planar_wrench_layout(frame_id):
+    """geometry_msgs/WrenchStamped in ``frame_id``, force in the plane and moment about z:
+    (sec, nanosec, fx, fy, mz)."""
+    from geometry_msgs.msg import WrenchStamped
+
+    msg = WrenchStamped()
+    msg.header.frame_id = frame_id
+    return Layout(msg, STAMP + ("wrench.force.x", "wrench.force.y", "wrench.torque.z"))
+
+
+def clock_layout():
+    """rosgraph_msgs/Clock: (sec, nanosec)."""
+    from rosgraph_msgs.msg import Clock
+
+    return Layout(Clock(), ("clock.sec", "clock.nanosec"))
+
+
+def wrench_estimate_layout(method):
+    """ctr_interfaces/WrenchEstimate of ``method`` in tube_base: (sec, nanosec, fx, fy, mz,
+    k00..k22, dx, dy, dtheta, q3, iterations)."""
+    from ctr_interfaces.msg import WrenchEstimate
+
+    from .topics import TUBE_BASE_FRAME
+
+    msg = WrenchEstimate(method=method)
+    msg.header.frame_id = TUBE_BASE_FRAME
+    return Layout(msg, STAMP + ("force_x", "force_y", "torque_z",
+                                *(f"stiffness[{i}]" for i in range(9)),
+                                "dx", "dy", "dtheta", "q3", "iterations"))
+
+
+def tip_deflection_layout():
+    """ctr_interfaces/TipDeflection in tube_base: (sec, nanosec, dx, dy, dtheta)."""
+    from ctr_interfaces.msg import TipDeflection
+
+    from .topics import TUBE_BASE_FRAME
+
+    msg = TipDeflection()
+    msg.header.frame_id = TUBE_BASE_FRAME
+    return Layout(msg, STAMP + ("dx", "dy", "dtheta"))
+
+
+class BadMessage(ValueError):
+    """A message that cannot be used; the text says why."""
+
+
+def decode_joint_state(layout, data):
+    """(sec, nanosec, ndarray [q1, q2, q3]) of JointState bytes; BadMessage when unusable."""
+    import math
+
+    import numpy as np
+
+    from .topics import JOINT_NAMES
+
+    values = layout.unpack(data)
+    if values is None:  # not our layout: read it the slow way and say what is wrong
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+
+        msg = deserialize_message(data, JointState)
+        if list(msg.name) != list(JOINT_NAMES) or len(msg.position) != 3:
+            raise BadMessage(f"joint names {list(msg.name)} with {len(msg.position)} positions"
+                             f" (expected {list(JOINT_NAMES)} and 3 positions)")
+        values = (msg.header.stamp.sec, msg.header.stamp.nanosec, *msg.position)
+    joints = np.array(values[2:])
+    if not (math.isfinite(joints[0]) and math.isfinite(joints[1]) and math.isfinite(joints[2])):
+        raise BadMessage(f"non-finite joint positions {joints.tolist()}")
+    return values[0], values[1], joints
+
+
+def decode_planar_pose(layout, data, frame_id):
+    """(sec, nanosec, x, y, theta) of PoseStamped bytes of a planar pose in ``frame_id``."""
+    import math
+
+    values = layout.unpack(data)
+    if values is None:
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, PoseStamped)
+        p, q = msg.pose.position, msg.pose.orientation
+        if msg.header.frame_id != frame_id:
+            raise BadMessage(f"frame {msg.header.frame_id!r} (expected {frame_id!r})")
+        if p.z != 0.0 or q.x != 0.0 or q.y != 0.0:
+            raise BadMessage(f"a pose out of the plane (z = {p.z!r}, orientation x, y = "
+                             f"{q.x!r}, {q.y!r}; expected 0)")
+        values = (msg.header.stamp.sec, msg.header.stamp.nanosec, p.x, p.y, q.z, q.w)
+    sec, nanosec, x, y, qz, qw = values
+    theta = 2.0 * math.atan2(qz, qw)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
+        raise BadMessage(f"a non-finite pose (x, y, theta) = ({x!r}, {y!r}, {theta!r})")
+    return sec, nanosec, x, y, theta
+
+
+def planar_orientation(theta):
+    """(qz, qw) of a rotation by ``theta`` about z."""
+    import math
+
+    return math.sin(0.5 * theta), math.cos(0.5 * theta)

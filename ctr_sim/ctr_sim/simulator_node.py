@@ -1,0 +1,390 @@
+"""The simulator node: the robot, its servos, the wall and the tracker (``ctr_sim.plant``) on ROS.
+
+Each tick it applies the newest joint setpoint through the servo lag and limits, solves the
+contact BVP (warm-started), and publishes, in this order, the measurements the controller may use
+(``/ctr/joint_states``, ``/ctr/tip_pose``: noisy, delayed, stamped with the time the pose was
+true), then the evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and
+``/clock``; the tube shape at ``shape_rate`` and the loop timing at 10 Hz.
+
+Modes (parameter ``mode``):
+
+``realtime``  a wall-clock timer ticks at ``rate``; whatever setpoint arrived last is applied.
+``lockstep``  the next tick happens when the setpoint answering this tick arrives (its stamp is
+              this tick's stamp), so a run is deterministic and equals ``ctr sim run``. If no
+              answer comes within ``lockstep_timeout`` s of wall time, the simulator ticks on
+              with the joints held (and says so once).
+
+The run starts when every count in ``required_subscriptions`` / ``required_publishers``
+("topic=count") is met, so no tick goes unheard, and ends (exit code 0) after ``duration`` s of
+simulated time (0: never). A malformed setpoint (NaN, wrong joint names or length, outside the
+joint limits) is dropped with one warning; the joints stay where they are.
+"""
+import json
+import math
+import time
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Path
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from ctr_interfaces.msg import LoopTiming
+
+from . import graph_wire, topics
+from .cli_util import InputError
+from .plant import SimulatedRobot
+from .tube import load_tube
+
+#: Ticks after which an unanswered tick counts as missed.
+ANSWER_WINDOW = 50
+TIMING_PERIOD = 0.1  # s of wall time between LoopTiming messages
+
+
+def _requirements(entries, name):
+    """Parse ["topic=count", ...] into [(topic, count)]."""
+    parsed = []
+    for entry in entries:
+        topic, _, count = entry.partition("=")
+        if not topic.startswith("/") or not count.isdigit():
+            raise InputError(f"parameter {name}: expected entries 'topic=count' with an absolute "
+                             f"topic and an integer count, got {entry!r}")
+        parsed.append((topic, int(count)))
+    return parsed
+
+
+def set_pose(pose, x, y, theta):
+    """Planar pose (x, y, theta about z) into a geometry_msgs/Pose."""
+    pose.position.x, pose.position.y, pose.position.z = float(x), float(y), 0.0
+    pose.orientation.x = pose.orientation.y = 0.0
+    pose.orientation.z, pose.orientation.w = math.sin(0.5 * theta), math.cos(0.5 * theta)
+
+
+class SimulatorNode(Node):
+    """The simulated robot and tracker; see the module docstring. ``kwargs`` go to ``Node``."""
+
+    NODE_NAME = "simulator"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
+        self.exit_code = 0
+        self.done = False
+        self._declare_parameters()
+        self.dt = 1.0 / self.rate
+        self.plant = SimulatedRobot(
+            self.tube, self.wall_x, self.ke, self.initial_joints,
+            servo_time_constant=self.servo_time_constant, joint_limits=self.joint_limits,
+            tracker_noise=self.tracker_noise, tracker_angle_noise=self.tracker_angle_noise,
+            tracker_latency=self.tracker_latency, dt=self.dt, seed=self.seed)
+        self.setpoint = self.plant.setpoint.copy()
+        # load the compiled contact kernel now rather than stall the tick of the first touch
+        free_x = self.plant.robot.free_tip(*self.plant.state.joints)[0]
+        self.plant.robot.solve_contact(*self.plant.state.joints, free_x - 1e-6, self.ke)
+        self.total_ticks = int(round(self.duration * self.rate)) if self.duration > 0 else None
+
+        stream = topics.stream_qos(self.mode)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, stream)
+        self.pose_pub = self.create_publisher(PoseStamped, topics.TIP_POSE, stream)
+        self.wrench_pub = self.create_publisher(WrenchStamped, topics.TRUE_WRENCH, stream)
+        self.true_pose_pub = self.create_publisher(PoseStamped, topics.TRUE_TIP_POSE, stream)
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, stream)
+        self.shape_pub = self.create_publisher(Path, topics.TUBE_SHAPE, topics.command_qos())
+        self.timing_pub = self.create_publisher(LoopTiming, topics.LOOP_TIMING,
+                                                topics.command_qos())
+        self.setpoint_sub = self.create_subscription(JointState, topics.JOINT_SETPOINT,
+                                                     self.on_setpoint, stream, raw=True)
+        # per-tick messages go out as CDR bytes (graph_wire): a fraction of rclpy's cost
+        self.joint_wire = graph_wire.joint_state_layout()
+        self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
+        self.wrench_wire = graph_wire.planar_wrench_layout(topics.WORLD_FRAME)
+        self.clock_wire = graph_wire.clock_layout()
+
+        self.tick = -1                  # index of the last published tick
+        self.started_wall = None
+        self.outstanding = {}           # tick -> wall time its measurements went out
+        self.latencies = topics.LatencyHistogram()   # one per answered tick
+        self.window = []                # latencies since the last LoopTiming
+        self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
+        self._last_publish_wall = None
+        self.counts = {"missed_unanswered": 0, "missed_overrun": 0, "late": 0,
+                       "dropped_setpoints": 0, "setpoints": 0, "lockstep_timeouts": 0}
+        self._timing_mark = (None, 0)
+        self._shape_every = max(1, int(round(self.rate / self.shape_rate))) \
+            if self.shape_rate > 0 else None
+        self.truth = topics.RowLog(("stamp_ns", "true_force", "true_tip_x", "true_tip_y",
+                                    "plant_in_contact", "solver_ok"))
+        self.tick_timer = None
+        self.start_timer = self.create_timer(0.02, self._try_start)
+        self.cpu_at_start = time.process_time()
+        self.get_logger().info(
+            f"{self.mode} at {self.rate:g} Hz, wall_x = {self.wall_x:.6g} m, "
+            f"k_e = {self.ke:g} N/m, joints {np.round(self.initial_joints, 6).tolist()}; "
+            f"waiting for {len(self.required_subscriptions) + len(self.required_publishers)} "
+            "graph connections")
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _declare_parameters(self):
+        declare = lambda *a, **k: topics.declare(self, *a, **k)  # noqa: E731
+        tube_file = declare("tube_file", "ctr_inner",
+                            "shipped tube name or tube YAML path (ctr_sim.tube)")
+        self.tube = load_tube(tube_file)
+        self.wall_x = declare("wall_x", 0.03, "world X of the wall's free surface", low=-1.0,
+                              high=1.0, unit="m")
+        self.ke = declare("ke", 5.0, "wall stiffness", low=1e-3, high=1e9, unit="N/m")
+        self.initial_joints = np.array(declare(
+            "initial_joints", [0.01, 0.0, self.tube.length], "initial q1 (m), q2 (rad), q3 (m)",
+            length=3))
+        self.servo_time_constant = declare("servo_time_constant", 0.0,
+                                           "first-order lag of each joint servo", low=0.0,
+                                           high=1.0, unit="s")
+        limits = declare("joint_limits", Parameter.Type.DOUBLE_ARRAY,
+                         "hard stops [q1_min, q1_max, q2_min, q2_max, q3_min, q3_max] (m, rad, "
+                         "m); empty: unbounded q1, |q2| <= pi, 0 < q3 <= tube length",
+                         length=(0, 6))
+        self.joint_limits = np.reshape(limits, (3, 2)) if limits else None
+        self.tracker_noise = declare("tracker_noise", 0.0, "tracker noise (std dev of X, Y)",
+                                     low=0.0, high=0.01, unit="m")
+        self.tracker_angle_noise = declare("tracker_angle_noise", 0.0,
+                                           "tracker noise (std dev of theta)", low=0.0, high=1.0,
+                                           unit="rad")
+        self.tracker_latency = declare("tracker_latency", 0.0, "tracker delay", low=0.0,
+                                       high=1.0, unit="s")
+        self.seed = declare("seed", 0, "seed of the tracker noise", low=0, high=2**31 - 1)
+        self.rate = declare("rate", 1000.0, "tick rate", low=1.0, high=10000.0, unit="Hz")
+        self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
+        self.duration = declare("duration", 0.0, "simulated time to run, 0: until stopped",
+                                low=0.0, high=1e6, unit="s")
+        self.lockstep_timeout = declare("lockstep_timeout", 1.0,
+                                        "lockstep: wall time to wait for an answer", low=0.01,
+                                        high=3600.0, unit="s")
+        self.shape_rate = declare("shape_rate", 30.0, "tube shape rate, 0: off", low=0.0,
+                                  high=1000.0, unit="Hz")
+        self.shape_points = declare("shape_points", 32, "stations along the tube shape", low=2,
+                                    high=1000)
+        self.required_subscriptions = _requirements(declare(
+            "required_subscriptions", Parameter.Type.STRING_ARRAY,
+            "start when each topic has this many subscriptions ('topic=count')"),
+            "required_subscriptions")
+        self.required_publishers = _requirements(declare(
+            "required_publishers", Parameter.Type.STRING_ARRAY,
+            "start when each topic has this many publishers ('topic=count')"),
+            "required_publishers")
+        self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
+        self.truth_file = declare("truth_log", "", "write the true force and tip per tick (.npz)"
+                                  " here on exit, for the evaluation of the run")
+
+    # -- start ----------------------------------------------------------------------------------
+    def _connections_missing(self):
+        own = {topics.JOINT_STATES: self.joint_pub, topics.TIP_POSE: self.pose_pub,
+               topics.TRUE_WRENCH: self.wrench_pub, topics.TRUE_TIP_POSE: self.true_pose_pub,
+               topics.CLOCK: self.clock_pub}
+        missing = []
+        for topic, count in self.required_subscriptions:
+            # our own writers know what matched them; other topics from the graph
+            have = own[topic].get_subscription_count() if topic in own else \
+                self.count_subscribers(topic)
+            if have < count:
+                missing.append(f"{topic} subscriptions {have}/{count}")
+        for topic, count in self.required_publishers:
+            have = self.setpoint_sub.get_publisher_count() if topic == topics.JOINT_SETPOINT \
+                else self.count_publishers(topic)
+            if have < count:
+                missing.append(f"{topic} publishers {have}/{count}")
+        return missing
+
+    def _try_start(self):
+        if self._connections_missing():
+            return
+        self.destroy_timer(self.start_timer)
+        self.start_timer = None
+        self.started_wall = time.perf_counter()
+        self._timing_mark = (self.started_wall, 0)
+        self.get_logger().info("graph connected: running")
+        self._publish_tick()
+        if self.mode == "realtime":
+            self.tick_timer = self.create_timer(self.dt, self._on_timer)
+        else:
+            self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4),
+                                                self._lockstep_watchdog)
+        self.create_timer(TIMING_PERIOD, self._publish_timing)
+
+    # -- ticks ----------------------------------------------------------------------------------
+    def _on_timer(self):
+        now = time.perf_counter()
+        # periods the timer skipped because this process was late
+        behind = int((now - self.started_wall) / self.dt + 0.5) - (self.tick + 1)
+        if behind > self.counts["missed_overrun"]:
+            self.counts["missed_overrun"] = behind
+        self._advance()
+
+    def _lockstep_watchdog(self):
+        if self.done or time.perf_counter() - self._last_publish_wall < self.lockstep_timeout:
+            return
+        self.counts["lockstep_timeouts"] += 1
+        self.get_logger().warning(
+            f"lockstep: no setpoint answered tick {self.tick} within {self.lockstep_timeout:g} s;"
+            " ticking on with the joints held (said once)", once=True)
+        self._advance()
+
+    def _advance(self):
+        """Step the plant toward the current setpoint and publish the new tick."""
+        if self.total_ticks is not None and self.tick + 1 >= self.total_ticks:
+            self._finish()
+            return
+        self.plant.step(self.setpoint)
+        self._publish_tick()
+
+    def _publish_tick(self):
+        state = self.plant.state
+        self.tick += 1
+        sec, nanosec = graph_wire.split_time(state.time)
+        self.joint_pub.publish(self.joint_wire.pack(sec, nanosec, *state.joints))
+        x, y, theta = state.tracked_tip
+        self.pose_pub.publish(self.pose_wire.pack(*graph_wire.split_time(state.tracked_time), x,
+                                                  y, *graph_wire.planar_orientation(theta)))
+        now = time.perf_counter()
+        self._last_publish_wall = now
+        self.outstanding[self.tick] = now
+        # evaluation only, after the measurements: the loop does not wait for these
+        self.wrench_pub.publish(self.wrench_wire.pack(sec, nanosec, -float(state.force), 0.0,
+                                                      0.0))  # the wall pushes the tip to -X
+        x, y, theta = state.tip
+        self.true_pose_pub.publish(self.pose_wire.pack(sec, nanosec, x, y,
+                                                       *graph_wire.planar_orientation(theta)))
+        self.clock_pub.publish(self.clock_wire.pack(sec, nanosec))
+        self.truth.add(sec * 1_000_000_000 + nanosec, state.force, x, y, state.in_contact,
+                       state.solver_ok)
+        if self._shape_every is not None and self.tick % self._shape_every == 0:
+            self._publish_shape(state)
+        self._expire(self.tick - ANSWER_WINDOW)
+        if not state.solver_ok:
+            self.get_logger().warning(f"t = {state.time:.4f} s: contact BVP did not converge; "
+                                      "holding the last good state (said once)", once=True)
+
+    def _expire(self, before):
+        for tick in [t for t in self.outstanding if t < before]:
+            del self.outstanding[tick]
+            self.counts["missed_unanswered"] += 1
+
+    def _publish_shape(self, state):
+        joints = state.joints
+        x, y = self.plant.robot.shape(*joints, state.contact.wrench_base, self.shape_points)
+        x = np.concatenate(([0.0], x))   # from the entry port along the shaft
+        y = np.concatenate(([0.0], y))
+        heading = np.arctan2(np.diff(y), np.diff(x))
+        heading = np.append(heading, state.tip[2])
+        path = Path()
+        path.header.frame_id = topics.WORLD_FRAME
+        topics.to_stamp(state.time, path.header.stamp)
+        for xi, yi, hi in zip(x, y, heading):
+            pose = PoseStamped()
+            pose.header = path.header
+            set_pose(pose.pose, xi, yi, hi)
+            path.poses.append(pose)
+        self.shape_pub.publish(path)
+        self.slow_published[topics.TUBE_SHAPE] += 1
+
+    # -- setpoints ------------------------------------------------------------------------------
+    def _checked_setpoint(self, data):
+        """(answered tick, joint setpoint) of setpoint bytes; BadMessage when unusable."""
+        sec, nanosec, values = graph_wire.decode_joint_state(self.joint_wire, data)
+        limits = self.plant.limits
+        slack = 1e-9 * np.maximum(1.0, np.abs(limits))
+        outside = (values < limits[:, 0] - slack[:, 0]) | (values > limits[:, 1] + slack[:, 1])
+        if outside.any():
+            joint = int(np.flatnonzero(outside)[0])
+            raise graph_wire.BadMessage(
+                f"{topics.JOINT_NAMES[joint]} = {values[joint]!r} outside the joint limits "
+                f"[{limits[joint, 0]!r}, {limits[joint, 1]!r}]")
+        return int(round((sec + nanosec * 1e-9) * self.rate)), values
+
+    def on_setpoint(self, data):
+        try:
+            answered, setpoint = self._checked_setpoint(data)
+        except graph_wire.BadMessage as problem:
+            self.counts["dropped_setpoints"] += 1
+            self.get_logger().warning(f"dropped a joint setpoint: {problem}; the joints stay "
+                                      "where they are (said once)", once=True)
+            return
+        self.counts["setpoints"] += 1
+        self.setpoint = setpoint
+        sent = self.outstanding.pop(answered, None)
+        if sent is not None:
+            latency = time.perf_counter() - sent
+            self.latencies.add(latency)
+            self.window.append(latency)
+            if answered < self.tick:
+                self.counts["late"] += 1
+        if self.mode == "lockstep" and answered == self.tick and self.started_wall is not None:
+            self._advance()
+
+    # -- timing and end -------------------------------------------------------------------------
+    def timing(self):
+        """Counts and latency statistics of the run so far (SI units)."""
+        latencies = self.latencies
+        elapsed = (self._last_publish_wall - self.started_wall) if self.tick > 0 else 0.0
+        return {"mode": self.mode, "rate_requested": self.rate, "ticks": self.tick + 1,
+                "rate": self.tick / elapsed if elapsed > 0 else None,
+                "latency_p50": latencies.percentile(50), "latency_p99": latencies.percentile(99),
+                "latency_max": latencies.max if latencies.count else None,
+                "answered": latencies.count,
+                "missed_cycles": self.counts["missed_unanswered"] + self.counts["missed_overrun"],
+                **self.counts}
+
+    def _publish_timing(self):
+        now = time.perf_counter()
+        mark_wall, mark_tick = self._timing_mark
+        self._timing_mark = (now, self.tick)
+        window, self.window = np.array(self.window), []
+        msg = LoopTiming(mode=self.mode, ticks=self.tick + 1,
+                         missed_cycles=self.counts["missed_unanswered"] +
+                         self.counts["missed_overrun"], late_cycles=self.counts["late"],
+                         dropped_setpoints=self.counts["dropped_setpoints"])
+        topics.to_stamp(self.plant.state.time, msg.header.stamp)
+        msg.rate = (self.tick - mark_tick) / (now - mark_wall) if now > mark_wall else 0.0
+        if window.size:
+            msg.latency_p50, msg.latency_p99 = (float(v) for v in np.percentile(window, [50, 99]))
+            msg.latency_max = float(window.max())
+        else:
+            msg.latency_p50 = msg.latency_p99 = msg.latency_max = math.nan
+        self.timing_pub.publish(msg)
+        self.slow_published[topics.LOOP_TIMING] += 1
+
+    def _finish(self):
+        if self.done:
+            return
+        self.done = True
+        self.get_logger().info(f"duration reached: {self.tick + 1} ticks, t = "
+                               f"{self.plant.state.time:.6g} s")
+
+    @property
+    def published(self):
+        """Messages published so far, per topic."""
+        ticks = self.tick + 1
+        return {**dict.fromkeys((topics.JOINT_STATES, topics.TIP_POSE, topics.TRUE_WRENCH,
+                                 topics.TRUE_TIP_POSE, topics.CLOCK), ticks),
+                **self.slow_published}
+
+    def close(self):
+        """Write the statistics file (if asked) and destroy the node."""
+        if self.stats_file:
+            stats = {"node": self.NODE_NAME,
+                     "cpu_time_running_s": time.process_time() - self.cpu_at_start, "published": self.published,
+                     "timing": self.timing() if self.started_wall is not None else None,
+                     "completed": self.done}
+            with open(self.stats_file, "w", encoding="utf-8") as stream:
+                json.dump(stats, stream, indent=1)
+        if self.truth_file:
+            self.truth.save(self.truth_file)
+        self.destroy_node()
+
+
+def main(args=None):
+    return topics.run_node(SimulatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
