@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from ctr_controller.cli import main
+from ctr_sim.robot import exposed_steps
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import inner_tube
 
@@ -54,9 +55,12 @@ def test_variable_length_fit_and_estimate(tmp_path, tube_file, capsys):
     tube = inner_tube()
     q3 = 0.02
     wrench = (2e-3, 3e-3, 0.0)
-    steps = max(4, int(np.ceil(32 * q3 / tube.length)))
-    deflection = (solve_rod(tube.exposed(q3), *wrench, steps=steps, xtol=1e-15).tip
-                  - solve_rod(tube.exposed(q3), steps=steps).tip)
+    exposed = tube.exposed(q3)
+    # the pose the robot's own grid rule gives, so that the continuum inverse is exact
+    loaded = solve_rod(exposed, *wrench, xtol=1e-15,
+                       steps=exposed_steps(tube, exposed, np.hypot(*wrench[:2]), wrench[2]))
+    unloaded = solve_rod(exposed, steps=exposed_steps(tube, exposed))
+    deflection = loaded.tip - unloaded.tip
     code, result = _json(capsys, ["prb", "estimate", str(out), "--q3", str(q3),
                                   f"--dx={float(deflection[0])!r}", f"--dy={float(deflection[1])!r}",
                                   "--dtheta", repr(float(deflection[2])), "--method", "continuum",

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from ctr_controller.kinematics import base_curvature, tip_jacobian, world_compliance, \
-    world_force, world_to_base
+    world_force
 from ctr_controller.laws import resultant_compliance
-from ctr_sim.robot import Robot, base_to_world
+from ctr_sim.robot import Robot, base_to_world, world_to_base
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube, inner_tube
 

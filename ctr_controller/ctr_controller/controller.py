@@ -25,10 +25,10 @@ import math
 import numpy as np
 
 from ctr_sim.cli_util import InputError
+from ctr_sim.robot import world_to_base
 
 from .environment import EnvironmentEstimator
-from .kinematics import inverse_3x3, tip_jacobian, world_compliance, world_force, \
-    world_to_base
+from .kinematics import inverse_3x3, tip_jacobian, world_compliance, world_force
 from .laws import Gains, IndirectHybridLaw, TaskInputs, resultant_compliance, \
     weighted_pseudo_inverse
 from .laws import architecture as architecture_named

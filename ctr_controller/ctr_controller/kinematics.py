@@ -27,14 +27,6 @@ import math
 import numpy as np
 
 
-def world_to_base(joints, tip_world):
-    """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta)."""
-    q1, q2 = joints[0], joints[1]
-    c, s = math.cos(q2), math.sin(q2)
-    x_world, y_world, theta = tip_world[0], tip_world[1], tip_world[2]
-    return np.array([c * x_world + s * y_world - q1, -s * x_world + c * y_world, theta - q2])
-
-
 def world_force(q2, wrench_base):
     """World tip force (FX, FY) from the base-frame wrench (fx, fy, m)."""
     c, s = math.cos(q2), math.sin(q2)

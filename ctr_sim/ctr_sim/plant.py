@@ -11,8 +11,13 @@ import math
 import numpy as np
 
 from .cli_util import InputError
-from .validate import number
 from .robot import Robot
+from .validate import number
+
+#: RK4 steps over the whole tube for the simulated hardware: four times the solver's default, so
+#: the plant's tip is ~250x more accurate than a model run at the default (well below 1e-10 m).
+#: Estimating micro-newtons through a ~15 kN/m tip stiffness needs that (ctr reproduce shows it).
+PLANT_STEPS = 64
 
 
 @dataclass
@@ -86,17 +91,19 @@ class SimulatedRobot:
         Tick length in s.
     seed : int
         Seed of the tracker noise, so that a run is reproducible.
+    steps : int
+        Least RK4 steps over the whole tube of the contact solve (the hardware's resolution).
     """
 
     def __init__(self, tube, wall_x, ke, joints, *, servo_time_constant=0.0, joint_limits=None,
                  tracker_noise=0.0, tracker_angle_noise=0.0, tracker_latency=0.0, dt=1e-3,
-                 seed=0):
+                 seed=0, steps=PLANT_STEPS):
         servo_time_constant = number(servo_time_constant, "servo_time_constant", 0.0, unit="s")
         tracker_noise = number(tracker_noise, "tracker_noise", 0.0, unit="m")
         tracker_angle_noise = number(tracker_angle_noise, "tracker_angle_noise", 0.0, unit="rad")
         tracker_latency = number(tracker_latency, "tracker_latency", 0.0, unit="s")
         dt = number(dt, "dt", 0.0, low_open=True, unit="s")
-        self.robot = Robot(tube)
+        self.robot = Robot(tube, steps=steps)
         self.wall_x = float(wall_x)
         self.ke = float(ke)
         self.dt = dt

@@ -42,6 +42,18 @@ def base_to_world(q1, q2, x, y, theta=0.0):
     return (q1 + x) * c - y * s, (q1 + x) * s + y * c, q2 + theta
 
 
+def world_to_base(joints, tip_world):
+    """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta).
+
+    The inverse of :func:`base_to_world`; what an estimator does with a tracked pose and the
+    joint encoders.
+    """
+    q1, q2 = joints[0], joints[1]
+    c, s = math.cos(q2), math.sin(q2)
+    x_world, y_world, theta = tip_world[0], tip_world[1], tip_world[2]
+    return np.array([c * x_world + s * y_world - q1, -s * x_world + c * y_world, theta - q2])
+
+
 @dataclass
 class ContactSolution:
     """Interaction of the robot with the spring wall.
