@@ -310,3 +310,31 @@ def test_plot_names_the_missing_topic(tmp_path):
     done = ctr(fresh_domain(), "bag", "plot", bag, timeout=60)
     assert done.returncode == 2
     assert "no status messages on /ctr/controller_status" in done.stderr
+
+
+def _sched_fifo_allowed() -> bool:
+    import os
+    import subprocess
+    import sys
+
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return hasattr(os, "sched_setscheduler") and subprocess.run([sys.executable, "-c", probe]).returncode == 0
+
+
+def test_record_at_realtime_priority(tmp_path):
+    done = ctr(fresh_domain(), "bag", "record", tmp_path / "bad", "-a", "--rt-priority", "100", timeout=30)
+    assert done.returncode == 2 and "--rt-priority: 100 is out of range [1, 99]" in done.stderr
+    if not _sched_fifo_allowed():
+        pytest.skip("this system refuses SCHED_FIFO")
+    import os
+
+    recorder = ctr_process(fresh_domain(), "bag", "record", tmp_path / "rt", "-a", "--rt-priority", "5",
+                           "--duration", "3", "--json")
+    try:
+        assert _wait_for(lambda: recorder.poll() is not None or
+                         os.sched_getscheduler(recorder.pid) == os.SCHED_FIFO, timeout=20)
+        assert os.sched_getparam(recorder.pid).sched_priority == 5
+    finally:
+        code, out, err = finish(recorder, timeout=20)
+    assert code == 0, err
+    assert json.loads(out)["path"] == str(tmp_path / "rt") and (tmp_path / "rt" / "metadata.yaml").is_file()

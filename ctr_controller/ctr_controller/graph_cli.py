@@ -178,6 +178,9 @@ def _register_bag(subparsers):
                    help="storage plugin (default %(default)s)")
     p.add_argument("--queue-depth", type=int, default=10000, metavar="N",
                    help="reader queue per topic, messages (default %(default)s: 10 s at 1 kHz)")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                   help="SCHED_FIFO priority 1-99 (0: normal, the default); next to real-time "
+                        "nodes give it one below theirs, or best-effort messages get lost")
     _add_domain(p)
     add_json_flag(p)
     p.set_defaults(func=_handler("record", "bag_record"))

@@ -205,6 +205,25 @@ def _bag_qos(profile):
                profile.avoid_ros_namespace_conventions)
 
 
+def set_realtime_priority(priority: int) -> None:
+    """Run this process (and the threads it starts later, DDS's included) at SCHED_FIFO ``priority``.
+
+    Needed next to nodes that run SCHED_FIFO themselves: at normal priority the recorder's
+    receive threads starve and best-effort messages are lost (measured with the 1 kHz graph at
+    priority 20: ~25 % lost; with the recorder at 10: none, and the loop keeps its rate).
+    """
+    if not priority:
+        return
+    if not 1 <= priority <= 99:
+        raise InputError(f"--rt-priority: {priority} is out of range [1, 99] (0: normal scheduling)")
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as err:
+        raise InputError(f"--rt-priority {priority}: SCHED_FIFO refused ({err})") from None
+
+
 def bag_record(args) -> int:
     if not args.topics and not args.all:
         raise InputError("topics: give the TOPICs to record, or -a to record all")
@@ -212,6 +231,7 @@ def bag_record(args) -> int:
         raise InputError("topics: give either TOPICs or -a, not both")
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration: {args.duration} must be > 0 s")
+    set_realtime_priority(args.rt_priority)  # before the participant: its threads inherit it
     with stop_signals() as stop, CliSession("bag_record", args.domain_id) as session:
         topics = [session.full_name(t) for t in args.topics] if args.topics else None
         recorder = Recorder(session.node, args.output, topics=topics, exclude=args.exclude,
