@@ -10,6 +10,7 @@ import importlib
 import importlib.util
 import sys
 
+from ctr_sim import topics
 from ctr_sim.cli_util import add_json_flag
 
 LAUNCHER = "ctr_controller.launcher"
@@ -196,10 +197,10 @@ def _register_bag(subparsers):
     p.add_argument("bag", metavar="DIR")
     p.add_argument("-o", "--output", default=None, metavar="FILE.png",
                    help="plot file (default DIR/tracking.png)")
-    p.add_argument("--status-topic", default="/ctr/controller_status")
-    p.add_argument("--wrench-topic", default="/ctr/true_wrench")
-    p.add_argument("--pose-topic", default="/ctr/tip_pose", help="tracked tip (default %(default)s)")
-    p.add_argument("--true-pose-topic", default="/ctr/true_tip_pose",
+    p.add_argument("--status-topic", default=topics.CONTROLLER_STATUS)
+    p.add_argument("--wrench-topic", default=topics.TRUE_WRENCH, help="true contact wrench (world)")
+    p.add_argument("--pose-topic", default=topics.TIP_POSE, help="tracked tip (default %(default)s)")
+    p.add_argument("--true-pose-topic", default=topics.TRUE_TIP_POSE,
                    help="true tip, the actual position when recorded (default %(default)s)")
     settle = p.add_mutually_exclusive_group()
     settle.add_argument("--scenario", default=None, metavar="NAME",

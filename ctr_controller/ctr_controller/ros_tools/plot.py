@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ctr_sim import topics
 from ctr_sim.cli_util import InputError, emit
 
 from .bag import bag_summary, read_topics
@@ -32,8 +33,8 @@ from .bag import bag_summary, read_topics
 DEFAULT_SETTLE_TIME = 0.1  # s, the scenarios' default (evaluation.settle_time)
 
 
-def tracking_series(bag, status_topic="/ctr/controller_status", wrench_topic="/ctr/true_wrench",
-                    pose_topic="/ctr/tip_pose", true_pose_topic="/ctr/true_tip_pose") -> tuple[dict, dict]:
+def tracking_series(bag, status_topic=topics.CONTROLLER_STATUS, wrench_topic=topics.TRUE_WRENCH,
+                    pose_topic=topics.TIP_POSE, true_pose_topic=topics.TRUE_TIP_POSE) -> tuple:
     """``(series, limits, sources)``: time series on the status times (``closed_loop.COLUMNS``
     names), the active limits of each status, and where each series came from.
 
