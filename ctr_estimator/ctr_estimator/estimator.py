@@ -24,7 +24,7 @@ from ctr_sim.cli_util import InputError
 from ctr_sim.rod import DEFAULT_STEPS
 
 from .continuum import ContinuumInverse
-from .prb import PRBModel, VariableLengthPRB, unloaded_points
+from .prb import PRBModel, VariableLengthPRB
 from .stiffness import DEFAULT_ETA, ProposedModel, check_eta, constant_stiffness, \
     prb_inverse_statics
 
@@ -93,10 +93,16 @@ class ForceEstimator:
         all three wrench components from a noisy deflection.
     tracker_noise : (float, float)
         Standard deviation of the tracked tip position (m) and angle (rad), for the weights.
+    length_resolution : float
+        A variable-length PRB model is rebuilt when q3 moves by this much (m); in between the
+        PRB of the nearest multiple is used. The unloaded tip, from which the deflection is
+        taken, is always that of the exact q3. At 1 um the stiffness differs from the exact one
+        by ~sigma * 1e-6 / q3 (5e-5 relative at 20 mm), and a q3 moving at 500 um/s rebuilds the
+        model every other tick instead of every tick.
     """
 
     def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS,
-                 point_contact=False, tracker_noise=(5e-6, 5e-4)):
+                 point_contact=False, tracker_noise=(5e-6, 5e-4), length_resolution=1e-6):
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                              f"{type(model).__name__}")
@@ -111,6 +117,10 @@ class ForceEstimator:
             raise InputError(f"tracker_noise: expected (position m, angle rad) > 0, got "
                              f"{tracker_noise!r}")
         self._weights = 1.0 / noise[[0, 0, 1]]
+        if not (math.isfinite(length_resolution) and length_resolution >= 0.0):
+            raise InputError(f"length_resolution: expected a length >= 0 in m, got "
+                             f"{length_resolution!r}")
+        self.length_resolution = float(length_resolution)
         self._continuum = ContinuumInverse(self.tube, steps=steps)
         self._per_length = OrderedDict()
 
@@ -140,25 +150,32 @@ class ForceEstimator:
                              f"(fit with --lengths for a variable-length model), got {q3!r}")
         return self.model
 
+    def _model_length(self, q3):
+        """q3 on the ``length_resolution`` grid, for the PRB-derived cache entries."""
+        if not isinstance(self.model, VariableLengthPRB) or self.length_resolution == 0.0:
+            return q3
+        q3 = self.model.check_length(q3)
+        return self.model.check_length(round(q3 / self.length_resolution)
+                                       * self.length_resolution)
+
     def _at(self, q3):
-        entry = self._per_length.get(q3)
+        key = self._model_length(q3)
+        entry = self._per_length.get(key)
         if entry is not None:
-            self._per_length.move_to_end(q3)
+            self._per_length.move_to_end(key)
             return entry
         if self.method == "continuum":
             self._continuum.check_q3(q3)
             if isinstance(self.model, VariableLengthPRB):
                 self.model.check_length(q3)
             # the PRB (for a cold start only) is built when first needed
-            entry = {"unloaded_tip": self._continuum.unloaded_tip(q3), "proposed": None}
+            entry = {"proposed": None}
         else:
-            prb = self._prb_at(q3)
-            x, y, theta = unloaded_points(prb.tube, [0.0, prb.length])
-            entry = {"unloaded_tip": np.array([x[-1], y[-1], theta]), "prb": prb,
-                     "proposed": ProposedModel(prb, self.eta)}
+            prb = self._prb_at(key)
+            entry = {"prb": prb, "proposed": ProposedModel(prb, self.eta)}
             if self.method == "constant":
                 entry["constant"] = constant_stiffness(prb)
-        self._per_length[q3] = entry
+        self._per_length[key] = entry
         if len(self._per_length) > _CACHE_SIZE:
             self._per_length.popitem(last=False)
         return entry
@@ -172,7 +189,8 @@ class ForceEstimator:
 
     def unloaded_tip(self, q3):
         """Tip pose (x, y, theta) of the unloaded exposed tube in the base frame."""
-        return self._at(q3)["unloaded_tip"].copy()
+        self._at(q3)  # checks q3 against the model's range
+        return self._continuum.unloaded_tip(q3)
 
     # -- the estimate -----------------------------------------------------------------------------
     def estimate(self, tip_pose_base, q3, warm_start=None):
@@ -195,7 +213,7 @@ class ForceEstimator:
         if pose.shape != (3,):
             raise InputError(f"tip_pose_base: expected (x, y, theta), got shape {pose.shape}")
         entry = self._at(q3)
-        deflection = pose - entry["unloaded_tip"]
+        deflection = pose - self._continuum.unloaded_tip(q3)
         if not np.all(np.isfinite(pose)):
             return _invalid(deflection, self.method, "tip_pose_base: not finite; dropped")
         if self.method == "continuum":

@@ -46,13 +46,31 @@ def integration_grid(length, s_eval=None, steps=DEFAULT_STEPS):
     Returns ``(grid, index)`` with ``grid[index] == s_eval``. Each interval between requested
     points gets ``ceil(width / (length / steps))`` equal steps. Grids are cached (read-only).
     """
-    key = None if s_eval is None else tuple(np.asarray(s_eval, dtype=float).ravel())
-    return _cached_grid(float(length), key, int(steps))
+    if s_eval is None:
+        return _uniform_grid(float(length), int(steps))
+    return _cached_grid(float(length), tuple(np.asarray(s_eval, dtype=float).ravel()),
+                        int(steps))
+
+
+@lru_cache(maxsize=64)
+def _unit_grid(steps):
+    return np.linspace(0.0, 1.0, steps + 1)
+
+
+@lru_cache(maxsize=1024)
+def _uniform_grid(length, steps):
+    """Equal steps and the tip only: the 1 kHz case, where the length may change every tick."""
+    grid = length * _unit_grid(steps)
+    grid[-1] = length
+    index = np.array([steps])
+    grid.flags.writeable = False
+    index.flags.writeable = False
+    return grid, index
 
 
 @lru_cache(maxsize=256)
 def _cached_grid(length, s_eval, steps):
-    s_eval = np.array([length] if s_eval is None else s_eval, dtype=float).ravel()
+    s_eval = np.array(s_eval, dtype=float)
     if s_eval.size == 0:
         raise InputError("s_eval: expected at least one arc length")
     if not np.all(np.isfinite(s_eval)) or s_eval.min() < 0.0 or \
