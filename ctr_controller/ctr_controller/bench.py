@@ -18,22 +18,12 @@ process as the step, so ``controller_law_s / controller_estimate_s`` is meaningf
 import copy
 import time
 
+from ctr_sim.bench import best_time
+
 from .closed_loop import run_scenario
 from .scenario import load_scenario
 
 SCENARIO = "case1-soft-a"
-
-
-def best_time(func, repeats, rounds=5):
-    """Best (over rounds) mean time of one call in s: robust to a busy machine."""
-    func()
-    best = float("inf")
-    for _ in range(rounds):
-        start = time.perf_counter()
-        for _ in range(repeats):
-            func()
-        best = min(best, (time.perf_counter() - start) / repeats)
-    return best
 
 
 def _in_contact(scenario, method=None, settle=0.5):

@@ -49,6 +49,7 @@ import numpy as np
 from ctr_sim.cli_util import InputError
 from ctr_sim.robot import KE_RANGE, Robot
 from ctr_sim.tube import Tube, load_tube
+from ctr_sim.validate import number, read_yaml
 
 from .controller import WORKING_MODES, HybridController
 from .laws import ARCHITECTURES, Gains
@@ -81,22 +82,6 @@ def shipped_scenarios():
 
 
 # -- field readers ------------------------------------------------------------------------------
-def _number(value, field, low=-math.inf, high=math.inf, *, open_low=False, unit=""):
-    if isinstance(value, bool) or value is None or isinstance(value, (list, dict)):
-        raise InputError(f"{field}: expected a number{' in ' + unit if unit else ''}, "
-                         f"got {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{field}: expected a number, got {value!r}") from None
-    bad_low = number <= low if open_low else number < low
-    if not math.isfinite(number) or bad_low or number > high:
-        bracket = "(" if open_low else "["
-        raise InputError(f"{field}: expected a finite number in {bracket}{low:g}, {high:g}]"
-                         f"{' ' + unit if unit else ''}, got {value!r}")
-    return number
-
-
 def _section(data, name, required=True):
     if name not in data:
         if required:
@@ -121,7 +106,7 @@ def _choice(value, field, choices):
 def _vector(value, field, size):
     if not isinstance(value, (list, tuple)) or len(value) != size:
         raise InputError(f"{field}: expected a list of {size} numbers, got {value!r}")
-    return [_number(v, f"{field}[{i}]") for i, v in enumerate(value)]
+    return [number(v, f"{field}[{i}]") for i, v in enumerate(value)]
 
 
 def _resolve(path, base):
@@ -166,9 +151,9 @@ class Scenario:
         self._read_safety(data)
         self._read_tracker(data)
         evaluation = _section(data, "evaluation", required=False)
-        self.settle_time = _number(evaluation.get("settle_time", 0.1), "evaluation.settle_time",
+        self.settle_time = number(evaluation.get("settle_time", 0.1), "evaluation.settle_time",
                                    0.0, 60.0, unit="s")
-        self.duration = _number(data.get("duration"), "duration", 0.0, 3600.0, open_low=True,
+        self.duration = number(data.get("duration"), "duration", 0.0, 3600.0, low_open=True,
                                 unit="s")
         self._prb_model = None
 
@@ -215,7 +200,7 @@ class Scenario:
                              f"({length!r} m)")
         if abs(self.joint_limits[1]).max() >= 2 * math.pi:
             raise InputError("joints.limits.q2: expected angles within (-2 pi, 2 pi) rad")
-        self.servo_time_constant = _number(joints.get("servo_time_constant", 0.0),
+        self.servo_time_constant = number(joints.get("servo_time_constant", 0.0),
                                            "joints.servo_time_constant", 0.0, 1.0, unit="s")
 
     def _read_prb(self, data, base_dir):
@@ -245,7 +230,7 @@ class Scenario:
         estimator = _section(data, "estimator", required=False)
         self.estimator_method = _choice(estimator.get("method", "proposed"),
                                         "estimator.method", ESTIMATOR_METHODS)
-        self.eta = _number(estimator.get("eta", 0.5), "estimator.eta", -10.0, 10.0)
+        self.eta = number(estimator.get("eta", 0.5), "estimator.eta", -10.0, 10.0)
         point_contact = estimator.get("point_contact", False)
         if not isinstance(point_contact, bool):
             raise InputError(f"estimator.point_contact: expected true or false, got "
@@ -256,15 +241,15 @@ class Scenario:
         environment = _section(data, "environment")
         if "ke" not in environment:
             raise InputError("environment.ke: required (wall stiffness, N/m)")
-        self.ke = _number(environment["ke"], "environment.ke", *KE_RANGE, unit="N/m")
+        self.ke = number(environment["ke"], "environment.ke", *KE_RANGE, unit="N/m")
         given = {"wall_gap", "wall_x"} & set(environment)
         if len(given) != 1:
             raise InputError("environment: give exactly one of wall_gap (m from the unloaded "
                              "tip at the initial joints) or wall_x (m, world X of the surface)")
         if "wall_x" in environment:
-            self.wall_x = _number(environment["wall_x"], "environment.wall_x", unit="m")
+            self.wall_x = number(environment["wall_x"], "environment.wall_x", unit="m")
         else:
-            gap = _number(environment["wall_gap"], "environment.wall_gap", -0.01, 0.01, unit="m")
+            gap = number(environment["wall_gap"], "environment.wall_gap", -0.01, 0.01, unit="m")
             self.wall_x = self.free_tip()[0] + gap
 
     def _read_controller(self, data):
@@ -273,17 +258,17 @@ class Scenario:
                                     "controller.working_mode", tuple(WORKING_MODES))
         self.architecture = _choice(controller.get("architecture", "hybrid"),
                                     "controller.architecture", tuple(ARCHITECTURES))
-        self.rate = _number(controller.get("rate", 1000.0), "controller.rate", 1.0, 1e5,
+        self.rate = number(controller.get("rate", 1000.0), "controller.rate", 1.0, 1e5,
                             unit="Hz")
         guess = controller.get("ke_guess")
         self.ke_guess = None if guess is None else \
-            _number(guess, "controller.ke_guess", *KE_RANGE, unit="N/m")
-        self.contact_threshold = _number(controller.get("contact_threshold", 2e-5),
+            number(guess, "controller.ke_guess", *KE_RANGE, unit="N/m")
+        self.contact_threshold = number(controller.get("contact_threshold", 2e-5),
                                          "controller.contact_threshold", 0.0, FORCE_CEILING,
-                                         open_low=True, unit="N")
-        self.approach_speed = _number(controller.get("approach_speed", 2e-4),
+                                         low_open=True, unit="N")
+        self.approach_speed = number(controller.get("approach_speed", 2e-4),
                                       "controller.approach_speed", 0.0, TIP_SPEED,
-                                      open_low=True, unit="m/s")
+                                      low_open=True, unit="m/s")
         weights = controller.get("joint_weights")
         self.joint_weights = None if weights is None else \
             np.array(_vector(weights, "controller.joint_weights", 3))
@@ -306,8 +291,8 @@ class Scenario:
                     continue
                 if key not in section:
                     raise InputError(f"gains.{loop}.{key}: required")
-                values[f"{loop}_{key}"] = _number(section[key], f"gains.{loop}.{key}", 0.0)
-        values["normal_kp"] = _number(gains.get("normal_kp", 0.0), "gains.normal_kp", 0.0)
+                values[f"{loop}_{key}"] = number(section[key], f"gains.{loop}.{key}", 0.0)
+        values["normal_kp"] = number(gains.get("normal_kp", 0.0), "gains.normal_kp", 0.0)
         self.gains = Gains(**values)
 
     def _read_reference(self, data):
@@ -322,9 +307,9 @@ class Scenario:
     def _read_safety(self, data):
         safety = _section(data, "safety", required=False)
         self.safety = SafetyLimits(
-            _number(safety.get("force_ceiling", FORCE_CEILING), "safety.force_ceiling", 0.0,
-                    open_low=True, unit="N"),
-            _number(safety.get("tip_speed", TIP_SPEED), "safety.tip_speed", 0.0, open_low=True,
+            number(safety.get("force_ceiling", FORCE_CEILING), "safety.force_ceiling", 0.0,
+                    low_open=True, unit="N"),
+            number(safety.get("tip_speed", TIP_SPEED), "safety.tip_speed", 0.0, low_open=True,
                     unit="m/s"))
         if self.contact_threshold >= self.safety.force_ceiling:
             raise InputError("controller.contact_threshold: expected below safety.force_ceiling")
@@ -333,11 +318,11 @@ class Scenario:
 
     def _read_tracker(self, data):
         tracker = _section(data, "tracker", required=False)
-        self.tracker_noise = _number(tracker.get("noise", 0.0), "tracker.noise", 0.0, 0.01,
+        self.tracker_noise = number(tracker.get("noise", 0.0), "tracker.noise", 0.0, 0.01,
                                      unit="m")
-        self.tracker_angle_noise = _number(tracker.get("angle_noise", 0.0),
+        self.tracker_angle_noise = number(tracker.get("angle_noise", 0.0),
                                            "tracker.angle_noise", 0.0, 1.0, unit="rad")
-        self.tracker_latency = _number(tracker.get("latency", 0.0), "tracker.latency", 0.0,
+        self.tracker_latency = number(tracker.get("latency", 0.0), "tracker.latency", 0.0,
                                        1.0, unit="s")
         seed = tracker.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -471,8 +456,6 @@ def _tube_key(tube):
 
 def load_scenario(name_or_path):
     """A :class:`Scenario` from a shipped name (e.g. ``case1-soft-a``) or a YAML path."""
-    import yaml
-
     if isinstance(name_or_path, Scenario):
         return name_or_path
     path = Path(name_or_path)
@@ -481,12 +464,9 @@ def load_scenario(name_or_path):
     if not path.exists():
         raise InputError(f"scenario: no file {str(name_or_path)!r} and no shipped scenario of "
                          f"that name (shipped: {', '.join(shipped_scenarios())})")
-    with open(path, encoding="utf-8") as stream:
-        try:
-            data = yaml.safe_load(stream)
-        except yaml.YAMLError as err:
-            raise InputError(f"{path}: not valid YAML ({err})") from None
     try:
-        return Scenario(data, base_dir=path.parent, source=str(path))
+        return read_yaml(path, lambda data: Scenario(data, base_dir=path.parent,
+                                                     source=str(path)))
     except InputError as err:
-        raise InputError(f"{path.name}: {err}") from None
+        # name the file, not its whole path, first: scenario files live in the package
+        raise InputError(str(err).replace(str(path), path.name, 1)) from None

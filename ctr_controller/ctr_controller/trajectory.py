@@ -17,24 +17,14 @@ from dataclasses import dataclass
 import math
 
 from ctr_sim.cli_util import InputError
+from ctr_sim.validate import number
 
 
 def _number(data, key, field, *, positive=False, allow_zero=True):
     if key not in data:
         raise InputError(f"{field}.{key}: required")
-    value = data[key]
-    if isinstance(value, bool) or value is None:
-        raise InputError(f"{field}.{key}: expected a number, got {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{field}.{key}: expected a number, got {value!r}") from None
-    if not math.isfinite(number):
-        raise InputError(f"{field}.{key}: expected a finite number, got {value!r}")
-    if positive and (number < 0.0 or (number == 0.0 and not allow_zero)):
-        raise InputError(f"{field}.{key}: expected a number {'>=' if allow_zero else '>'} 0, "
-                         f"got {number!r}")
-    return number
+    return number(data[key], f"{field}.{key}", 0.0 if positive else -math.inf,
+                  low_open=positive and not allow_zero)
 
 
 @dataclass(frozen=True)

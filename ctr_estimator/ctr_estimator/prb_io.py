@@ -18,12 +18,11 @@ One YAML file carries everything an estimator needs, SI units throughout::
     samples: {lengths: [...], k1: [...], k2: [...]}                       # the fitted points
     fit: {...}                   # optional: errors (Eq. 2.17, %), load grid, timing
 """
-import math
-
 import numpy as np
 
 from ctr_sim.cli_util import InputError
 from ctr_sim.tube import Tube
+from ctr_sim.validate import number, read_yaml
 
 from .prb import PowerLaw, PRBModel, VariableLengthPRB, check_dof
 
@@ -84,16 +83,6 @@ def _numbers(value, name, size=None):
     return array
 
 
-def _number(value, name):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(number):
-        raise InputError(f"{name}: expected a finite number, got {value!r}")
-    return number
-
-
 def from_dict(data):
     """Build the model from the YAML mapping; every field is checked with a named error."""
     if not isinstance(data, dict):
@@ -115,7 +104,7 @@ def from_dict(data):
                                        dof),
                         _numbers(_field(data, "stiffness", ""), "stiffness", dof),
                         _numbers(_field(data, "rest_angles", ""), "rest_angles", dof),
-                        _number(_field(data, "tip_offset", ""), "tip_offset"))
+                        number(_field(data, "tip_offset", ""), "tip_offset"))
     if kind == "variable_length":
         laws = _field(data, "power_law", "")
         if not isinstance(laws, dict):
@@ -128,11 +117,11 @@ def from_dict(data):
             law = _field(laws, name, "power_law.")
             if not isinstance(law, dict):
                 raise InputError(f"power_law.{name}: expected {{kappa: number, sigma: number}}")
-            kappa = _number(_field(law, "kappa", f"power_law.{name}."),
+            kappa = number(_field(law, "kappa", f"power_law.{name}."),
                             f"power_law.{name}.kappa")
             if kappa <= 0.0:
                 raise InputError(f"power_law.{name}.kappa: expected a number > 0, got {kappa!r}")
-            parsed[name] = PowerLaw(kappa, _number(_field(law, "sigma", f"power_law.{name}."),
+            parsed[name] = PowerLaw(kappa, number(_field(law, "sigma", f"power_law.{name}."),
                                                    f"power_law.{name}.sigma"))
         length_range = _numbers(_field(data, "length_range", ""), "length_range", 2)
         samples = data.get("samples") or {}
@@ -144,14 +133,4 @@ def from_dict(data):
 
 def load_prb(path):
     """Read a model file written by :func:`save_prb` (``ctr prb fit -o``)."""
-    import yaml
-
-    with open(path, encoding="utf-8") as stream:
-        try:
-            data = yaml.safe_load(stream)
-        except yaml.YAMLError as err:
-            raise InputError(f"{path}: not valid YAML ({err})") from None
-    try:
-        return from_dict(data)
-    except InputError as err:
-        raise InputError(f"{path}: {err}") from None
+    return read_yaml(path, from_dict)
