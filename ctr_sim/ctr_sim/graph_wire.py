@@ -43,7 +43,11 @@ def _resolve(msg, path):
     *parents, last = path.split(".")
     obj = msg
     for name in parents:
-        obj = getattr(obj, name)
+        if name.endswith("]"):
+            name, index = name[:-1].split("[")
+            obj = getattr(obj, name)[int(index)]
+        else:
+            obj = getattr(obj, name)
     if last.endswith("]"):
         name, index = last[:-1].split("[")
         return getattr(obj, name), int(index)
@@ -68,9 +72,12 @@ class Layout:
     fields : sequence of str
         Dotted paths of float64, int32 or uint32 fields (``header.stamp.sec`` is int32 but holds
         non-negative times here and is packed as unsigned), in the order of pack/unpack values.
+    readable : bool
+        False for a layout only ever packed: skips finding the padding, which :meth:`unpack`
+        needs (costly for big messages).
     """
 
-    def __init__(self, template, fields):
+    def __init__(self, template, fields, readable=True):
         self.msg_type = type(template)
         self.fields = tuple(fields)
         kinds = []
@@ -100,11 +107,14 @@ class Layout:
         fields = set()
         for offset, packer in zip(self.offsets, self.structs):
             fields.update(range(offset, offset + packer.size))
-        with _native_stderr_silenced():  # the C deserializer prints on corrupted lengths
-            meaningful = [i for i in range(self.size)
-                          if i not in fields and not self._is_padding(data, i, template)]
-        for i in set(range(self.size)) - fields - set(meaningful):
+        padding = set()
+        if readable:
+            with _native_stderr_silenced():  # the C deserializer prints on corrupted lengths
+                padding = self._padding(data, [i for i in range(self.size) if i not in fields],
+                                        template)
+        for i in padding:
             data[i] = 0
+        meaningful = [i for i in range(self.size) if i not in fields and i not in padding]
         self.template = bytes(data)
         # runs of bytes that must equal the template for the fast unpack to apply
         self.constant = []
@@ -114,17 +124,45 @@ class Layout:
             else:
                 self.constant.append([i, i + 1])
         self.constant = [(begin, end, self.template[begin:end]) for begin, end in self.constant]
+        self.readable = readable
         self._buffer = bytearray(self.template)
         self._pack = tuple(zip(self.structs, self.offsets))
 
-    def _is_padding(self, data, index, reference):
-        """True when flipping byte ``index`` of ``data`` leaves the message the same."""
-        mutated = bytearray(data)
-        mutated[index] ^= 0xFF
-        try:
-            return deserialize_message(bytes(mutated), self.msg_type) == reference
-        except Exception:  # a corrupted length: the byte matters
-            return False
+    def _padding(self, data, candidates, reference):
+        """The bytes among ``candidates`` that the deserializer ignores (alignment padding).
+
+        Flips a group of bytes at once and splits it only when the message changes, so a
+        message of n bytes takes O(runs log n) deserializations, not n.
+        """
+        padding = set()
+
+        def unchanged(group):
+            mutated = bytearray(data)
+            for i in group:
+                mutated[i] ^= 0xFF
+            try:
+                return deserialize_message(bytes(mutated), self.msg_type) == reference
+            except Exception:  # a corrupted length: these bytes matter
+                return False
+
+        def probe(group):
+            if unchanged(group):
+                padding.update(group)
+            elif len(group) > 1:
+                probe(group[:len(group) // 2])
+                probe(group[len(group) // 2:])
+
+        runs, run = [], []
+        for i in candidates:
+            if run and i != run[-1] + 1:
+                runs.append(run)
+                run = []
+            run.append(i)
+        if run:
+            runs.append(run)
+        for run in runs:
+            probe(run)
+        return padding
 
     def pack(self, *values):
         """CDR bytes of the template with ``values`` in ``fields`` order."""
@@ -135,6 +173,8 @@ class Layout:
 
     def unpack(self, data):
         """The field values of ``data`` (a tuple), or None when its layout is not the template's."""
+        if not self.readable:
+            raise TypeError(f"this {self.msg_type.__name__} layout is for packing only")
         if len(data) != self.size:
             return None
         for begin, end, expected in self.constant:
@@ -271,3 +311,22 @@ def planar_orientation(theta):
     import math
 
     return math.sin(0.5 * theta), math.cos(0.5 * theta)
+
+
+def planar_path_layout(frame_id, points):
+    """nav_msgs/Path of ``points`` planar poses in ``frame_id``, each stamped like the path:
+    (sec, nanosec, then per pose sec, nanosec, x, y, qz, qw). For packing only."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    msg = Path()
+    msg.header.frame_id = frame_id
+    fields = list(STAMP)
+    for i in range(points):
+        pose = PoseStamped()
+        pose.header.frame_id = frame_id
+        msg.poses.append(pose)
+        fields += [f"poses[{i}].header.stamp.sec", f"poses[{i}].header.stamp.nanosec",
+                   f"poses[{i}].pose.position.x", f"poses[{i}].pose.position.y",
+                   f"poses[{i}].pose.orientation.z", f"poses[{i}].pose.orientation.w"]
+    return Layout(msg, fields, readable=False)

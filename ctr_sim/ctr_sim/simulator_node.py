@@ -8,7 +8,9 @@ true), then the evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pos
 
 Modes (parameter ``mode``):
 
-``realtime``  a wall-clock timer ticks at ``rate``; whatever setpoint arrived last is applied.
+``realtime``  a metronome thread ticks at ``rate`` on absolute wall-clock deadlines (no drift;
+              a deadline missed by whole periods skips them and counts them as missed);
+              whatever setpoint arrived last is applied.
 ``lockstep``  the next tick happens when the setpoint answering this tick arrives (its stamp is
               this tick's stamp), so a run is deterministic and equals ``ctr sim run``. If no
               answer comes within ``lockstep_timeout`` s of wall time, the simulator ticks on
@@ -21,6 +23,8 @@ joint limits) is dropped with one warning; the joints stay where they are.
 """
 import json
 import math
+import sys
+import threading
 import time
 
 import numpy as np
@@ -56,13 +60,6 @@ def _requirements(entries, name):
     return parsed
 
 
-def set_pose(pose, x, y, theta):
-    """Planar pose (x, y, theta about z) into a geometry_msgs/Pose."""
-    pose.position.x, pose.position.y, pose.position.z = float(x), float(y), 0.0
-    pose.orientation.x = pose.orientation.y = 0.0
-    pose.orientation.z, pose.orientation.w = math.sin(0.5 * theta), math.cos(0.5 * theta)
-
-
 class SimulatorNode(Node):
     """The simulated robot and tracker; see the module docstring. ``kwargs`` go to ``Node``."""
 
@@ -80,9 +77,6 @@ class SimulatorNode(Node):
             tracker_noise=self.tracker_noise, tracker_angle_noise=self.tracker_angle_noise,
             tracker_latency=self.tracker_latency, dt=self.dt, seed=self.seed)
         self.setpoint = self.plant.setpoint.copy()
-        # load the compiled contact kernel now rather than stall the tick of the first touch
-        free_x = self.plant.robot.free_tip(*self.plant.state.joints)[0]
-        self.plant.robot.solve_contact(*self.plant.state.joints, free_x - 1e-6, self.ke)
         self.total_ticks = int(round(self.duration * self.rate)) if self.duration > 0 else None
 
         stream = topics.stream_qos(self.mode)
@@ -101,12 +95,15 @@ class SimulatorNode(Node):
         self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
         self.wrench_wire = graph_wire.planar_wrench_layout(topics.WORLD_FRAME)
         self.clock_wire = graph_wire.clock_layout()
+        self.shape_wire = graph_wire.planar_path_layout(topics.WORLD_FRAME,
+                                                        self.shape_points + 1)
 
         self.tick = -1                  # index of the last published tick
         self.started_wall = None
         self.outstanding = {}           # tick -> wall time its measurements went out
         self.latencies = topics.LatencyHistogram()   # one per answered tick
         self.window = []                # latencies since the last LoopTiming
+        self.unanswered = []            # the first 1000 ticks never answered, for diagnosis
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
         self._last_publish_wall = None
         self.counts = {"missed_unanswered": 0, "missed_overrun": 0, "late": 0,
@@ -116,7 +113,11 @@ class SimulatorNode(Node):
             if self.shape_rate > 0 else None
         self.truth = topics.RowLog(("stamp_ns", "true_force", "true_tip_x", "true_tip_y",
                                     "plant_in_contact", "solver_ok"))
+        self._warm_up()
         self.tick_timer = None
+        self.lock = threading.Lock()    # the metronome thread and the callbacks share the plant
+        self.metronome = None
+        self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
         self.cpu_at_start = time.process_time()
         self.get_logger().info(
@@ -176,6 +177,16 @@ class SimulatorNode(Node):
         self.truth_file = declare("truth_log", "", "write the true force and tip per tick (.npz)"
                                   " here on exit, for the evaluation of the run")
 
+    def _warm_up(self):
+        """Run once what the first touch and the first reports would otherwise stall a tick
+        with (compiled kernels loading, first calls)."""
+        joints = self.plant.state.joints
+        robot = self.plant.robot
+        robot.solve_contact(*joints, robot.free_tip(*joints)[0] - 1e-6, self.ke)
+        if self._shape_every is not None:
+            robot.shape(*joints, (-1e-4, 0.0, 0.0), self.shape_points)
+        LoopTiming(latency_p50=float(np.percentile(np.zeros(2), [50, 99])[0]))
+
     # -- start ----------------------------------------------------------------------------------
     def _connections_missing(self):
         own = {topics.JOINT_STATES: self.joint_pub, topics.TIP_POSE: self.pose_pub,
@@ -202,26 +213,62 @@ class SimulatorNode(Node):
         self.start_timer = None
         self.started_wall = time.perf_counter()
         self._timing_mark = (self.started_wall, 0)
-        self.get_logger().info("graph connected: running")
         self._publish_tick()
-        if self.mode == "realtime":
-            self.tick_timer = self.create_timer(self.dt, self._on_timer)
-        else:
-            self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4),
-                                                self._lockstep_watchdog)
+        # Tick 0 is answered before the clock starts: then every node is up and spinning and
+        # every link matched, and no real-time tick goes unheard while they start.
+        self.awaiting_first_answer = any(topic == topics.JOINT_SETPOINT
+                                         for topic, _ in self.required_publishers)
+        self.get_logger().info("graph connected" + (": waiting for the answer to tick 0"
+                                                    if self.awaiting_first_answer else ""))
+        self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4),
+                                            self._watchdog)
         self.create_timer(TIMING_PERIOD, self._publish_timing)
+        if not self.awaiting_first_answer:
+            self._start_clock()
+
+    def _start_clock(self):
+        self.awaiting_first_answer = False
+        self.started_wall = time.perf_counter()
+        self._timing_mark = (self.started_wall, self.tick)
+        self.get_logger().info(f"running ({self.mode})")
+        if self.mode == "realtime":
+            self.destroy_timer(self.tick_timer)
+            self.tick_timer = None
+            # rclpy timers drift (the next call is due a period after the last one ran) and the
+            # EventsExecutor has no guard conditions: a thread keeps the deadlines
+            sys.setswitchinterval(5e-4)  # the metronome waits at most this for the GIL
+            self.metronome = threading.Thread(target=self._metronome, daemon=True,
+                                              name="metronome")
+            self.metronome.start()
 
     # -- ticks ----------------------------------------------------------------------------------
-    def _on_timer(self):
-        now = time.perf_counter()
-        # periods the timer skipped because this process was late
-        behind = int((now - self.started_wall) / self.dt + 0.5) - (self.tick + 1)
-        if behind > self.counts["missed_overrun"]:
-            self.counts["missed_overrun"] = behind
-        self._advance()
+    def _metronome(self):
+        deadline = self.started_wall + self.dt
+        while not self.done:
+            wait = deadline - time.perf_counter()
+            if wait > 0.0:
+                time.sleep(wait)
+            with self.lock:
+                if self.done:
+                    return
+                late = int((time.perf_counter() - deadline) / self.dt)
+                if late > 0:  # whole periods passed: they are lost, not caught up in a burst
+                    self.counts["missed_overrun"] += late
+                    deadline += late * self.dt
+                self._advance()
+            deadline += self.dt
 
-    def _lockstep_watchdog(self):
+    def _watchdog(self):
+        with self.lock:
+            self._watchdog_locked()
+
+    def _watchdog_locked(self):
         if self.done or time.perf_counter() - self._last_publish_wall < self.lockstep_timeout:
+            return
+        if self.awaiting_first_answer:
+            self.get_logger().warning(f"no answer to tick 0 within {self.lockstep_timeout:g} s;"
+                                      " starting anyway")
+            self._start_clock()
             return
         self.counts["lockstep_timeouts"] += 1
         self.get_logger().warning(
@@ -268,23 +315,20 @@ class SimulatorNode(Node):
         for tick in [t for t in self.outstanding if t < before]:
             del self.outstanding[tick]
             self.counts["missed_unanswered"] += 1
+            if len(self.unanswered) < 1000:
+                self.unanswered.append(tick)
 
     def _publish_shape(self, state):
-        joints = state.joints
-        x, y = self.plant.robot.shape(*joints, state.contact.wrench_base, self.shape_points)
+        x, y = self.plant.robot.shape(*state.joints, state.contact.wrench_base, self.shape_points)
         x = np.concatenate(([0.0], x))   # from the entry port along the shaft
         y = np.concatenate(([0.0], y))
-        heading = np.arctan2(np.diff(y), np.diff(x))
-        heading = np.append(heading, state.tip[2])
-        path = Path()
-        path.header.frame_id = topics.WORLD_FRAME
-        topics.to_stamp(state.time, path.header.stamp)
-        for xi, yi, hi in zip(x, y, heading):
-            pose = PoseStamped()
-            pose.header = path.header
-            set_pose(pose.pose, xi, yi, hi)
-            path.poses.append(pose)
-        self.shape_pub.publish(path)
+        heading = np.append(np.arctan2(np.diff(y), np.diff(x)), state.tip[2])
+        sec, nanosec = graph_wire.split_time(state.time)
+        values = [sec, nanosec]
+        for xi, yi, qz, qw in zip(x.tolist(), y.tolist(), np.sin(0.5 * heading).tolist(),
+                                  np.cos(0.5 * heading).tolist()):
+            values += (sec, nanosec, xi, yi, qz, qw)
+        self.shape_pub.publish(self.shape_wire.pack(*values))
         self.slow_published[topics.TUBE_SHAPE] += 1
 
     # -- setpoints ------------------------------------------------------------------------------
@@ -302,6 +346,10 @@ class SimulatorNode(Node):
         return int(round((sec + nanosec * 1e-9) * self.rate)), values
 
     def on_setpoint(self, data):
+        with self.lock:
+            self._on_setpoint(data)
+
+    def _on_setpoint(self, data):
         try:
             answered, setpoint = self._checked_setpoint(data)
         except graph_wire.BadMessage as problem:
@@ -312,6 +360,12 @@ class SimulatorNode(Node):
         self.counts["setpoints"] += 1
         self.setpoint = setpoint
         sent = self.outstanding.pop(answered, None)
+        if self.awaiting_first_answer:
+            if answered == 0:   # the start-up handshake, not a latency sample
+                self._start_clock()
+                if self.mode == "lockstep":
+                    self._advance()
+            return
         if sent is not None:
             latency = time.perf_counter() - sent
             self.latencies.add(latency)
@@ -335,6 +389,10 @@ class SimulatorNode(Node):
                 **self.counts}
 
     def _publish_timing(self):
+        with self.lock:
+            self._publish_timing_locked()
+
+    def _publish_timing_locked(self):
         now = time.perf_counter()
         mark_wall, mark_tick = self._timing_mark
         self._timing_mark = (now, self.tick)
@@ -369,12 +427,15 @@ class SimulatorNode(Node):
                 **self.slow_published}
 
     def close(self):
-        """Write the statistics file (if asked) and destroy the node."""
+        """Stop ticking, write the statistics and logs (if asked) and destroy the node."""
+        self.done = True
+        if self.metronome is not None:
+            self.metronome.join(1.0)
         if self.stats_file:
             stats = {"node": self.NODE_NAME,
                      "cpu_time_running_s": time.process_time() - self.cpu_at_start, "published": self.published,
                      "timing": self.timing() if self.started_wall is not None else None,
-                     "completed": self.done}
+                     "completed": self.done, "unanswered_ticks": self.unanswered}
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)
         if self.truth_file:

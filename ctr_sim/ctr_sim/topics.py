@@ -294,6 +294,7 @@ def run_node(factory, args=None):
 
     A bad parameter or file ends the node with one line naming it (exit code 2).
     """
+    import gc
     import sys
 
     import rclpy
@@ -310,6 +311,10 @@ def run_node(factory, args=None):
     node = None
     try:
         node = factory()
+        # what exists now (modules, models, caches) is never garbage: keep the collector's
+        # pauses out of the ticks
+        gc.collect()
+        gc.freeze()
         spin(node)
         return getattr(node, "exit_code", 0)
     except (InputError, FileNotFoundError) as err:
