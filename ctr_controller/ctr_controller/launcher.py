@@ -119,9 +119,11 @@ def _dump_yaml(path, data):
         yaml.safe_dump(data, stream, sort_keys=False)
 
 
-def node_parameters(scenario, mode, duration, run_dir, recording):
+def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True):
     """Per-node ROS parameters for ``scenario`` (and the files they point to, in ``run_dir``).
 
+    ``recording``: a recorder subscribes to every topic; ``monitored``: the launcher's monitor
+    listens to the loop timing. The simulator starts when all these subscriptions are there.
     Returns {node name: parameter dict}. The simulator gets the plant physics, the estimator the
     PRB file and method, the controller the scenario itself (written out with absolute paths).
     """
@@ -145,7 +147,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording):
         topics.JOINT_STATES: 2 + extra, topics.TIP_POSE: 2 + extra,
         topics.TRUE_WRENCH: extra, topics.TRUE_TIP_POSE: extra,
         topics.CLOCK: extra + (2 if lockstep else 0),   # use_sim_time nodes listen to /clock
-        topics.TUBE_SHAPE: extra, topics.LOOP_TIMING: 1 + extra,
+        topics.TUBE_SHAPE: extra, topics.LOOP_TIMING: int(monitored) + extra,
         topics.WRENCH_ESTIMATE: 1 + extra, topics.ESTIMATED_WRENCH: extra,
         topics.TIP_DEFLECTION: extra, topics.JOINT_SETPOINT: 1 + extra,
         topics.CONTROLLER_STATUS: extra}
@@ -399,6 +401,8 @@ class Launch:
         if args.record is not None:
             argv = [str(Path(sys.executable).parent / "ctr"), "bag", "record", args.record,
                     *GRAPH_TOPICS, "--domain-id", str(self.domain_id)]
+            if priority > 0:   # below the nodes, above everything else: it must keep up
+                argv += ["--rt-priority", str(max(1, priority - 10))]
             recorder_env = dict(self.env, CTR_RT_PRIORITY="0")
             self.recorder = Process("recorder", argv, recorder_env, output)
         self.monitor = None
@@ -420,6 +424,7 @@ class Launch:
                 self.recorder.start()
             for process in self.nodes.values():
                 process.start()
+            self._write_pids()
             self.say(f"ROS_DOMAIN_ID={self.domain_id}: {self.scenario.name}, {self.args.mode}, "
                      f"{self.duration:g} s; SCHED_FIFO priority {self.rt_priority or 'off'}; "
                      f"inspect with: ctr topic list --domain-id {self.domain_id}")
@@ -431,6 +436,14 @@ class Launch:
             self.monitor.close()
         self.wall_time = time.monotonic() - started
         return code
+
+    def _write_pids(self):
+        """run_dir/pids.json: {process name: pid} of what runs now (for tools and tests)."""
+        import json
+
+        processes = [*self.nodes.values(), self.recorder]
+        pids = {p.name: p.popen.pid for p in processes if p is not None and p.popen is not None}
+        (self.run_dir / "pids.json").write_text(json.dumps(pids))
 
     def _on_signal(self, signum, _frame):
         self.interrupted = True
@@ -478,6 +491,7 @@ class Launch:
         argv = node_command(process.name, self.run_dir / f"{process.name}.params.yaml", extra)
         self.say(f"restarting '{process.name}' ({process.restarts}/{MAX_RESTARTS})")
         process.start(argv)
+        self._write_pids()
 
     def _stop_all(self):
         for name in ("simulator", "controller", "estimator"):

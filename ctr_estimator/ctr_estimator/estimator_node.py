@@ -17,7 +17,6 @@ tare). The node holds no other state: a restarted estimator picks up where the o
 """
 from collections import deque
 import json
-import math
 import time
 
 import numpy as np
@@ -31,22 +30,11 @@ from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 
 from ctr_sim import graph_wire, topics
 from ctr_sim.cli_util import InputError
+from ctr_sim.robot import world_to_base
 
 from .estimator import METHODS, ForceEstimator
 
 JOINT_HISTORY = 256  # joint readings kept for pairing with delayed poses (0.26 s at 1 kHz)
-
-
-def world_to_base(joints, tip_world):
-    """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta).
-
-    The inverse of ``ctr_sim.robot.base_to_world``, written as ``ctr_controller.kinematics``
-    writes it (which this package may not import), so both give the same bits.
-    """
-    q1, q2 = joints[0], joints[1]
-    c, s = math.cos(q2), math.sin(q2)
-    x_world, y_world, theta = tip_world[0], tip_world[1], tip_world[2]
-    return np.array([c * x_world + s * y_world - q1, -s * x_world + c * y_world, theta - q2])
 
 
 class EstimatorNode(Node):

@@ -112,7 +112,8 @@ class SimulatorNode(Node):
         self._shape_every = max(1, int(round(self.rate / self.shape_rate))) \
             if self.shape_rate > 0 else None
         self.truth = topics.RowLog(("stamp_ns", "true_force", "true_tip_x", "true_tip_y",
-                                    "plant_in_contact", "solver_ok"))
+                                    "plant_in_contact", "solver_ok", "q1", "q2", "q3",
+                                    "setpoint_q1", "setpoint_q2", "setpoint_q3"))
         self._warm_up()
         self.tick_timer = None
         self.lock = threading.Lock()    # the metronome thread and the callbacks share the plant
@@ -303,7 +304,7 @@ class SimulatorNode(Node):
                                                        *graph_wire.planar_orientation(theta)))
         self.clock_pub.publish(self.clock_wire.pack(sec, nanosec))
         self.truth.add(sec * 1_000_000_000 + nanosec, state.force, x, y, state.in_contact,
-                       state.solver_ok)
+                       state.solver_ok, *state.joints, *self.plant.setpoint)
         if self._shape_every is not None and self.tick % self._shape_every == 0:
             self._publish_shape(state)
         self._expire(self.tick - ANSWER_WINDOW)

@@ -1,0 +1,62 @@
+"""The whole graph in one process: lockstep reproduces ``ctr sim run``; real time closes the loop."""
+
+import numpy as np
+import pytest
+
+from ctr_controller.closed_loop import run_scenario
+from ctr_controller.graph_inprocess import InProcessGraph
+
+pytestmark = [pytest.mark.ros, pytest.mark.integration]
+
+DURATION = 0.3   # s: the approach, first contact at ~0.12 s, and errors counted from ~0.22 s
+SUMMARY_KEYS = ("max_force_error", "rms_force_error", "max_position_error",
+                "rms_position_error", "max_estimated_force_error", "max_true_force",
+                "max_commanded_force", "contact_time", "errors_from")
+
+
+@pytest.fixture(scope="module")
+def offline():
+    return run_scenario("case1-soft-a", DURATION)
+
+
+def test_lockstep_graph_reproduces_ctr_sim_run(tmp_path, rclpy_context, offline):
+    graph = InProcessGraph("case1-soft-a", "lockstep", DURATION, tmp_path,
+                           context=rclpy_context)
+    try:
+        assert graph.run(timeout=120), "the lockstep graph did not finish"
+    finally:
+        graph.close()
+    summary = graph.summary()
+    assert summary["steps"] == offline.summary["steps"] == 300
+    assert summary["saturated"] == offline.summary["saturated"]
+    for key in SUMMARY_KEYS:
+        # stamps carry whole nanoseconds: the only difference from the offline loop
+        assert summary[key] == pytest.approx(offline.summary[key], rel=1e-6, abs=1e-12), key
+    truth = np.load(graph.parameters["simulator"]["truth_log"])
+    log = np.load(graph.parameters["controller"]["status_log"])
+    series = offline.timeseries
+    assert truth["stamp_ns"] == pytest.approx(series["time_s"] * 1e9, abs=1.0)
+    assert truth["true_force"] == pytest.approx(series["true_force_N"], rel=1e-6, abs=1e-12)
+    assert truth["true_tip_y"] == pytest.approx(series["position_m"], rel=1e-9, abs=1e-15)
+    assert log["estimated_force"] == pytest.approx(series["estimated_force_N"], rel=1e-6,
+                                                   abs=1e-12)
+    assert log["desired_force"] == pytest.approx(series["desired_force_N"], rel=1e-6,
+                                                 abs=1e-12)
+    assert log["commanded_force"] == pytest.approx(series["commanded_force_N"], rel=1e-6,
+                                                   abs=1e-12)
+    assert graph.parameters["simulator"]["mode"] == "lockstep"
+
+
+def test_realtime_graph_closes_the_loop(tmp_path, rclpy_context):
+    """At 200 Hz on one executor (timing is the bench's business, not a test's)."""
+    graph = InProcessGraph("case1-soft-a", "realtime", 0.5, tmp_path, context=rclpy_context,
+                           overrides={"simulator": {"rate": 200.0}})
+    try:
+        assert graph.run(timeout=60)
+        timing = graph.simulator.timing()
+    finally:
+        graph.close()
+    assert timing["ticks"] == 100 and timing["answered"] > 0
+    assert timing["latency_p50"] is not None
+    summary = graph.summary()
+    assert summary["steps"] > 0 and summary["mode"] == "realtime"

@@ -1,0 +1,191 @@
+"""ctr_sim.graph_wire (per-tick messages as CDR templates) and the small graph utilities."""
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Path
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from ctr_interfaces.msg import TipDeflection, WrenchEstimate
+
+from ctr_sim import graph_wire, topics
+
+RNG = np.random.default_rng(7)
+
+
+def _values(layout):
+    """Random values of the right kinds for a layout's fields."""
+    values = []
+    for path in layout.fields:
+        if path.endswith(("sec", "nanosec", "iterations")):
+            values.append(int(RNG.integers(0, 10**9)))
+        else:
+            values.append(float(RNG.normal()))
+    return tuple(values)
+
+
+def _get(msg, path):
+    obj = msg
+    for name in path.split("."):
+        if name.endswith("]"):
+            name, index = name[:-1].split("[")
+            obj = getattr(obj, name)[int(index)]
+        else:
+            obj = getattr(obj, name)
+    return obj
+
+
+LAYOUTS = {
+    "joint_state": (graph_wire.joint_state_layout, JointState),
+    "pose_world": (lambda: graph_wire.planar_pose_layout("world"), PoseStamped),
+    "wrench_base": (lambda: graph_wire.planar_wrench_layout("tube_base"), WrenchStamped),
+    "clock": (graph_wire.clock_layout, Clock),
+    "estimate": (lambda: graph_wire.wrench_estimate_layout("proposed"), WrenchEstimate),
+    "deflection": (graph_wire.tip_deflection_layout, TipDeflection),
+}
+
+
+@pytest.mark.parametrize("name", list(LAYOUTS))
+def test_pack_is_what_rclpy_reads(name):
+    factory, msg_type = LAYOUTS[name]
+    layout = factory()
+    values = _values(layout)
+    msg = deserialize_message(layout.pack(*values), msg_type)
+    for path, value in zip(layout.fields, values):
+        assert _get(msg, path) == value, path
+
+
+@pytest.mark.parametrize("name", list(LAYOUTS))
+def test_unpack_reads_what_rclpy_writes(name):
+    """Bytes from rclpy's serializer (its own padding bytes) take the fast path."""
+    factory, msg_type = LAYOUTS[name]
+    layout = factory()
+    values = _values(layout)
+    msg = deserialize_message(layout.pack(*values), msg_type)
+    again = serialize_message(msg)
+    assert layout.unpack(again) == values
+    # padding bytes may hold anything
+    noisy = bytearray(again)
+    for begin, end in _padding(layout):
+        noisy[begin:end] = bytes(RNG.integers(0, 256, end - begin, dtype=np.uint8))
+    assert layout.unpack(bytes(noisy)) == values
+
+
+def _padding(layout):
+    """Byte ranges that are neither fields nor checked constants."""
+    used = np.zeros(layout.size, bool)
+    for offset, packer in zip(layout.offsets, layout.structs):
+        used[offset:offset + packer.size] = True
+    for begin, end, _ in layout.constant:
+        used[begin:end] = True
+    free = np.flatnonzero(~used)
+    return [(int(i), int(i) + 1) for i in free]
+
+
+def test_padding_is_found_after_strings():
+    layout = graph_wire.planar_pose_layout("world")   # "world\0" ends 6 bytes short of 8
+    assert len(_padding(layout)) > 0
+
+
+def test_other_layouts_are_refused_not_misread():
+    joints = graph_wire.joint_state_layout()
+    other_names = serialize_message(JointState(name=["a", "b", "c"], position=[1.0, 2.0, 3.0]))
+    assert joints.unpack(other_names) is None
+    four = serialize_message(JointState(name=["q1", "q2", "q3", "q4"], position=[1.0] * 4))
+    assert joints.unpack(four) is None
+    with_velocity = JointState(name=["q1", "q2", "q3"], position=[1.0, 2.0, 3.0],
+                               velocity=[0.0, 0.0, 0.0])
+    assert joints.unpack(serialize_message(with_velocity)) is None
+    pose = graph_wire.planar_pose_layout("world")
+    other_frame = PoseStamped()
+    other_frame.header.frame_id = "tube_base"
+    assert pose.unpack(serialize_message(other_frame)) is None
+    lifted = PoseStamped()
+    lifted.header.frame_id = "world"
+    lifted.pose.position.z = 1e-3
+    assert pose.unpack(serialize_message(lifted)) is None
+
+
+def test_decoders_name_the_problem():
+    joints = graph_wire.joint_state_layout()
+    with pytest.raises(graph_wire.BadMessage, match="joint names"):
+        graph_wire.decode_joint_state(joints, serialize_message(
+            JointState(name=["x"], position=[0.0])))
+    with pytest.raises(graph_wire.BadMessage, match="non-finite"):
+        graph_wire.decode_joint_state(joints, joints.pack(0, 0, 0.01, math.nan, 0.02))
+    sec, nanosec, values = graph_wire.decode_joint_state(
+        joints, serialize_message(JointState(name=["q1", "q2", "q3"], position=[1.0, 2.0, 3.0])))
+    assert values.tolist() == [1.0, 2.0, 3.0]
+    pose = graph_wire.planar_pose_layout("world")
+    with pytest.raises(graph_wire.BadMessage, match="frame"):
+        msg = PoseStamped()
+        msg.header.frame_id = "map"
+        graph_wire.decode_planar_pose(pose, serialize_message(msg), "world")
+    theta = 0.7
+    qz, qw = graph_wire.planar_orientation(theta)
+    assert graph_wire.decode_planar_pose(pose, pose.pack(1, 2, 0.3, -0.4, qz, qw),
+                                         "world")[4] == pytest.approx(theta, abs=1e-15)
+
+
+def test_path_layout_packs_a_path():
+    layout = graph_wire.planar_path_layout("world", 5)
+    values = [3, 4]
+    for i in range(5):
+        values += [3, 4, 0.1 * i, -0.2 * i, 0.0, 1.0]
+    msg = deserialize_message(layout.pack(*values), Path)
+    assert msg.header.frame_id == "world" and len(msg.poses) == 5
+    assert msg.poses[4].pose.position.x == pytest.approx(0.4)
+    assert msg.poses[4].header.frame_id == "world" and msg.poses[4].header.stamp.sec == 3
+    with pytest.raises(TypeError):
+        layout.unpack(layout.pack(*values))
+
+
+def test_split_time_and_stamps():
+    assert graph_wire.split_time(0.0) == (0, 0)
+    assert graph_wire.split_time(1.000000001) == (1, 1)
+    assert graph_wire.split_time(2.9999999996) == (3, 0)
+    stamp = topics.to_stamp(12.345678901, Clock().clock)
+    assert (stamp.sec, stamp.nanosec) == (12, 345678901)
+    assert topics.from_stamp(stamp) == pytest.approx(12.345678901, abs=1e-12)
+
+
+def test_latency_histogram_percentiles():
+    samples = RNG.gamma(4.0, 2.5e-4, 20000)
+    histogram = topics.LatencyHistogram()
+    for value in samples:
+        histogram.add(value)
+    for q in (50, 99):
+        assert histogram.percentile(q) == pytest.approx(np.percentile(samples, q),
+                                                        abs=topics.LatencyHistogram.BIN)
+    assert histogram.max == samples.max() and histogram.count == samples.size
+    assert topics.LatencyHistogram().percentile(50) is None
+
+
+def test_row_log_round_trip(tmp_path):
+    log = topics.RowLog(("a", "b"))
+    log.CHUNK = 4      # several chunks
+    log._chunk = np.empty((4, 2))
+    for i in range(11):
+        log.add(i, 2.0 * i)
+    assert len(log) == 11
+    path = tmp_path / "log.npz"
+    log.save(path, names=np.array(["x"]))
+    data = np.load(path)
+    assert data["a"].tolist() == list(range(11)) and data["b"][-1] == 20.0
+    assert data["names"].tolist() == ["x"]
+
+
+def test_qos_profiles():
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    realtime, lockstep = topics.stream_qos("realtime"), topics.stream_qos("lockstep")
+    assert realtime.reliability == ReliabilityPolicy.BEST_EFFORT and realtime.depth == 1
+    assert lockstep.reliability == ReliabilityPolicy.RELIABLE
+    assert lockstep.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    with pytest.raises(ValueError, match="realtime"):
+        topics.stream_qos("fast")

@@ -1,0 +1,64 @@
+"""scripts/launch.py as separate processes: a short lockstep run with a recording, checked
+against ctr sim run, with a complete bag (every message published is in it)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ctr_controller.closed_loop import run_scenario
+from ctr_controller.launcher import fresh_domain_id
+
+pytestmark = [pytest.mark.ros, pytest.mark.integration, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+DURATION = 0.25
+PER_TICK = ("/ctr/joint_states", "/ctr/tip_pose", "/ctr/true_wrench", "/ctr/true_tip_pose",
+            "/clock", "/ctr/wrench_estimate", "/ctr/estimated_wrench", "/ctr/tip_deflection",
+            "/ctr/joint_setpoint", "/ctr/controller_status")
+
+
+def test_launch_lockstep_records_and_reproduces(tmp_path):
+    bag = tmp_path / "bag"
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "launch.py"), "case1-soft-a", "--lockstep",
+         "--duration", str(DURATION), "--json", "--record", str(bag),
+         "--domain-id", str(fresh_domain_id()), "--run-dir", str(tmp_path / "run")],
+        capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr[-3000:]
+    report = json.loads(run.stdout)
+    offline = run_scenario("case1-soft-a", DURATION).summary
+    assert report["completed"] and report["mode"] == "lockstep"
+    assert report["steps"] == offline["steps"] == 250
+    for key in ("max_force_error", "rms_force_error", "max_position_error", "contact_time",
+                "max_true_force", "max_estimated_force_error"):
+        assert report[key] == pytest.approx(offline[key], rel=1e-6, abs=1e-12), key
+    assert {name: node["exit_code"] for name, node in report["nodes"].items()} == \
+        {"simulator": 0, "estimator": 0, "controller": 0}
+    assert report["deaths"] == []
+    timing = report["timing"]
+    assert timing["ticks"] == 250 and timing["missed_cycles"] == 0
+    # the bag holds every message the nodes published
+    topics = report["topics"]
+    for name in PER_TICK:
+        assert topics[name]["published"] == 250, name
+        assert topics[name]["recorded"] == topics[name]["published"], name
+    for name in ("/ctr/tube_shape", "/ctr/loop_timing"):
+        assert topics[name]["recorded"] == topics[name]["published"] > 0, name
+    assert (bag / "metadata.yaml").exists()
+    # logs came through, prefixed with the node names
+    for name in ("simulator", "estimator", "controller", "launch"):
+        assert f"[{name}]" in run.stderr
+
+
+def test_launch_refuses_bad_arguments(tmp_path):
+    launch = [sys.executable, str(ROOT / "scripts" / "launch.py")]
+    for extra, field in ((["no-such-scenario"], "scenario"),
+                         (["case1-soft-a", "--duration", "-1"], "--duration"),
+                         (["case1-soft-a", "--domain-id", "999"], "--domain-id"),
+                         (["case1-soft-a", "--record", str(tmp_path)], "--record")):
+        run = subprocess.run(launch + extra, capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2, run.stderr
+        assert field in run.stderr and run.stderr.count("\n") == 1, run.stderr

@@ -1,0 +1,239 @@
+"""The controller node in-process: its setpoints are HybridController's, it never listens to the
+truth, it holds on stale data and resumes, and it takes reference overrides and architecture
+switches."""
+
+import math
+
+import numpy as np
+import pytest
+
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+
+from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
+from ctr_interfaces.srv import SetArchitecture, SetReference
+
+from ctr_controller.controller_node import ControllerNode
+from ctr_controller.graph_inprocess import parameter_overrides
+from ctr_controller.launcher import node_parameters
+from ctr_controller.scenario import load_scenario
+from ctr_sim import graph_wire, topics
+from ctr_sim.cli_util import InputError
+from ctr_sim.robot import world_to_base
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = load_scenario("case1-soft-a")
+
+
+class Feed:
+    """Plays the simulator and the estimator for the controller node, tick by tick."""
+
+    def __init__(self, make_node, mode):
+        self.node = make_node("controller_probe")
+        qos = topics.stream_qos(mode)
+        self.joints_pub = self.node.create_publisher(JointState, topics.JOINT_STATES, qos)
+        self.pose_pub = self.node.create_publisher(PoseStamped, topics.TIP_POSE, qos)
+        self.estimate_pub = self.node.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE,
+                                                       qos)
+        self.reference_pub = self.node.create_publisher(TaskReference, topics.REFERENCE,
+                                                        topics.command_qos())
+        self.setpoints, self.statuses = [], []
+        self.node.create_subscription(JointState, topics.JOINT_SETPOINT, self.setpoints.append,
+                                      qos)
+        self.node.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS,
+                                      self.statuses.append, qos)
+        self.set_reference = self.node.create_client(SetReference, topics.SET_REFERENCE)
+        self.set_architecture = self.node.create_client(SetArchitecture,
+                                                        topics.SET_ARCHITECTURE)
+        self.plant = SCENARIO.make_plant()
+        self.estimator = SCENARIO.make_estimator()
+
+    def publish_joints(self, time, joints):
+        msg = JointState(name=list(topics.JOINT_NAMES), position=[float(v) for v in joints])
+        topics.to_stamp(time, msg.header.stamp)
+        self.joints_pub.publish(msg)
+
+    def publish_measurement(self, state, with_pose=True, with_estimate=True):
+        """The plant state's joints, tracked pose and its estimate; returns the estimate."""
+        self.publish_joints(state.time, state.joints)
+        estimate = self.estimator.estimate(world_to_base(state.joints, state.tracked_tip),
+                                           state.joints[2])
+        if with_pose:
+            pose = PoseStamped()
+            pose.header.frame_id = "world"
+            topics.to_stamp(state.tracked_time, pose.header.stamp)
+            pose.pose.position.x, pose.pose.position.y = (float(v) for v in state.tracked_tip[:2])
+            pose.pose.orientation.z, pose.pose.orientation.w = \
+                graph_wire.planar_orientation(state.tracked_tip[2])
+            self.pose_pub.publish(pose)
+        if with_estimate:
+            msg = WrenchEstimate(method=estimate.method, q3=float(state.joints[2]),
+                                 iterations=estimate.iterations)
+            msg.header.frame_id = "tube_base"
+            topics.to_stamp(state.tracked_time, msg.header.stamp)
+            msg.force_x, msg.force_y, msg.torque_z = (float(v) for v in estimate.wrench)
+            msg.stiffness = [float(v) for v in estimate.stiffness.ravel()]
+            msg.dx, msg.dy, msg.dtheta = (float(v) for v in estimate.deflection)
+            self.estimate_pub.publish(msg)
+        return estimate
+
+
+@pytest.fixture
+def setup(tmp_path, rclpy_context, make_node, spin_until, request):
+    from rclpy.executors import SingleThreadedExecutor
+
+    mode = getattr(request, "param", "lockstep")
+    values = node_parameters(SCENARIO, mode, 1.0, tmp_path, False)["controller"]
+    values["stale_timeout"] = 0.02
+    node = ControllerNode(context=rclpy_context, parameter_overrides=parameter_overrides(values))
+    feed = Feed(make_node, mode)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    executor.add_node(feed.node)
+    assert spin_until(executor, lambda: feed.estimate_pub.get_subscription_count() > 0 and
+                      feed.joints_pub.get_subscription_count() > 0 and
+                      feed.pose_pub.get_subscription_count() > 0 and
+                      feed.node.count_publishers(topics.JOINT_SETPOINT) > 0, timeout=20)
+    yield node, feed, executor
+    executor.shutdown()
+    node.close()
+
+
+def test_setpoints_are_the_hybrid_controllers(setup, spin_until):
+    node, feed, executor = setup
+    reference = SCENARIO.make_controller(SCENARIO.make_estimator())
+    state = feed.plant.state
+    for k in range(150):                            # through first contact (~0.12 s)
+        estimate = feed.publish_measurement(state)
+        assert spin_until(executor, lambda: len(feed.setpoints) > k, timeout=10), k
+        expected = reference.step(state.time, state.joints, state.tracked_tip,
+                                  estimate=estimate, tracked_time=state.tracked_time)
+        got = feed.setpoints[k]
+        assert topics.from_stamp(got.header.stamp) == pytest.approx(state.time, abs=1e-9)
+        assert list(got.name) == ["q1", "q2", "q3"]
+        assert list(got.position) == pytest.approx(expected.setpoint.tolist(), rel=1e-9,
+                                                   abs=1e-15), k
+        state = feed.plant.step(np.array(got.position))
+    assert spin_until(executor, lambda: len(feed.statuses) == 150, timeout=10)
+    last = feed.statuses[-1]
+    assert last.phase == "contact" and last.in_contact and not last.stale_input
+    assert last.desired_force == pytest.approx(expected.desired_force, rel=1e-9)
+    assert last.estimated_force == pytest.approx(expected.estimated_force, rel=1e-9)
+    assert last.desired_position == pytest.approx(expected.desired_position, rel=1e-12)
+    assert last.architecture == "hybrid" and last.working_mode == "case1"
+    assert last.step == 150 and last.missed_cycles == 0
+    assert [s.phase for s in feed.statuses[:5]] == ["approach"] * 5
+
+
+def test_never_listens_to_the_truth(setup):
+    node, _, _ = setup
+    listened = {sub.topic_name for sub in node.subscriptions}
+    assert listened.isdisjoint(topics.EVALUATION_ONLY)
+    assert {topics.WRENCH_ESTIMATE, topics.TIP_POSE, topics.JOINT_STATES,
+            topics.REFERENCE} <= listened
+
+
+@pytest.mark.parametrize("setup", ["realtime"], indirect=True)
+def test_stale_data_holds_then_resumes(setup, spin_until):
+    node, feed, executor = setup
+    state = feed.plant.state
+    for k in range(20):
+        feed.publish_measurement(state)
+        assert spin_until(executor, lambda: len(feed.setpoints) > k, timeout=10)
+        state = feed.plant.step(np.array(feed.setpoints[-1].position))
+    held = list(feed.setpoints[-1].position)
+    # the tracker stops: joint readings keep coming, poses and estimates do not
+    start = len(feed.setpoints)
+    for k in range(40):
+        feed.publish_measurement(state, with_pose=False, with_estimate=False)
+        spin_until(executor, lambda: False, timeout=0.005)
+        state = feed.plant.step(np.array(feed.setpoints[-1].position))
+    assert spin_until(executor, lambda: node.holding, timeout=10)
+    holds = [s for s in feed.statuses[start:] if s.stale_input]
+    assert holds and all(s.phase == "hold" and "stale_input" in s.active_limits for s in holds)
+    hold_setpoints = feed.setpoints[-len(holds):]
+    assert all(list(s.position) == held for s in hold_setpoints)   # no motion at all
+    # data returns: the loop resumes
+    before = node.counts["steps"]
+    for k in range(5):
+        feed.publish_measurement(state)
+        assert spin_until(executor, lambda: node.counts["steps"] > before + k, timeout=10)
+        state = feed.plant.step(np.array(feed.setpoints[-1].position))
+    assert not node.holding and not feed.statuses[-1].stale_input
+    assert feed.statuses[-1].phase in ("approach", "contact")
+
+
+def _call(client, request, executor, spin_until):
+    assert client.wait_for_service(timeout_sec=10)
+    future = client.call_async(request)
+    assert spin_until(executor, future.done, timeout=10)
+    return future.result()
+
+
+def _step(feed, executor, spin_until, state):
+    count = len(feed.statuses)
+    feed.publish_measurement(state)
+    assert spin_until(executor, lambda: len(feed.statuses) > count, timeout=10)
+    return feed.statuses[-1], feed.plant.step(np.array(feed.setpoints[-1].position))
+
+
+def test_reference_overrides_and_architecture(setup, spin_until):
+    node, feed, executor = setup
+    state = feed.plant.state
+    status, state = _step(feed, executor, spin_until, state)
+    scenario_position = status.desired_position
+    # force only (no frame): the position stays the scenario's
+    feed.reference_pub.publish(TaskReference(desired_force=0.004))
+    assert spin_until(executor, lambda: node.counts["references"] == 1, timeout=10)
+    status, state = _step(feed, executor, spin_until, state)
+    assert status.desired_force == 0.004 and status.desired_position == scenario_position
+    # with the world frame the position counts too
+    reference = TaskReference(desired_force=0.002, desired_position=scenario_position + 5e-5)
+    reference.header.frame_id = "world"
+    result = _call(feed.set_reference, SetReference.Request(reference=reference), executor,
+                   spin_until)
+    assert result.accepted, result.message
+    status, state = _step(feed, executor, spin_until, state)
+    assert (status.desired_force, status.desired_position) == (0.002,
+                                                               scenario_position + 5e-5)
+    # refused: above the force ceiling, negative, a frame that is not the world
+    for bad, field in ((TaskReference(desired_force=0.01), "force ceiling"),
+                       (TaskReference(desired_force=-1e-3), "desired_force"),
+                       (TaskReference(desired_force=1e-3, desired_force_rate=math.inf),
+                        "desired_force_rate")):
+        result = _call(feed.set_reference, SetReference.Request(reference=bad), executor,
+                       spin_until)
+        assert not result.accepted and field in result.message
+    other = TaskReference(desired_force=1e-3)
+    other.header.frame_id = "tube_base"
+    result = _call(feed.set_reference, SetReference.Request(reference=other), executor,
+                   spin_until)
+    assert not result.accepted and "frame_id" in result.message
+    status, state = _step(feed, executor, spin_until, state)
+    assert status.desired_force == 0.002           # the refused ones changed nothing
+    # NaN force and no frame: back to the scenario
+    feed.reference_pub.publish(TaskReference(desired_force=math.nan))
+    assert spin_until(executor, lambda: node.counts["references"] == 3, timeout=10)
+    status, state = _step(feed, executor, spin_until, state)
+    assert status.desired_force == SCENARIO.reference(0.0).desired_force
+    assert status.desired_position == scenario_position
+    # architecture switch
+    result = _call(feed.set_architecture, SetArchitecture.Request(architecture="parallel"),
+                   executor, spin_until)
+    assert result.accepted
+    status, state = _step(feed, executor, spin_until, state)
+    assert status.architecture == "parallel"
+    result = _call(feed.set_architecture, SetArchitecture.Request(architecture="nonsense"),
+                   executor, spin_until)
+    assert not result.accepted and "nonsense" in result.message
+
+
+def test_bad_parameters_name_the_field(tmp_path, rclpy_context):
+    values = node_parameters(SCENARIO, "lockstep", 1.0, tmp_path, False)["controller"]
+    for change, field in (({"scenario": ""}, "scenario"),
+                          ({"scenario": "no-such-scenario"}, "scenario"),
+                          ({"stale_timeout": 0.0}, "stale_timeout")):
+        with pytest.raises(InputError, match=field):
+            ControllerNode(context=rclpy_context,
+                           parameter_overrides=parameter_overrides({**values, **change}))
