@@ -68,7 +68,8 @@ class SimulatorNode(Node):
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
         self.exit_code = 0
-        self.done = False
+        self.done = False           # stop spinning (the duration was reached, or closing)
+        self.completed = False      # the duration was reached
         self._declare_parameters()
         self.dt = 1.0 / self.rate
         self.plant = SimulatedRobot(
@@ -415,7 +416,7 @@ class SimulatorNode(Node):
     def _finish(self):
         if self.done:
             return
-        self.done = True
+        self.done = self.completed = True
         self.get_logger().info(f"duration reached: {self.tick + 1} ticks, t = "
                                f"{self.plant.state.time:.6g} s")
 
@@ -436,7 +437,7 @@ class SimulatorNode(Node):
             stats = {"node": self.NODE_NAME,
                      "cpu_time_running_s": time.process_time() - self.cpu_at_start, "published": self.published,
                      "timing": self.timing() if self.started_wall is not None else None,
-                     "completed": self.done, "unanswered_ticks": self.unanswered}
+                     "completed": self.completed, "unanswered_ticks": self.unanswered}
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)
         if self.truth_file:
