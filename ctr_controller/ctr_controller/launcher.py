@@ -626,3 +626,7 @@ def main(argv=None):
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     return run(launch, parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

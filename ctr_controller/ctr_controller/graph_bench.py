@@ -1,0 +1,191 @@
+"""Benchmark of the ROS node graph (``scripts/bench`` collects :func:`run`).
+
+- The real-time graph as ``ctr launch`` runs it (three processes, 1 kHz, SCHED_FIFO when
+  allowed) for 20 s (3 s with ``quick``): rate, loop latency (a tick's measurements out -> the
+  setpoint answering it back at the simulator), missed and late cycles, and the CPU time each
+  node spends per tick.
+- The baseline, measured here in this process: the same per-tick work without ROS (plant,
+  estimate and control law, as ``ctr sim run`` does it) -> how much of the nodes' CPU time is
+  the middleware's.
+- What one middleware hop costs: a ping-pong between two processes with the graph's QoS and
+  message (latency of one hop; CPU time of one publish plus one take, executor included).
+- The lockstep graph: ticks per second of wall time, and how closely it reproduces
+  ``ctr sim run`` (relative difference of the max force error).
+"""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+SCENARIO = "case1-soft-a"
+
+
+def _launch(mode, duration, run_dir):
+    from .launcher import fresh_domain_id
+
+    argv = [sys.executable, "-m", "ctr_controller.launcher", SCENARIO, f"--{mode}",
+            "--duration", str(duration), "--json", "--domain-id", str(fresh_domain_id()),
+            "--run-dir", str(run_dir)]
+    run = subprocess.run(argv, capture_output=True, text=True, timeout=120 + 20 * duration)
+    if run.returncode != 0:
+        raise RuntimeError(f"ctr launch failed ({run.returncode}): {run.stderr[-2000:]}")
+    return json.loads(run.stdout)
+
+
+def _node_cpu(run_dir, ticks):
+    figures = {}
+    for name in ("simulator", "estimator", "controller"):
+        stats = json.loads((Path(run_dir) / f"{name}.json").read_text())
+        figures[f"graph_cpu_{name}_us_per_tick"] = stats["cpu_time_running_s"] / ticks * 1e6
+    return figures
+
+
+def _compute_baseline(ticks):
+    """CPU time per tick of plant + estimator + controller in one process (no ROS)."""
+    from ctr_sim.robot import world_to_base
+
+    from .scenario import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    plant, estimator = scenario.make_plant(), scenario.make_estimator()
+    controller = scenario.make_controller(scenario.make_estimator())
+    state = plant.state
+    for k in range(ticks + 100):
+        if k == 100:
+            started = time.process_time()
+        tip_base = world_to_base(state.joints, state.tracked_tip)
+        estimate = estimator.estimate(tip_base, state.joints[2])
+        step = controller.step(state.time, state.joints, state.tracked_tip, estimate=estimate,
+                               tracked_time=state.tracked_time)
+        state = plant.step(step.setpoint)
+    return (time.process_time() - started) / ticks * 1e6
+
+
+_PONG = """
+import os, sys, rclpy
+from rclpy.experimental import EventsExecutor
+from sensor_msgs.msg import JointState
+from ctr_sim import topics
+priority = int(sys.argv[1])
+if priority:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+rclpy.init()
+node = rclpy.create_node("bench_pong")
+qos = topics.stream_qos("realtime")
+pub = node.create_publisher(JointState, "/bench/pong", qos)
+node.create_subscription(JointState, "/bench/ping", pub.publish, qos, raw=True)
+executor = EventsExecutor()
+executor.add_node(node)
+while rclpy.ok():
+    executor.spin_once(timeout_sec=0.1)
+"""
+
+
+def _hop(rounds, priority):
+    """(one-way latency p50 s, CPU s per round on the ping side: one publish, one take)."""
+    import numpy as np
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+
+    from sensor_msgs.msg import JointState
+
+    from ctr_sim import graph_wire, topics
+
+    from .launcher import fresh_domain_id
+
+    domain = fresh_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    pong = subprocess.Popen([sys.executable, "-c", _PONG, str(priority)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        node = rclpy.create_node("bench_ping", context=context)
+        qos = topics.stream_qos("realtime")
+        pub = node.create_publisher(JointState, "/bench/ping", qos)
+        answered = []
+        node.create_subscription(JointState, "/bench/pong", answered.append, qos, raw=True)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 30
+        while (pub.get_subscription_count() == 0 or node.count_publishers("/bench/pong") == 0) \
+                and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        payload = graph_wire.joint_state_layout().pack(0, 0, 0.01, -0.3, 0.02)
+        trips = []
+        cpu = time.process_time()
+        for _ in range(rounds):
+            before, sent = len(answered), time.perf_counter()
+            pub.publish(payload)
+            while len(answered) == before and time.perf_counter() - sent < 0.05:
+                executor.spin_once(timeout_sec=0.01)
+            if len(answered) > before:
+                trips.append(time.perf_counter() - sent)
+            time.sleep(5e-4)
+        cpu = (time.process_time() - cpu) / rounds
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        context.try_shutdown()
+        pong.terminate()
+        pong.wait(10)
+    # one hop = half a round trip; the ping side publishes one and takes one message per round
+    return float(np.percentile(trips, 50)) / 2, cpu
+
+
+def run(quick=False):
+    """Figures of the graph benchmark (SI units in the names)."""
+    from .launcher import DEFAULT_RT_PRIORITY, rt_priority_allowed
+
+    duration = 3.0 if quick else 20.0
+    figures = {}
+    with tempfile.TemporaryDirectory(prefix="ctr-graph-bench-") as tmp:
+        report = _launch("realtime", duration, Path(tmp) / "realtime")
+        timing = report["timing"]
+        figures.update({
+            "graph_rate_hz": timing["rate"],
+            "graph_latency_p50_ms": timing["latency_p50"] * 1e3,
+            "graph_latency_p99_ms": timing["latency_p99"] * 1e3,
+            "graph_latency_max_ms": timing["latency_max"] * 1e3,
+            "graph_missed_cycles": timing["missed_cycles"],
+            "graph_missed_unanswered": timing["missed_unanswered"],
+            "graph_missed_overrun": timing["missed_overrun"],
+            "graph_late_cycles": timing["late"],
+            "graph_ticks": timing["ticks"], "graph_duration_s": duration,
+            "graph_rt_priority": report["rt_priority"],
+            "graph_max_force_error_N": report.get("max_force_error")})
+        figures.update(_node_cpu(Path(tmp) / "realtime", timing["ticks"]))
+        lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
+        started = time.perf_counter()
+        lockstep = _launch("lockstep", lockstep_duration, Path(tmp) / "lockstep")
+        lockstep_timing = lockstep["timing"]
+    from .closed_loop import run_scenario
+
+    offline = run_scenario(SCENARIO, lockstep_duration).summary
+    figures["graph_lockstep_rate_hz"] = lockstep_timing["rate"]
+    figures["graph_lockstep_wall_s"] = time.perf_counter() - started
+    figures["graph_lockstep_max_force_error_rel_diff"] = \
+        abs(lockstep["max_force_error"] - offline["max_force_error"]) / offline["max_force_error"]
+    baseline = _compute_baseline(300 if quick else 2000)
+    figures["graph_compute_baseline_us_per_tick"] = baseline
+    total = sum(figures[f"graph_cpu_{n}_us_per_tick"]
+                for n in ("simulator", "estimator", "controller"))
+    figures["graph_cpu_total_us_per_tick"] = total
+    figures["graph_cpu_over_compute_ratio"] = total / baseline
+    priority = DEFAULT_RT_PRIORITY if rt_priority_allowed(DEFAULT_RT_PRIORITY) else 0
+    hop, cpu = _hop(300 if quick else 2000, priority)
+    figures["graph_dds_hop_latency_us"] = hop * 1e6
+    figures["graph_dds_cpu_per_publish_and_take_us"] = cpu * 1e6
+    return figures
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=1))
