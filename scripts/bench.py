@@ -20,12 +20,7 @@ def main(argv=None):
     figures = {"python": platform.python_version(), "machine": platform.machine(),
                "quick": args.quick}
     for name in args.only or BENCH_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name != name:
-                raise
-            continue
+        module = importlib.import_module(name)
         start = time.perf_counter()
         print(f"bench: {name} ...", file=sys.stderr, flush=True)
         figures.update(module.run(quick=args.quick))
