@@ -161,7 +161,8 @@ def run(quick=False):
             "graph_late_cycles": timing["late"],
             "graph_ticks": timing["ticks"], "graph_duration_s": duration,
             "graph_rt_priority": report["rt_priority"],
-            "graph_max_force_error_N": report.get("max_force_error")})
+            "graph_max_force_error_N": report.get("max_force_error"),
+            "graph_max_position_error_m": report.get("max_position_error")})
         figures.update(_node_cpu(Path(tmp) / "realtime", timing["ticks"]))
         lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
         started = time.perf_counter()
