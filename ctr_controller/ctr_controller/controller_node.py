@@ -122,6 +122,8 @@ class ControllerNode(Node):
         self.newest_estimate = -math.inf
         self.pending = None         # (stamp ns, estimate numbers, iterations)
         self.last_answer = -math.inf
+        self.last_inputs = None     # (tick, pose stamp ns) of the last step
+        self.last_setpoint = None   # its answer, as sent
         self.started = False
         self.holding = False
         self.counts = {"steps": 0, "holds": 0, "missed": 0, "bad_input": 0,
@@ -229,6 +231,9 @@ class ControllerNode(Node):
         if self.mode == "lockstep" and tick <= self.last_answer:
             return      # wait for the next tick's joints
         self.pending = None
+        if (tick, key) == self.last_inputs:   # a repeat (start-up, replayed history): same answer
+            self.setpoint_pub.publish(self.last_setpoint)
+            return
         for old in [k for k in self.poses if k <= key]:
             del self.poses[old]
         estimate = Estimate(numbers[0:3], numbers[3:12].reshape(3, 3), numbers[12:15], True, "",
@@ -238,6 +243,7 @@ class ControllerNode(Node):
         had_contact = self.controller.contact_time is not None
         step = self.controller.step(tick, joints, pose[1], estimate=estimate,
                                     tracked_time=pose[0])
+        self.last_inputs = (tick, key)
         self.counts["steps"] += 1
         if not had_contact and self.controller.contact_time is not None:
             sec, nanosec = graph_wire.split_time(self.controller.contact_time)
@@ -276,7 +282,8 @@ class ControllerNode(Node):
                 self.counts["missed"] += skipped
         self.last_answer = tick
         sec, nanosec = graph_wire.split_time(tick)
-        self.setpoint_pub.publish(self.joint_wire.pack(sec, nanosec, *step.setpoint))
+        self.last_setpoint = self.joint_wire.pack(sec, nanosec, *step.setpoint)
+        self.setpoint_pub.publish(self.last_setpoint)
         latency = time.perf_counter() - arrival
         self.latencies.add(latency)
         status = self.status_msg

@@ -265,7 +265,12 @@ class SimulatorNode(Node):
             self._watchdog_locked()
 
     def _watchdog_locked(self):
-        if self.done or time.perf_counter() - self._last_publish_wall < self.lockstep_timeout:
+        waited = time.perf_counter() - self._last_publish_wall
+        if self.awaiting_first_answer and self.mode == "realtime" and waited > 0.1:
+            # best effort: tick 0 (or its estimate, or the answer) may have gone out before a
+            # link was matched; say it again (the controller answers a repeat idempotently)
+            self._publish_measurement()
+        if self.done or waited < self.lockstep_timeout:
             return
         if self.awaiting_first_answer:
             self.get_logger().warning(f"no answer to tick 0 within {self.lockstep_timeout:g} s;"
@@ -290,10 +295,11 @@ class SimulatorNode(Node):
         state = self.plant.state
         self.tick += 1
         sec, nanosec = graph_wire.split_time(state.time)
-        self.joint_pub.publish(self.joint_wire.pack(sec, nanosec, *state.joints))
         x, y, theta = state.tracked_tip
-        self.pose_pub.publish(self.pose_wire.pack(*graph_wire.split_time(state.tracked_time), x,
-                                                  y, *graph_wire.planar_orientation(theta)))
+        self.measurement = (self.joint_wire.pack(sec, nanosec, *state.joints),
+                            self.pose_wire.pack(*graph_wire.split_time(state.tracked_time), x, y,
+                                                *graph_wire.planar_orientation(theta)))
+        self._publish_measurement()
         now = time.perf_counter()
         self._last_publish_wall = now
         self.outstanding[self.tick] = now
@@ -312,6 +318,10 @@ class SimulatorNode(Node):
         if not state.solver_ok:
             self.get_logger().warning(f"t = {state.time:.4f} s: contact BVP did not converge; "
                                       "holding the last good state (said once)", once=True)
+
+    def _publish_measurement(self):
+        self.joint_pub.publish(self.measurement[0])
+        self.pose_pub.publish(self.measurement[1])
 
     def _expire(self, before):
         for tick in [t for t in self.outstanding if t < before]:
