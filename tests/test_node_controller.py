@@ -237,3 +237,18 @@ def test_bad_parameters_name_the_field(tmp_path, rclpy_context):
         with pytest.raises(InputError, match=field):
             ControllerNode(context=rclpy_context,
                            parameter_overrides=parameter_overrides({**values, **change}))
+
+
+@pytest.mark.parametrize("setup", ["realtime"], indirect=True)
+def test_a_repeated_tick_gets_the_same_answer(setup, spin_until):
+    """The simulator repeats tick 0 at start-up until it is answered: no second step."""
+    node, feed, executor = setup
+    state = feed.plant.state
+    for repeat in range(3):
+        feed.publish_measurement(state)
+        assert spin_until(executor, lambda: len(feed.setpoints) > repeat, timeout=10)
+    assert node.counts["steps"] == 1
+    assert [list(s.position) for s in feed.setpoints] == [list(feed.setpoints[0].position)] * 3
+    state = feed.plant.step(np.array(feed.setpoints[0].position))
+    feed.publish_measurement(state)                 # the next tick is a new step
+    assert spin_until(executor, lambda: node.counts["steps"] == 2, timeout=10)
