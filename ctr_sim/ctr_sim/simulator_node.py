@@ -106,6 +106,7 @@ class SimulatorNode(Node):
         self.window = []                # latencies since the last LoopTiming
         self.unanswered = []            # the first 1000 ticks never answered, for diagnosis
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
+        self.repeats = 0                # start-up repeats of tick 0's measurements
         self._last_publish_wall = None
         self.counts = {"missed_unanswered": 0, "missed_overrun": 0, "late": 0,
                        "dropped_setpoints": 0, "setpoints": 0, "lockstep_timeouts": 0}
@@ -270,6 +271,7 @@ class SimulatorNode(Node):
             # best effort: tick 0 (or its estimate, or the answer) may have gone out before a
             # link was matched; say it again (the controller answers a repeat idempotently)
             self._publish_measurement()
+            self.repeats += 1
         if self.done or waited < self.lockstep_timeout:
             return
         if self.awaiting_first_answer:
@@ -434,8 +436,8 @@ class SimulatorNode(Node):
     def published(self):
         """Messages published so far, per topic."""
         ticks = self.tick + 1
-        return {**dict.fromkeys((topics.JOINT_STATES, topics.TIP_POSE, topics.TRUE_WRENCH,
-                                 topics.TRUE_TIP_POSE, topics.CLOCK), ticks),
+        return {**dict.fromkeys((topics.JOINT_STATES, topics.TIP_POSE), ticks + self.repeats),
+                **dict.fromkeys((topics.TRUE_WRENCH, topics.TRUE_TIP_POSE, topics.CLOCK), ticks),
                 **self.slow_published}
 
     def close(self):
@@ -445,7 +447,8 @@ class SimulatorNode(Node):
             self.metronome.join(1.0)
         if self.stats_file:
             stats = {"node": self.NODE_NAME,
-                     "cpu_time_running_s": time.process_time() - self.cpu_at_start, "published": self.published,
+                     "cpu_time_running_s": time.process_time() - self.cpu_at_start,
+                     "published": self.published,
                      "timing": self.timing() if self.started_wall is not None else None,
                      "completed": self.completed, "unanswered_ticks": self.unanswered}
             with open(self.stats_file, "w", encoding="utf-8") as stream:
