@@ -120,10 +120,8 @@ def test_stale_estimate_holds_the_joints_then_resumes(tmp_path, rclpy_context):
         assert not controller.holding and controller.counts["holds"] > 0
     finally:
         graph.close()
-    truth = np.load(graph.parameters["simulator"]["truth_log"])
-    log = np.load(graph.parameters["controller"]["status_log"])
-    phases = [str(p) for p in log["phase_names"][log["phase"].astype(int)]]
-    time_s = log["stamp_ns"] * 1e-9
+    truth, _ = topics.read_row_log(graph.parameters["simulator"]["truth_log"])
+    time_s, phases, log = _phases(graph.parameters["controller"]["status_log"])
     held = [t for t, p in zip(time_s, phases) if p == "hold"]
     assert held and 0.6 <= held[0] <= 0.75 and held[-1] <= 0.95
     # while held, the setpoint does not move and the joints settle where they are
@@ -202,8 +200,9 @@ class Launch:
 
 
 def _phases(path):
-    log = np.load(path)
-    return log["stamp_ns"] * 1e-9, [str(p) for p in log["phase_names"][log["phase"].astype(int)]], log
+    """(time s, phase names, columns) of a controller status log."""
+    log, meta = topics.read_row_log(path)
+    return log["stamp_ns"] * 1e-9, [meta["phases"][int(p)] for p in log["phase"]], log
 
 
 @pytest.mark.slow
@@ -218,12 +217,12 @@ def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
     assert report["nodes"]["estimator"]["restarts"] == 1
     assert "node 'estimator' died" in launch.log() and "restarting 'estimator'" in launch.log()
     assert report["completed"]
-    time_s, phases, log = _phases(launch.run_dir / "controller.0.npz")
+    time_s, phases, log = _phases(launch.run_dir / "controller.0.log")
     held = [t for t, p in zip(time_s, phases) if p == "hold"]
     assert held and held[0] >= 1.0, "the controller did not hold while the estimator was dead"
     resumed = [t for t, p in zip(time_s, phases) if t > held[-1] and p == "contact"]
     assert resumed, "the loop did not resume after the restart"
-    truth = np.load(launch.run_dir / "truth.npz")
+    truth, _ = topics.read_row_log(launch.run_dir / "truth.log")
     t = truth["stamp_ns"] * 1e-9
     window = (t >= held[0] + 0.01) & (t <= held[-1])
     assert np.ptp(truth["setpoint_q1"][window]) == 0.0      # the simulator holds the joints
@@ -240,11 +239,13 @@ def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
     assert code == 0, launch.log()
     assert [d["node"] for d in report["deaths"]] == ["controller"]
     assert report["nodes"]["controller"]["restarts"] == 1 and report["completed"]
-    assert not (launch.run_dir / "controller.0.npz").exists()   # SIGKILL: it wrote nothing
-    after_t, after_phases, after = _phases(launch.run_dir / "controller.1.npz")
+    # the killed controller's log holds its ticks up to its last block
+    before_t, _, _ = _phases(launch.run_dir / "controller.0.log")
+    assert 1.0 < before_t[-1] <= report["deaths"][0]["at_sim_time"] + 0.1
+    after_t, after_phases, after = _phases(launch.run_dir / "controller.1.log")
     died = report["deaths"][0]["at_sim_time"]
     assert after_t[0] > died
-    truth = np.load(launch.run_dir / "truth.npz")
+    truth, _ = topics.read_row_log(launch.run_dir / "truth.log")
     t = truth["stamp_ns"] * 1e-9
     gap = (t > died + 0.1) & (t < after_t[0])
     assert gap.sum() > 100
@@ -256,6 +257,16 @@ def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
     assert after["commanded_force"][0] == pytest.approx(force_then, rel=0.05, abs=2e-5)
     assert "started in contact" in launch.log()
     _no_force_jump(after, after_t, after_phases, after_t[0] - 1e-9)
+    # it kept the scenario's time base (the first contact of the run, from the launcher): past
+    # the ramp the reference is the scenario's trajectory where it would have been
+    from ctr_controller.scenario import load_scenario
+
+    contact_time = report["contact_time"]
+    assert contact_time < 0.5 < died
+    ramped = after_t > after_t[0] + 0.25
+    expected = [load_scenario("case1-soft-a").reference(t - contact_time).desired_force
+                for t in after_t[ramped][:50]]
+    assert after["desired_force"][ramped][:50] == pytest.approx(expected, rel=1e-9)
 
 
 def _no_force_jump(log, time_s, phases, since):

@@ -166,18 +166,24 @@ def test_latency_histogram_percentiles():
     assert topics.LatencyHistogram().percentile(50) is None
 
 
-def test_row_log_round_trip(tmp_path):
-    log = topics.RowLog(("a", "b"))
-    log.CHUNK = 4      # several chunks
-    log._chunk = np.empty((4, 2))
-    for i in range(11):
+def test_row_log_streams_blocks(tmp_path):
+    path = tmp_path / "log"
+    log = topics.RowLog(("a", "b"), path, meta={"names": ["x"]})
+    for i in range(topics.RowLog.BLOCK + 11):
         log.add(i, 2.0 * i)
-    assert len(log) == 11
-    path = tmp_path / "log.npz"
-    log.save(path, names=np.array(["x"]))
-    data = np.load(path)
-    assert data["a"].tolist() == list(range(11)) and data["b"][-1] == 20.0
-    assert data["names"].tolist() == ["x"]
+    # a node killed now has written its full blocks
+    data, meta = topics.read_row_log(path)
+    assert data["a"].tolist() == list(range(topics.RowLog.BLOCK)) and meta == {"names": ["x"]}
+    log.close()
+    data, _ = topics.read_row_log(path)
+    assert data["a"].size == topics.RowLog.BLOCK + 11 and data["b"][-1] == 2.0 * data["a"][-1]
+    with open(path, "ab") as stream:    # a row torn by a kill is dropped, not misread
+        stream.write(b"\x00" * 5)
+    assert topics.read_row_log(path)[0]["a"].size == topics.RowLog.BLOCK + 11
+    off = topics.RowLog(("a",))
+    off.add(1.0)
+    off.close()
+    assert off.count == 0
 
 
 def test_qos_profiles():

@@ -211,7 +211,7 @@ def test_realtime_runs_its_duration_and_reports_timing(tmp_path, rclpy_context, 
     assert probe.got["timing"] and probe.got["timing"][-1].mode == "realtime"
     stamps = [topics.from_stamp(m.header.stamp) for m in probe.got["joints"]]
     assert stamps == sorted(stamps) and stamps[-1] <= 0.295 + 1e-9
-    truth = np.load(values["truth_log"])
+    truth, _ = topics.read_row_log(values["truth_log"])
     assert truth["stamp_ns"].size == 60 and np.all(truth["solver_ok"] == 1.0)
 
 

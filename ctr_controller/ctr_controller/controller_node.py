@@ -42,10 +42,17 @@ from ctr_sim import graph_wire, topics
 from ctr_sim.cli_util import InputError
 
 from .kinematics import world_force
+from .laws import ARCHITECTURES
 from .scenario import load_scenario
 from .trajectory import Reference
 
 POSE_KEEP = 8  # tip poses kept for matching their estimates (real-time mode)
+#: Codes of the status log: the phase is an index, the active limits a bit set.
+PHASES = ("approach", "contact", "hold")
+LIMITS = ("tip_speed", "force_ceiling", "joint_q1", "joint_q2", "joint_q3", "singular_jacobian",
+          "estimate_invalid", "bad_input", "hold", "stale_input", "other")
+LIMIT_BITS = {name: 1 << i for i, name in enumerate(LIMITS)}
+OTHER_LIMIT = LIMIT_BITS["other"]
 
 
 class ShapedReference:
@@ -105,8 +112,8 @@ class ControllerNode(Node):
         contact_time = declare("contact_time", -1.0, "scenario time of the first contact when "
                                "resuming a run, -1: not known", low=-1.0, high=1e6, unit="s")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
-        self.status_file = declare("status_log", "", "write the references and estimates per "
-                                   "tick (.npz) here on exit, for the evaluation of the run")
+        status_file = declare("status_log", "", "log the references and estimates per tick "
+                              "here (ctr_sim.topics.RowLog), for the evaluation of the run")
 
         self.scenario = load_scenario(scenario_name)
         self.controller = self.scenario.make_controller(self.scenario.make_estimator())
@@ -131,9 +138,9 @@ class ControllerNode(Node):
         self.latencies = topics.LatencyHistogram()   # joint reading in -> setpoint out
         self.log = topics.RowLog(("stamp_ns", "desired_force", "estimated_force",
                                   "commanded_force", "desired_position", "phase", "limits",
-                                  "ke_estimate"))
-        self.phases = {}            # phase name -> code in the log
-        self.limit_sets = {}        # active limits (joined) -> code in the log
+                                  "ke_estimate", "architecture"), status_file,
+                                 meta={"phases": PHASES, "limits": LIMITS,
+                                       "architectures": list(ARCHITECTURES)})
 
         stream = topics.stream_qos(self.mode)
         self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, stream)
@@ -305,12 +312,13 @@ class ControllerNode(Node):
         status.missed_cycles = self.counts["missed"]
         status.step = self.counts["steps"]
         self.status_pub.publish(status)
-        limits = ",".join(step.active_limits)
+        limits = 0
+        for name in step.active_limits:
+            limits |= LIMIT_BITS.get(name, OTHER_LIMIT)
         self.log.add(sec * 1_000_000_000 + nanosec, step.desired_force, step.estimated_force,
-                     step.commanded_force, step.desired_position,
-                     self.phases.setdefault(step.phase, len(self.phases)),
-                     self.limit_sets.setdefault(limits, len(self.limit_sets)),
-                     step.ke_estimate)
+                     step.commanded_force, step.desired_position, PHASES.index(step.phase),
+                     limits, step.ke_estimate,
+                     list(ARCHITECTURES).index(self.controller.architecture))
 
     # -- commands -------------------------------------------------------------------------------
     def _apply_reference(self, msg):
@@ -381,10 +389,7 @@ class ControllerNode(Node):
                      "latency_p99": self.latencies.percentile(99)}
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)
-        if self.status_file:
-            self.log.save(self.status_file, phase_names=np.array(list(self.phases)),
-                          limit_names=np.array(list(self.limit_sets)),
-                          architecture=np.array(self.controller.architecture))
+        self.log.close()
         self.destroy_node()
 
 

@@ -10,7 +10,8 @@ directory with ``ctr bag record``.
 
 At the end it prints the tracking-error summary of ``ctr sim run`` (from the simulator's log of
 the evaluation-only truth joined with the controller's log of its references: nothing listens at
-the control rate but the nodes themselves), the loop timing measured by the simulator, and the
+the control rate but the nodes themselves; a killed node loses at most its last 0.25 s), the
+loop timing measured by the simulator, and the
 messages published (and recorded) per topic; with ``--json`` as one JSON object.
 
 Modes: ``--realtime`` (default) ticks at the scenario's rate on wall time, with the nodes at
@@ -165,7 +166,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "required_subscriptions": [f"{t}={n}" for t, n in subscriptions.items() if n > 0],
         "required_publishers": [f"{t}={n}" for t, n in publishers.items()],
         "stats_file": str(run_dir / "simulator.json"),
-        "truth_log": str(run_dir / "truth.npz")}
+        "truth_log": str(run_dir / "truth.log")}
     estimator = {
         "prb_file": str(Path(prb_file).resolve()), "method": scenario.estimator_method,
         "eta": float(scenario.eta), "mode": mode,
@@ -175,7 +176,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "scenario": str(scenario_file), "mode": mode,
         "stale_timeout": 0.05 + float(scenario.tracker_latency), "use_sim_time": lockstep,
         "stats_file": str(run_dir / "controller.json"),
-        "status_log": str(run_dir / "controller.0.npz")}
+        "status_log": str(run_dir / "controller.0.log")}
     return {"simulator": simulator, "estimator": estimator, "controller": controller}
 
 
@@ -309,31 +310,41 @@ class Monitor:
         self.session.__exit__(None, None, None)
 
 
-def evaluation_series(truth_file, status_files):
-    """Time series (``closed_loop.COLUMNS`` names), active limits and rows, on the ticks that
-    have both the simulator's truth and a controller status (later statuses of a tick win).
+def read_status_logs(status_files):
+    """The controller's status log rows by tick (later incarnations and statuses win):
+    {stamp ns: (desired force, estimated force, commanded force, desired position, phase,
+    active limits, k_e estimate, architecture)}."""
+    rows = {}
+    for path in status_files:
+        if not Path(path).exists():
+            continue
+        log, meta = topics.read_row_log(path)
+        phases, limits, architectures = meta["phases"], meta["limits"], meta["architectures"]
+        for i, stamp in enumerate(log["stamp_ns"].astype("int64")):
+            bits = int(log["limits"][i])
+            rows[int(stamp)] = (log["desired_force"][i], log["estimated_force"][i],
+                                log["commanded_force"][i], log["desired_position"][i],
+                                phases[int(log["phase"][i])],
+                                [name for k, name in enumerate(limits) if bits >> k & 1],
+                                log["ke_estimate"][i], architectures[int(log["architecture"][i])])
+    return rows
 
-    Returns (series, limits, contact_time, architecture), or None without data.
+
+def evaluation_series(truth_file, status_files, contact_time=None):
+    """Time series (``closed_loop.COLUMNS`` names) on the ticks that have both the simulator's
+    truth and a controller status, with the active limits per row.
+
+    ``contact_time``: the first contact as the controller announced it (``/ctr/contact_time``);
+    default: the first status in contact in the logs (wrong when the first controller was
+    killed before its log was written). Returns (series, limits, contact_time, architecture,
+    final k_e estimate), or None without data.
     """
     import numpy as np
 
     if not Path(truth_file).exists():
         return None
-    truth = dict(np.load(truth_file))
-    rows = {}
-    architecture = None
-    for path in status_files:
-        if not Path(path).exists():
-            continue          # an incarnation that was killed left no log
-        log = np.load(path)
-        phases, limit_sets = list(log["phase_names"]), list(log["limit_names"])
-        architecture = str(log["architecture"])
-        for i, stamp in enumerate(log["stamp_ns"].astype(np.int64)):
-            limits = limit_sets[int(log["limits"][i])]
-            rows[int(stamp)] = (log["desired_force"][i], log["estimated_force"][i],
-                                log["commanded_force"][i], log["desired_position"][i],
-                                phases[int(log["phase"][i])],
-                                limits.split(",") if limits else [], log["ke_estimate"][i])
+    truth, _ = topics.read_row_log(truth_file)
+    rows = read_status_logs(status_files)
     index = {int(stamp): i for i, stamp in enumerate(truth["stamp_ns"].astype(np.int64))}
     keys = sorted(k for k in rows if k in index)
     if not keys:
@@ -345,9 +356,11 @@ def evaluation_series(truth_file, status_files):
               "commanded_force_N": column(2), "desired_position_m": column(3),
               "position_m": truth["true_tip_y"][at],
               "plant_in_contact": truth["plant_in_contact"][at]}
-    contact = [k for k in keys if rows[k][4] == "contact"]
-    contact_time = contact[0] * 1e-9 if contact else None
-    return series, [rows[k][5] for k in keys], contact_time, architecture, rows[keys[-1]][6]
+    if contact_time is None:
+        contact = [k for k in keys if rows[k][4] == "contact"]
+        contact_time = contact[0] * 1e-9 if contact else None
+    last = rows[keys[-1]]
+    return series, [rows[k][5] for k in keys], contact_time, last[7], last[6]
 
 
 def tracking_summary(evaluation, scenario, mode, duration):
@@ -483,7 +496,7 @@ class Launch:
         self.stats_files[process.name].append(stats)
         extra = [("stats_file", str(stats))]
         if process.name == "controller":
-            status = self.run_dir / f"controller.{process.restarts}.npz"
+            status = self.run_dir / f"controller.{process.restarts}.log"
             self.status_files.append(status)
             extra.append(("status_log", str(status)))
             if self.monitor.contact_time is not None:
@@ -517,7 +530,8 @@ class Launch:
     def report(self):
         """The summary object: ``ctr sim run``'s keys plus timing, topics, nodes."""
         stats = self.node_stats()
-        evaluation = evaluation_series(self.truth_file, self.status_files)
+        evaluation = evaluation_series(self.truth_file, self.status_files,
+                                       self.monitor.contact_time)
         summary = tracking_summary(evaluation, self.scenario, self.args.mode, self.duration) \
             or {"scenario": self.scenario.name, "mode": self.args.mode}
         published = {}

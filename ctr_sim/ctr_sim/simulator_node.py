@@ -115,7 +115,8 @@ class SimulatorNode(Node):
             if self.shape_rate > 0 else None
         self.truth = topics.RowLog(("stamp_ns", "true_force", "true_tip_x", "true_tip_y",
                                     "plant_in_contact", "solver_ok", "q1", "q2", "q3",
-                                    "setpoint_q1", "setpoint_q2", "setpoint_q3"))
+                                    "setpoint_q1", "setpoint_q2", "setpoint_q3"),
+                                   self.truth_file)
         self._warm_up()
         self.tick_timer = None
         self.lock = threading.Lock()    # the metronome thread and the callbacks share the plant
@@ -177,8 +178,8 @@ class SimulatorNode(Node):
             "start when each topic has this many publishers ('topic=count')"),
             "required_publishers")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
-        self.truth_file = declare("truth_log", "", "write the true force and tip per tick (.npz)"
-                                  " here on exit, for the evaluation of the run")
+        self.truth_file = declare("truth_log", "", "log the true force, tip, joints and setpoint "
+                                  "per tick here (ctr_sim.topics.RowLog), for the evaluation")
 
     def _warm_up(self):
         """Run once what the first touch and the first reports would otherwise stall a tick
@@ -453,8 +454,7 @@ class SimulatorNode(Node):
                      "completed": self.completed, "unanswered_ticks": self.unanswered}
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)
-        if self.truth_file:
-            self.truth.save(self.truth_file)
+        self.truth.close()
         self.destroy_node()
 
 

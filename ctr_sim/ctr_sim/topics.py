@@ -90,48 +90,75 @@ class LatencyHistogram:
 
 
 class RowLog:
-    """Rows of numbers appended every tick, kept in numpy chunks, saved as ``.npz`` at the end.
+    """Rows of numbers a node appends every tick, streamed to a file in blocks.
 
     What the nodes record for the evaluation of a run (the launcher joins the simulator's truth
-    with the controller's references after the run) without a 1 kHz subscriber in the loop.
+    with the controller's references afterwards) without a 1 kHz subscriber in the loop. The file
+    is one JSON header line (the column names and ``meta``), then float64 rows; a block of
+    ``BLOCK`` rows is written at a time, so a node that is killed loses at most the last block.
+    Read it back with :func:`read_row_log`.
+
+    Parameters
+    ----------
+    columns : sequence of str
+    path : path or None
+        None keeps nothing (the log is off).
+    meta : dict, optional
+        JSON-ready facts for the reader (e.g. the names behind codes in a column).
     """
 
-    CHUNK = 65536
+    BLOCK = 250
 
-    def __init__(self, columns):
+    def __init__(self, columns, path=None, meta=None):
+        import json
+
         import numpy as np
 
         self.columns = tuple(columns)
-        self._chunks = []
-        self._chunk = np.empty((self.CHUNK, len(self.columns)))
+        self._block = np.empty((self.BLOCK, len(self.columns)))
         self._rows = 0
+        self.count = 0
+        self._file = None
+        if path:
+            self._file = open(path, "wb")
+            header = json.dumps({"columns": self.columns, "meta": meta or {}})
+            self._file.write(header.encode() + b"\n")
+            self._file.flush()
 
     def add(self, *values):
-        if self._rows == self.CHUNK:
-            import numpy as np
-
-            self._chunks.append(self._chunk)
-            self._chunk = np.empty_like(self._chunk)
-            self._rows = 0
-        self._chunk[self._rows] = values
+        if self._file is None:
+            return
+        self._block[self._rows] = values
         self._rows += 1
+        self.count += 1
+        if self._rows == self.BLOCK:
+            self.flush()
 
-    def __len__(self):
-        return len(self._chunks) * self.CHUNK + self._rows
+    def flush(self):
+        if self._file is not None and self._rows:
+            self._file.write(self._block[:self._rows].tobytes())
+            self._file.flush()
+            self._rows = 0
 
-    def arrays(self):
-        """{column: ndarray} of every row so far."""
-        import numpy as np
+    def close(self):
+        self.flush()
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
-        rows = np.concatenate(self._chunks + [self._chunk[:self._rows]])
-        return {name: rows[:, i] for i, name in enumerate(self.columns)}
 
-    def save(self, path, **extra):
-        """Write the columns (and ``extra`` arrays) to ``path`` (numpy .npz)."""
-        import numpy as np
+def read_row_log(path):
+    """(``{column: ndarray}``, meta) of a :class:`RowLog` file (a torn last row is dropped)."""
+    import json
 
-        with open(path, "wb") as stream:   # np.savez would append .npz to a str path
-            np.savez(stream, **self.arrays(), **extra)
+    import numpy as np
+
+    with open(path, "rb") as stream:
+        header = json.loads(stream.readline())
+        data = stream.read()
+    width = len(header["columns"])
+    rows = np.frombuffer(data[:len(data) // (8 * width) * 8 * width]).reshape(-1, width)
+    return {name: rows[:, i].copy() for i, name in enumerate(header["columns"])}, header["meta"]
 
 
 def check_mode(mode):
