@@ -622,7 +622,11 @@ def launch(args):
         run_dir = Path(args.run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
     try:
-        run = Launch(args, scenario, run_dir, output)
+        try:
+            run = Launch(args, scenario, run_dir, output)
+        except KeyboardInterrupt:   # Ctrl-C while preparing: nothing runs yet
+            print("ctr launch: interrupted", file=sys.stderr)
+            return 130
         code = run.run()
         report = run.report()
     finally:
