@@ -172,6 +172,7 @@ def run(quick=False):
 
     offline = run_scenario(SCENARIO, lockstep_duration).summary
     figures["graph_lockstep_rate_hz"] = lockstep_timing["rate"]
+    figures["graph_lockstep_timeouts"] = lockstep_timing["lockstep_timeouts"]
     figures["graph_lockstep_wall_s"] = time.perf_counter() - started
     figures["graph_lockstep_max_force_error_rel_diff"] = \
         abs(lockstep["max_force_error"] - offline["max_force_error"]) / offline["max_force_error"]

@@ -588,6 +588,9 @@ def _human(report):
                      f"latency p50 {timing['latency_p50'] * 1e3:.3f} ms, p99 "
                      f"{timing['latency_p99'] * 1e3:.3f} ms, max {timing['latency_max'] * 1e3:.3f}"
                      f" ms; missed cycles {timing['missed_cycles']}, late {timing['late']}")
+    if timing and timing.get("lockstep_timeouts"):
+        lines.append(f"  lockstep: {timing['lockstep_timeouts']} ticks advanced without an answer:"
+                     " this run is not deterministic")
     lines.append("  topic                          published   recorded")
     for name, entry in report["topics"].items():
         if entry["published"] is None and entry["recorded"] is None:

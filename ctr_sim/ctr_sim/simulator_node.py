@@ -14,7 +14,7 @@ Modes (parameter ``mode``):
 ``lockstep``  the next tick happens when the setpoint answering this tick arrives (its stamp is
               this tick's stamp), so a run is deterministic and equals ``ctr sim run``. If no
               answer comes within ``lockstep_timeout`` s of wall time, the simulator ticks on
-              with the joints held (and says so once).
+              with the joints held and says so (the run is then no longer deterministic).
 
 The run starts when every count in ``required_subscriptions`` / ``required_publishers``
 ("topic=count") is met, so no tick goes unheard, and ends (exit code 0) after ``duration`` s of
@@ -162,9 +162,10 @@ class SimulatorNode(Node):
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
         self.duration = declare("duration", 0.0, "simulated time to run, 0: until stopped",
                                 low=0.0, high=1e6, unit="s")
-        self.lockstep_timeout = declare("lockstep_timeout", 1.0,
-                                        "lockstep: wall time to wait for an answer", low=0.01,
-                                        high=3600.0, unit="s")
+        self.lockstep_timeout = declare("lockstep_timeout", 10.0,
+                                        "lockstep: wall time to wait for an answer before "
+                                        "ticking on (the run is then not deterministic)",
+                                        low=0.01, high=3600.0, unit="s")
         self.shape_rate = declare("shape_rate", 30.0, "tube shape rate, 0: off", low=0.0,
                                   high=1000.0, unit="Hz")
         self.shape_points = declare("shape_points", 32, "stations along the tube shape", low=2,
@@ -283,7 +284,7 @@ class SimulatorNode(Node):
         self.counts["lockstep_timeouts"] += 1
         self.get_logger().warning(
             f"lockstep: no setpoint answered tick {self.tick} within {self.lockstep_timeout:g} s;"
-            " ticking on with the joints held (said once)", once=True)
+            " ticking on with the joints held: this run is no longer deterministic")
         self._advance()
 
     def _advance(self):
