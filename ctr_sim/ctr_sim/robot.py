@@ -119,6 +119,7 @@ class Robot:
         self.xtol = xtol
         self._cached_q3 = None
         self._cache = None
+        self._last_force = 0.0  # picks the first grid of a solve without a warm start
 
     def grid(self, exposed, force):
         """RK4 grid of the exposed tube under a tip force (cached by ctr_sim.rod)."""
@@ -161,23 +162,28 @@ class Robot:
             return ContactSolution(True, "free: the unloaded tip does not reach the wall", False,
                                    0.0, free_world, (free[1], free[2], free[0]),
                                    (0.0, 0.0, 0.0), 0.0, 1, 0.0)
-        m0, force = 0.0, 0.0
+        m0, force, grid_force = 0.0, 0.0, self._last_force
         if warm_start is not None and warm_start.in_contact and warm_start.converged:
             m0, force = warm_start.base_moment, warm_start.force
+            grid_force = force
+        grid = self.grid(exposed, grid_force)
         shots = 0
         for _ in range(3):
-            # the grid follows the force (exposed_steps); solve again until they agree
-            grid = self.grid(exposed, force)
             m0, force, ok, used, tip = _kernels.solve_contact_one(
                 grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
                 MAX_CONTINUATION, free_world[0])
             shots += used
-            if not ok or self.grid(exposed, force) is grid:
+            if not ok:
                 break
+            needed = self.grid(exposed, force)
+            if needed is grid:
+                break
+            grid = needed  # the grid follows the force (exposed_steps): solve again on it
         if not ok or force < 0.0:
             return ContactSolution(False, "contact BVP did not converge", True, math.nan,
                                    (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,
                                    int(shots), math.nan)
+        self._last_force = force
         fx, fy = -force * math.cos(q2), force * math.sin(q2)
         world = base_to_world(q1, q2, tip[1], tip[2], tip[0])
         return ContactSolution(True, "in contact", True, force, world,
