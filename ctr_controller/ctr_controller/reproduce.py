@@ -77,13 +77,14 @@ def plant_grid_effect(scenario, force=3e-3, fine_steps=1024):
     """
     import numpy as np
 
+    from ctr_sim.plant import PLANT_STEPS
     from ctr_sim.robot import Robot
 
     joints = scenario.initial_joints
     estimator = scenario.make_estimator("proposed")
     c, s = np.cos(joints[1]), np.sin(joints[1])
     errors = {}
-    for label, robot in (("plant_grid", Robot(scenario.tube)),
+    for label, robot in (("plant_grid", Robot(scenario.tube, steps=PLANT_STEPS)),
                          ("fine_grid", Robot(scenario.tube, steps=fine_steps))):
         wall_x = robot.free_tip(*joints)[0] - force * (1e-3 + 1.0 / scenario.ke)
         contact = robot.solve_contact(*joints, wall_x, scenario.ke)
@@ -197,12 +198,14 @@ def _markdown(tables, results):
         "direction of this geometry (tip tangent 25 deg from the wall normal; in other "
         "directions Eq. 3.14 is off by up to ~1 %, Table 3.1). Part of that is the plant, not "
         "the PRB: along the wall normal the estimate sees ~15 kN/m (below), so the plant's RK4 "
-        "discretisation of the tip pose (sub-nanometre on its default grid) counts. At "
+        "discretisation of the tip pose counts, which is why the plant solves on a grid four "
+        "times finer than the models' (ctr_sim.plant.PLANT_STEPS). At "
         "3 mN on case1-soft-a, Eq. 3.14 is off by "
         f"{_uN(tables['prb_error_plant_grid']['plant_grid'])} uN against the plant's grid and "
         f"{_uN(tables['prb_error_plant_grid']['fine_grid'])} uN against a 1024-step solution. "
-        "The continuum inverse integrates on the plant's own grid, so it inverts the plant "
-        "exactly; what is left with it is the loop's tracking error. On the stiffer walls the "
+        "The continuum inverse runs on the models' grid, not the plant's, so what is left with "
+        "it is its own discretisation (a tenth of a nanometre, about 2 uN at 15 kN/m) and the "
+        "loop's tracking error. On the stiffer walls the "
         "touch-down (approach speed meeting the wall through the servo lag) is the largest "
         "error of the run.",
         "",
