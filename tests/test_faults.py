@@ -227,7 +227,7 @@ def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
     window = (t >= held[0] + 0.01) & (t <= held[-1])
     assert np.ptp(truth["setpoint_q1"][window]) == 0.0      # the simulator holds the joints
     assert np.ptp(truth["q1"][window]) < 1e-9
-    _no_force_jump(log, time_s, phases, held[-1])
+    _no_force_jump(log, time_s, held[-1], report["contact_time"])
 
 
 @pytest.mark.slow
@@ -256,7 +256,7 @@ def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
     assert after["desired_force"][0] == pytest.approx(after["estimated_force"][0], rel=1e-6)
     assert after["commanded_force"][0] == pytest.approx(force_then, rel=0.05, abs=2e-5)
     assert "started in contact" in launch.log()
-    _no_force_jump(after, after_t, after_phases, after_t[0] - 1e-9)
+    _no_force_jump(after, after_t, after_t[0] - 1e-9, report["contact_time"])
     # it kept the scenario's time base (the first contact of the run, from the launcher): past
     # the ramp the reference is the scenario's trajectory where it would have been
     from ctr_controller.scenario import load_scenario
@@ -269,17 +269,22 @@ def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
     assert after["desired_force"][ramped][:50] == pytest.approx(expected, rel=1e-9)
 
 
-def _no_force_jump(log, time_s, phases, since):
-    """After ``since``, the commanded force moves per tick no more than the tip speed limit
-    lets it on this wall (plus a margin), i.e. no step."""
+def _no_force_jump(log, time_s, since, contact_time):
+    """After ``since``, the commanded force closes the gap the outage opened gradually: no tick
+    moves it by more than the tip speed limit allows on this wall (plus a margin), or by more
+    than 5 % of that gap (the reference keeps moving while the loop holds, by ~0.5 mN over
+    the outages here; a jump would cover it in one tick). Real-time runs see tick-to-tick
+    estimation noise of ~10 uN right after a restart, which the 5 % allows."""
     from ctr_controller.scenario import load_scenario
 
     scenario = load_scenario("case1-soft-a")
     mask = (time_s > since) & (time_s < since + 0.3)
     commanded = log["commanded_force"][mask]
     steps = np.abs(np.diff(commanded))
-    limit = scenario.safety.tip_speed * 1e-3 * scenario.ke * 3 + 1e-6
-    assert steps.size > 10 and steps.max() < limit, (steps.max(), limit)
+    # the scenario's reference where the loop resumes, against the force it resumes from
+    gap = abs(scenario.reference(time_s[mask][0] - contact_time).desired_force - commanded[0])
+    limit = max(scenario.safety.tip_speed * 1e-3 * scenario.ke * 3 + 1e-6, 0.05 * gap)
+    assert steps.size > 10 and steps.max() < limit, (steps.max(), limit, gap)
 
 
 @pytest.mark.slow

@@ -115,17 +115,21 @@ class EstimatorNode(Node):
         self._process()
 
     def _joints_at(self, stamp):
-        """The joint reading of the last tick not after ``stamp`` (as the controller pairs)."""
+        """The joint reading of the last tick not after ``stamp`` (as the controller pairs), or
+        None when every reading held is newer (just after a start: that pose is dropped, since
+        a pose read in the frame of other joints is off by their motion times ~15 kN/m)."""
         for joint_stamp, values in reversed(self.joints):
             if joint_stamp <= stamp + 1e-9:
                 return values
-        return self.joints[0][1]
+        return None
 
     def _process(self):
         """Estimate every waiting pose whose joint reading has arrived."""
         while self.poses and self.joints and self.joints[-1][0] >= self.poses[0][0] - 1e-9:
             seconds, stamp, pose = self.poses.popleft()
-            self._estimate(stamp, pose, self._joints_at(seconds))
+            joints = self._joints_at(seconds)
+            if joints is not None:
+                self._estimate(stamp, pose, joints)
 
     # -- the estimate ---------------------------------------------------------------------------
     def _estimate(self, stamp, tip_world, joints):
