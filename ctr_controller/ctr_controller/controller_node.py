@@ -135,6 +135,7 @@ class ControllerNode(Node):
         self.holding = False
         self.counts = {"steps": 0, "holds": 0, "missed": 0, "bad_input": 0,
                        "references": 0, "references_refused": 0}
+        self.bad_input = graph_wire.BadInputGuard(self, self.counts)
         self.latencies = topics.LatencyHistogram()   # joint reading in -> setpoint out
         self.log = topics.RowLog(("stamp_ns", "desired_force", "estimated_force",
                                   "commanded_force", "desired_position", "phase", "limits",
@@ -170,16 +171,12 @@ class ControllerNode(Node):
             f"{self.stale_timeout * 1e3:g} ms")
 
     # -- inputs ---------------------------------------------------------------------------------
-    def _warn_bad(self, what):
-        self.counts["bad_input"] += 1
-        self.get_logger().warning(f"dropped {what} (said once)", once=True)
-
     def on_joints(self, data):
-        try:
-            sec, nanosec, values = graph_wire.decode_joint_state(self.joint_wire, data)
-        except graph_wire.BadMessage as problem:
-            self._warn_bad(f"a joint state: {problem}")
+        decoded = self.bad_input.decode("a joint state", graph_wire.decode_joint_state,
+                                        self.joint_wire, data)
+        if decoded is None:
             return
+        sec, nanosec, values = decoded
         seconds = sec + nanosec * 1e-9
         self.joints = (seconds, values, time.perf_counter())
         if not self.started:
@@ -194,12 +191,11 @@ class ControllerNode(Node):
         self._try_step()
 
     def on_pose(self, data):
-        try:
-            sec, nanosec, x, y, theta = graph_wire.decode_planar_pose(self.pose_wire, data,
-                                                                      topics.WORLD_FRAME)
-        except graph_wire.BadMessage as problem:
-            self._warn_bad(f"a tip pose: {problem}")
+        decoded = self.bad_input.decode("a tip pose", graph_wire.decode_planar_pose,
+                                        self.pose_wire, data, topics.WORLD_FRAME)
+        if decoded is None:
             return
+        sec, nanosec, x, y, theta = decoded
         seconds = sec + nanosec * 1e-9
         self.newest_pose = max(self.newest_pose, seconds)
         self.poses[sec * 1_000_000_000 + nanosec] = (seconds, np.array([x, y, theta]))
@@ -218,7 +214,7 @@ class ControllerNode(Node):
                       msg.iterations)
         numbers = np.array(values[2:-1])
         if not np.all(np.isfinite(numbers)):
-            self._warn_bad("a non-finite wrench estimate")
+            self.bad_input.drop("a non-finite wrench estimate")
             return
         sec, nanosec = values[0], values[1]
         self.newest_estimate = max(self.newest_estimate, sec + nanosec * 1e-9)

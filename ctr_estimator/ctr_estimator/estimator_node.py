@@ -64,6 +64,7 @@ class EstimatorNode(Node):
         self.offset = np.zeros(3)                   # deflection taken as zero (rezero)
         self.last_deflection = None
         self.counts = {"poses": 0, "estimates": 0, "invalid": 0, "bad_input": 0}
+        self.bad_input = graph_wire.BadInputGuard(self, self.counts)
         self.busy = 0.0                             # s spent estimating
 
         stream = topics.stream_qos(self.mode)
@@ -85,16 +86,12 @@ class EstimatorNode(Node):
                                f"{self.mode}")
 
     # -- inputs ---------------------------------------------------------------------------------
-    def _warn_bad(self, what):
-        self.counts["bad_input"] += 1
-        self.get_logger().warning(f"dropped {what} (said once)", once=True)
-
     def on_joints(self, data):
-        try:
-            sec, nanosec, values = graph_wire.decode_joint_state(self.joint_wire, data)
-        except graph_wire.BadMessage as problem:
-            self._warn_bad(f"a joint state: {problem}")
+        decoded = self.bad_input.decode("a joint state", graph_wire.decode_joint_state,
+                                        self.joint_wire, data)
+        if decoded is None:
             return
+        sec, nanosec, values = decoded
         seconds = sec + nanosec * 1e-9
         if self.joints and seconds < self.joints[-1][0]:  # time went back: a new run
             self.joints.clear()
@@ -104,12 +101,11 @@ class EstimatorNode(Node):
         self._process()
 
     def on_pose(self, data):
-        try:
-            sec, nanosec, x, y, theta = graph_wire.decode_planar_pose(self.pose_wire, data,
-                                                                      topics.WORLD_FRAME)
-        except graph_wire.BadMessage as problem:
-            self._warn_bad(f"a tip pose: {problem}")
+        decoded = self.bad_input.decode("a tip pose", graph_wire.decode_planar_pose,
+                                        self.pose_wire, data, topics.WORLD_FRAME)
+        if decoded is None:
             return
+        sec, nanosec, x, y, theta = decoded
         self.counts["poses"] += 1
         self.poses.append((sec + nanosec * 1e-9, (sec, nanosec), np.array([x, y, theta])))
         self._process()

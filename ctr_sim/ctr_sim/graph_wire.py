@@ -258,6 +258,30 @@ class BadMessage(ValueError):
     """A message that cannot be used; the text says why."""
 
 
+class BadInputGuard:
+    """The nodes' policy for a bad message: drop it, count it, warn once, keep running.
+
+    ``decode(what, decoder, *args)`` returns the decoded values, or None for a dropped message;
+    ``drop(what)`` drops one the caller found bad itself.
+    """
+
+    def __init__(self, node, counts, key="bad_input"):
+        self.node = node
+        self.counts = counts
+        self.key = key
+
+    def drop(self, what):
+        self.counts[self.key] += 1
+        self.node.get_logger().warning(f"dropped {what} (said once)", once=True)
+
+    def decode(self, what, decoder, *args):
+        try:
+            return decoder(*args)
+        except BadMessage as problem:
+            self.drop(f"{what}: {problem}")
+            return None
+
+
 def decode_joint_state(layout, data):
     """(sec, nanosec, ndarray [q1, q2, q3]) of JointState bytes; BadMessage when unusable."""
     import math
