@@ -20,6 +20,7 @@ from ctr_sim import _kernels
 from ctr_sim.cli_util import InputError
 from ctr_sim.robot import exposed_steps
 from ctr_sim.rod import DEFAULT_STEPS, integration_grid, solve_rod
+from ctr_sim.validate import number
 
 #: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
 MAX_STEPS = 4096
@@ -83,14 +84,8 @@ class ContinuumInverse:
         self._cache = {}
 
     def check_q3(self, q3):
-        try:
-            q3 = float(q3)
-        except (TypeError, ValueError):
-            raise InputError(f"q3: expected a number in m, got {q3!r}") from None
-        if not (math.isfinite(q3) and 0.0 < q3 <= self.tube.length * (1 + 1e-12)):
-            raise InputError(f"q3: expected 0 < q3 <= tube length ({self.tube.length!r} m), "
-                             f"got {q3!r}")
-        return min(q3, self.tube.length)
+        return min(number(q3, "q3", 0.0, self.tube.length * (1 + 1e-12), low_open=True,
+                          unit="m (the tube length)"), self.tube.length)
 
     def exposed(self, q3):
         """(exposed tube, kernel parameters, unloaded tip pose) for exposed length q3 (cached)."""

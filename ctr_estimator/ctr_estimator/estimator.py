@@ -22,6 +22,7 @@ import numpy as np
 
 from ctr_sim.cli_util import InputError
 from ctr_sim.rod import DEFAULT_STEPS
+from ctr_sim.validate import number
 
 from .continuum import ContinuumInverse
 from .prb import PRBModel, VariableLengthPRB
@@ -141,11 +142,8 @@ class ForceEstimator:
         if isinstance(self.model, VariableLengthPRB):
             return self.model.at_length(q3)
         length = self.model.length
-        try:
-            q3 = float(q3)
-        except (TypeError, ValueError):
-            raise InputError(f"q3: expected a number in m, got {q3!r}") from None
-        if not (math.isfinite(q3) and abs(q3 - length) <= 1e-9 * length):
+        q3 = number(q3, "q3", unit="m")
+        if not abs(q3 - length) <= 1e-9 * length:
             raise InputError(f"q3: this fixed-length PRB model covers q3 = {length!r} m only "
                              f"(fit with --lengths for a variable-length model), got {q3!r}")
         return self.model

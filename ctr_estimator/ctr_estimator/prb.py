@@ -20,6 +20,7 @@ import numpy as np
 from ctr_sim.cli_util import InputError
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube
+from ctr_sim.validate import number
 
 from .loads import LoadGrid, as_wrenches
 
@@ -514,15 +515,10 @@ class VariableLengthPRB:
         return k
 
     def check_length(self, q3):
-        try:
-            q3 = float(q3)
-        except (TypeError, ValueError):
-            raise InputError(f"q3: expected a number in m, got {q3!r}") from None
         low, high = self.length_range
         tolerance = 1e-9 * high
-        if not (math.isfinite(q3) and low - tolerance <= q3 <= high + tolerance):
-            raise InputError(f"q3: expected an exposed length in the fitted range "
-                             f"[{low!r}, {high!r}] m, got {q3!r}")
+        q3 = number(q3, "q3", low - tolerance, high + tolerance,
+                    unit="m (the exposed lengths the model was fitted over)")
         return min(max(q3, low), high)
 
     def _build(self, q3):
