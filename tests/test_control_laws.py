@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from ctr_controller.environment import EnvironmentEstimator
 from ctr_controller.laws import ARCHITECTURES, Gains, IndirectHybridLaw, TaskInputs, \
     architecture, resultant_compliance, weighted_pseudo_inverse
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 OMEGA = 50.0   # rad/s: both poles of Eq. (4.9) at -50 (critically damped)
 GAINS = Gains(force_kp=2 * OMEGA, force_ki=OMEGA**2, position_kp=2 * OMEGA,

@@ -6,7 +6,7 @@ import pytest
 
 from ctr_controller.scenario import load_scenario
 from ctr_controller.trajectory import Reference
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 
 @pytest.fixture(scope="module")

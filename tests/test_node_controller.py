@@ -18,7 +18,7 @@ from ctr_controller.graph_inprocess import parameter_overrides
 from ctr_controller.launcher import node_parameters
 from ctr_controller.scenario import load_scenario
 from ctr_sim import graph_wire, topics
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.robot import world_to_base
 
 pytestmark = pytest.mark.ros

@@ -17,7 +17,7 @@ from ctr_controller.graph_inprocess import parameter_overrides
 from ctr_controller.launcher import node_parameters
 from ctr_controller.scenario import load_scenario
 from ctr_sim import topics
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.simulator_node import SimulatorNode
 
 pytestmark = pytest.mark.ros

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.plant import SimulatedRobot
 from ctr_sim.tube import inner_tube
 

@@ -10,7 +10,7 @@ from ctr_controller.scenario import SCENARIO_DIR, STUDIES, Scenario, load_scenar
     shipped_scenarios
 from ctr_controller.trajectory import Constant, Cosine, Exponential, Ramp, \
     trajectory_from_dict
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.robot import Robot
 
 

@@ -132,7 +132,7 @@ def publishing(publisher, make_message, rate: float):
 
 # ============================================================================ tests (no ROS)
 def test_fields_from_yaml_nested_and_checked():
-    from ctr_sim.cli_util import InputError
+    from ctr_sim.validate import InputError
     from ctr_controller.ros_tools.messages import get_message, message_to_ordereddict, set_message_fields
 
     pose = set_message_fields(get_message("geometry_msgs/PoseWithCovarianceStamped")(), yaml.safe_load(

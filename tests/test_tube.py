@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.tube import Tube, inner_tube, load_tube, shipped_tubes
 
 

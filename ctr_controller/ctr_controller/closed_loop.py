@@ -16,7 +16,7 @@ import time as wall_clock
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 from .scenario import load_scenario
 

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.robot import world_to_base
 
 from .environment import EnvironmentEstimator

@@ -39,7 +39,7 @@ from ctr_interfaces.srv import SetArchitecture, SetReference
 
 from ctr_estimator.estimator import WrenchEstimate as Estimate
 from ctr_sim import graph_wire, topics
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 from .kinematics import world_force
 from .laws import ARCHITECTURES

@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 FORCE_CEILING = 7.5e-3      # N, membrane-peeling limit [34]
 TIP_SPEED = 500e-6          # m/s, top of the 100-500 um/s peeling range [36]

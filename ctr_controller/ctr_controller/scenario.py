@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.robot import KE_RANGE, Robot
 from ctr_sim.tube import Tube, load_tube
 from ctr_sim.validate import number, read_yaml

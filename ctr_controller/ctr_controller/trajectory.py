@@ -16,7 +16,7 @@ the trajectory holds its start value.
 from dataclasses import dataclass
 import math
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.validate import number
 
 

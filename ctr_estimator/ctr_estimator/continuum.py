@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from ctr_sim import _kernels
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.robot import exposed_steps
 from ctr_sim.rod import DEFAULT_STEPS, integration_grid, solve_rod
 from ctr_sim.validate import number

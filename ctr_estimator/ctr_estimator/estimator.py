@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.rod import DEFAULT_STEPS
 from ctr_sim.validate import number
 

@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 
 from ctr_sim import graph_wire, topics
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.robot import world_to_base
 
 from .estimator import METHODS, ForceEstimator

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 DEFAULT_FORCES = (0.0, 7.5e-3, 11)     # N
 DEFAULT_ANGLES = 20                    # evenly on [0, 2 pi)

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube
 from ctr_sim.validate import number

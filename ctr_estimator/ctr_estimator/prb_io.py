@@ -20,7 +20,7 @@ One YAML file carries everything an estimator needs, SI units throughout::
 """
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 from ctr_sim.tube import Tube
 from ctr_sim.validate import number, read_yaml
 

@@ -13,7 +13,7 @@ and its pseudo-inverses) so that one estimate costs a handful of small array ope
 """
 import numpy as np
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 from .prb import suffix_sum
 

@@ -3,9 +3,7 @@ import json
 import math
 import sys
 
-
-class InputError(ValueError):
-    """Bad user input: the message names the field and the expected range."""
+from .validate import InputError
 
 
 def add_json_flag(parser):

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .cli_util import InputError
+from .validate import InputError
 from .robot import Robot
 from .validate import number
 

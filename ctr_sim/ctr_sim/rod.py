@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from . import _kernels
-from .cli_util import InputError
+from .validate import InputError
 
 #: Least RK4 steps over the tube; :func:`required_steps` adds what the precurvature and the load
 #: need, which keeps the tip error below 1e-9 m (tests/test_rod.py, against solve_bvp).

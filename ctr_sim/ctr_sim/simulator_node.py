@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from ctr_interfaces.msg import LoopTiming
 
 from . import graph_wire, topics
-from .cli_util import InputError
+from .validate import InputError
 from .plant import SimulatedRobot
 from .tube import load_tube
 

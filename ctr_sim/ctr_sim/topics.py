@@ -228,7 +228,7 @@ def declare(node, name, default, description, *, low=None, high=None, unit="", c
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     from rclpy.exceptions import ParameterException
 
-    from .cli_util import InputError
+    from .validate import InputError
 
     expected = description
     if low is not None or high is not None:
@@ -300,7 +300,7 @@ def set_realtime_priority():
     """
     import os
 
-    from .cli_util import InputError
+    from .validate import InputError
 
     text = os.environ.get("CTR_RT_PRIORITY", "0")
     try:
@@ -326,7 +326,7 @@ def run_node(factory, args=None):
 
     import rclpy
 
-    from .cli_util import InputError
+    from .validate import InputError
 
     name = getattr(factory, "NODE_NAME", "node")
     try:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_util import InputError
+from .validate import InputError
 from .validate import number, read_yaml
 
 _KNOWN_KEYS = {"name", "length", "youngs_modulus", "outer_diameter", "inner_diameter",

@@ -1,7 +1,9 @@
 """Input checks shared by every file format and API of ctr: errors name the field and the range."""
 import math
 
-from .cli_util import InputError
+
+class InputError(ValueError):
+    """Bad user input: the message names the field and the expected range."""
 
 
 def number(value, field, low=-math.inf, high=math.inf, *, low_open=False, unit=""):

@@ -25,7 +25,7 @@ import threading
 import time
 from typing import Callable
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID the default DDS port mapping allows
 

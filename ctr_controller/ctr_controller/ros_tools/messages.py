@@ -16,7 +16,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import rosidl_parser.definition as idl
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 _INT_RANGES = {
     "int8": (-(2**7), 2**7 - 1), "uint8": (0, 2**8 - 1),

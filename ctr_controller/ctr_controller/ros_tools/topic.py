@@ -13,7 +13,7 @@ import sys
 import time
 from collections import deque
 
-from ctr_sim.cli_util import InputError
+from ctr_sim.validate import InputError
 
 from .graph import CliSession, TopicNotFound, Tap, flush, is_hidden, log, out, stop_signals, subscriber_qos
 from .messages import (get_message, jsonable, message_to_ordereddict, pick_field, set_message_fields,
