@@ -42,16 +42,31 @@ def _pinv(matrix):
     return np.linalg.pinv(matrix)
 
 
-def constant_stiffness(model, phi=None):
-    """Eq. (3.1): (J^T)^+ K_phi J^+ at ``phi`` (default the unloaded configuration)."""
-    jac = model.jacobian(model.rest_angles if phi is None else phi)
+def _rows(jacobian, force_only):
+    """The Jacobian, or its two position rows when only tip forces are modelled."""
+    return jacobian[..., :2, :] if force_only else jacobian
+
+
+def constant_stiffness(model, phi=None, force_only: bool = False):
+    """Eq. (3.1): (J^T)^+ K_phi J^+ at ``phi`` (default the unloaded configuration).
+
+    ``force_only`` models pure tip forces (Ch. 3 treats "pure force loading at the tip"): J is
+    the 2 x n position Jacobian and K the 2 x 2 force/position-deflection block.
+    """
+    jac = _rows(model.jacobian(model.rest_angles if phi is None else phi), force_only)
     jac_pinv = _pinv(jac)
     return np.swapaxes(jac_pinv, -1, -2) @ (model.stiffness[:, None] * jac_pinv)
 
 
-def enhanced_stiffness(model, phi, wrench):
-    """Eq. (3.4): (J^T)^+ (K_phi - K_g) J^+ with K_g = dJ^T/dphi w (Eq. 3.5) at ``phi``."""
-    jac_pinv = _pinv(model.jacobian(phi))
+def enhanced_stiffness(model, phi, wrench, force_only: bool = False,
+                       rest_jacobian: bool = False):
+    """Eq. (3.4): (J^T)^+ (K_phi - K_g) J^+ with K_g = dJ^T/dphi w (Eq. 3.5) at ``phi``.
+
+    ``force_only`` as in :func:`constant_stiffness`; ``rest_jacobian`` takes J^+ of the
+    unloaded configuration (as Eq. 3.1 does) while K_g stays that of the loaded ``phi``.
+    """
+    jac = model.jacobian(model.rest_angles if rest_jacobian else phi)
+    jac_pinv = _pinv(_rows(jac, force_only))
     joint = np.diag(model.stiffness) - model.geometric_stiffness(phi, wrench)
     return np.swapaxes(jac_pinv, -1, -2) @ joint @ jac_pinv
 
@@ -174,12 +189,23 @@ def prb_inverse_statics(model, tip_deflection, phi_guess=None, wrench_guess=None
     return wrench, stiffness, phi, converged, iterations
 
 
-def constant_wrench(model, tip_deflection):
-    """w = K dp with the constant stiffness of Eq. (3.1)."""
-    return np.asarray(tip_deflection, dtype=float) @ constant_stiffness(model).T
+def _apply(stiffness, tip_deflection):
+    """w = K dp; a 2 x 2 force-only K acts on (dx, dy) and gives (fx, fy, 0)."""
+    dp = np.asarray(tip_deflection, dtype=float)
+    size = stiffness.shape[-1]
+    wrench = np.einsum("...ij,...j->...i", stiffness, dp[..., :size])
+    if size == 3:
+        return wrench
+    return np.concatenate([wrench, np.zeros(wrench.shape[:-1] + (1,))], axis=-1)
 
 
-def enhanced_wrench(model, phi, true_wrench, tip_deflection):
+def constant_wrench(model, tip_deflection, force_only: bool = False):
+    """w = K dp with the constant stiffness of Eq. (3.1) (``force_only``: see there)."""
+    return _apply(constant_stiffness(model, force_only=force_only), tip_deflection)
+
+
+def enhanced_wrench(model, phi, true_wrench, tip_deflection, force_only: bool = False,
+                    rest_jacobian: bool = False):
     """w = K dp with the enhanced stiffness of Eq. (3.4) (needs the true wrench)."""
-    stiffness = enhanced_stiffness(model, phi, true_wrench)
-    return np.einsum("...ij,...j->...i", stiffness, np.asarray(tip_deflection, dtype=float))
+    stiffness = enhanced_stiffness(model, phi, true_wrench, force_only, rest_jacobian)
+    return _apply(stiffness, tip_deflection)
