@@ -1,29 +1,33 @@
-"""The `ctr reproduce` assembler: parts joined into report.md and tables.json, missing parts noted."""
+"""The `ctr reproduce` assembler: parts joined into report.md and tables.json, missing parts
+noted."""
 import json
 import math
 import sys
 import types
 
-from ctr_controller import report
+from ctr_tools.reproduce import report
+from ctr_tools.reproduce.common import Prose, Section
 
 
 def test_assembler_writes_report_and_tables_and_skips_missing_parts(tmp_path, monkeypatch):
-    part = types.ModuleType("ctr_fake_reproduce")
+    chapter = types.ModuleType("ctr_fake_chapter")
 
-    def run(out_dir, progress=True):
+    def run(out_dir, grid, progress=True):
         (out_dir / "fake.png").write_bytes(b"png")
-        return {"markdown": "## Fake part\n\n| a | b |\n|---|---|\n| 1 | 2 |\n",
-                "tables": {"values": [1.0, math.nan], "nested": {"inf": math.inf}}}
+        tables = {"values": [1.0, math.nan], "nested": {"inf": math.inf}}
+        return Section("## Fake part\n\n| a | b |\n|---|---|\n| 1 | 2 |\n", tables,
+                       Prose(tables))
 
-    part.run = run
-    monkeypatch.setitem(sys.modules, "ctr_fake_reproduce", part)
-    monkeypatch.setattr(report, "PARTS", {"fake": ("ctr_fake_reproduce", "Fake part"),
-                                          "absent": ("ctr_absent_reproduce", "Absent part")})
+    chapter.run = run
+    monkeypatch.setitem(sys.modules, "ctr_fake_chapter", chapter)
+    monkeypatch.setattr(report, "PARTS", {
+        "fake": report.Part("Fake part", ("ctr_fake_chapter",), "json"),
+        "absent": report.Part("Absent part", ("ctr_fake_chapter",), "ctr_absent_library")})
     result = report.assemble(tmp_path / "out", parts=("fake", "absent"), progress=False)
     text = (tmp_path / "out" / "report.md").read_text()
     assert "## Fake part" in text and "| 1 | 2 |" in text
     assert "Absent part" in text and "skipped" in text
-    assert result["skipped"] == ["Absent part: `ctr_absent_reproduce` is not available yet; "
+    assert result["skipped"] == ["Absent part: `ctr_absent_library` is not available; "
                                  "this part was skipped."]
     tables = json.loads((tmp_path / "out" / "tables.json").read_text())
     assert tables == {"fake": {"values": [1.0, None], "nested": {"inf": None}}}

@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 
-from ctr_sim.rod import solve_rod
-from ctr_sim.tube import Tube, inner_tube
-
 from ctr_estimator.loads import LoadGrid
 from ctr_estimator.prb import continuum_joint_angles, fit_prb
+from ctr_sim.rod import solve_rod
+from ctr_sim.tube import Tube, inner_tube
 
 from . import ch2_studies, ch2_text
 from .common import Prose, Section, diff, progress_bar, pyplot, relative_diff, save, table

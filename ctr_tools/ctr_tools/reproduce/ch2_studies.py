@@ -4,11 +4,10 @@ import itertools
 
 import numpy as np
 
-from ctr_sim.tube import inner_tube
-
 from ctr_estimator.algorithm1 import fit_algorithm1
 from ctr_estimator.loads import LoadGrid
 from ctr_estimator.prb import fit_prb, fit_variable_length
+from ctr_sim.tube import inner_tube
 
 from .common import progress_bar, pyplot, save, table
 from .grid import Grid

@@ -97,9 +97,11 @@ def _catheter(texts, p, grid):
             f"Readings: S = {p.given(50)} mm, EI = {p.given(350)} MPa x {p.given(4.91e-2)} mm^4, "
             f"and {p.given(np.prod(grid.catheter_loads))} loads as "
             f"{p.given(grid.catheter_loads[0])} signed force magnitudes in [{p.given(-4)}, "
-            f"{p.given(4)}] mN x {p.given(grid.catheter_loads[1])} directions on [0, pi) x "
+            f"{p.given(4)}] mN x {p.given(grid.catheter_loads[1])} directions on "
+            f"[{p.given(0)}, pi) x "
             f"{p.given(grid.catheter_loads[2])} moments in [{p.given(-250)}, {p.given(250)}] "
-            f"mN.mm (the thesis's {p.given(3410)} loads). e_theta is normalised by the largest `|theta_t|` "
+            f"mN.mm (the thesis's {p.given(3410)} loads). e_theta is normalised by the "
+            "largest `|theta_t|` "
             "of the set, since a straight tube has `theta_t^0 = 0`.", "", *texts["2.2"], "",
             f"Our k2 is `EI/l` (Hencky: `k1 = 2 EI/l`) to "
             f"{p.num('summary/catheter_k2_vs_beam_percent', '.2f')} %. {comparison} The large "
@@ -117,7 +119,8 @@ def _segments(texts, p, grid):
     return ["### Fig. 2.7-2.10: 3-DoF catheter models over segment-length combinations", "",
             f"Reading: l_i are multiples of S/{p.given(grid.segment_units)} with at most "
             f"{p.given(grid.segment_max_units)} units and `l1 + l2 + l3 = S` "
-            f"({p.num('2.7-2.10_segments/count', 'd')} combinations; the thesis's {p.given(82)} with "
+            f"({p.num('2.7-2.10_segments/count', 'd')} combinations; the thesis's "
+            f"{p.given(82)} with "
             "the full grid). Plots: `fig2_8_stiffness.png`, `fig2_9_position_errors.png`, "
             "`fig2_10_force_errors.png`. Best combination per error:", "", texts["segments"], "",
             f"Correlation of k_i with l_i: {correlations} "
@@ -145,7 +148,8 @@ def _curved(texts, p, grid):
     lines = ["### Tables 2.7-2.8: radius of curvature linear from 27 mm (base) to 9 mm (tip)",
              "", *texts["2.7"], "",
              f"Here the third column is k3 for n = {p.given(3)} and k_n otherwise. Our "
-             f"stiffnesses agree with the thesis to {p.num('summary/curved_k_max_diff_percent', '.2f')} % "
+             "stiffnesses agree with the thesis to "
+             f"{p.num('summary/curved_k_max_diff_percent', '.2f')} % "
              f"(including the two-valued k for n >= {p.given(4)})"]
     if "curved_k3_diff_percent" in p.tables["summary"]:
         e_px = p.tables["2.8"]["e_px"]["ours"][grid.dofs.index(3)]
@@ -182,7 +186,8 @@ def _variable(texts, p, grid):
     n = p.given(grid.variable_dof)
     return [f"### Fig. 2.11 and Eq. (2.18): {n}-DoF variable-length model, q3 in "
             f"[{p.given(5)}, {p.given(27)}] mm", "", texts["fig2_11"], "",
-            f"For a uniform tube the power law is exact with sigma = {p.given(1)} (`k = c EI n / q3`): "
+            f"For a uniform tube the power law is exact with sigma = {p.given(1)} "
+            "(`k = c EI n / q3`): "
             f"fitted sigma {p.num('fig2_11/k1/1', '.4f')} (k1) and "
             f"{p.num('fig2_11/k2/1', '.4f')} (k2), kappa / Hencky's `2 EI n` and `EI n` = "
             f"{p.num('fig2_11/kappa_over_hencky/k1', '.4f')} and "

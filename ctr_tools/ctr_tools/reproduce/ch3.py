@@ -9,13 +9,12 @@ import time
 
 import numpy as np
 
-from ctr_sim.rod import solve_rod
-from ctr_sim.tube import inner_tube
-
 from ctr_estimator.continuum import ContinuumInverse
 from ctr_estimator.loads import LoadGrid
 from ctr_estimator.prb import continuum_joint_angles, fit_prb, wrap_angle
 from ctr_estimator.stiffness import ProposedModel, constant_wrench, enhanced_wrench
+from ctr_sim.rod import solve_rod
+from ctr_sim.tube import inner_tube
 
 from . import ch3_beyond, ch3_text
 from .ch2 import ctr_loads

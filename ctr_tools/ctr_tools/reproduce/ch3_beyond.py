@@ -158,7 +158,8 @@ def _better_markdown(text, p):
             f"T3.1 = the Table 3.1 set (force only); mom = {p.num('better_prb/moment_loads', 'd')}"
             f" loads with tip moments in [{p.given(-200)}, {p.given(200)}] mN.mm. prop = "
             "proposed Eq. (3.14), exact = PRB statics solved exactly for the measured deflection "
-            f"(every {p.num('better_prb/stride', 'd')}th load). MAE in % of the largest component.", "", text, "",
+            f"(every {p.num('better_prb/stride', 'd')}th load). MAE in % of the largest "
+            "component.", "", text, "",
             f"At {small} DoF the exact PRB statics gives "
             f"{p.num('better_prb/thesis_small/table31_prb_statics/0', '.3g')} / "
             f"{p.num('better_prb/thesis_small/table31_prb_statics/1', '.3g')} % on T3.1 against "

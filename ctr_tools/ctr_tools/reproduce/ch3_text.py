@@ -5,7 +5,7 @@ import numpy as np
 from .common import Prose
 
 COMPARED = ("constant", "enhanced")
-READING_NAMES = {"wrench_3x3": "3 x 3", "force_2x2": "2 x 2 force"}
+READING_NAMES = {"wrench_3x3": "`3 x 3`", "force_2x2": "`2 x 2` force"}
 
 
 def summary(tables: dict) -> dict:
@@ -44,9 +44,9 @@ def markdown(texts: dict, p: Prose) -> str:
         f"({p.num(f'{settings}/figure_loads', 'd')} loads: {p.given(0)}, {p.given(5)}, "
         f"{p.given(10)} mN x directions, our reading of '{p.given(120)} loading cases'), "
         "`fig3_3_force_errors.png`.",
-        "", "Two readings of the constant and enhanced stiffness: **3 x 3** = the wrench "
-        "stiffness `(J^T)^+ K J^+` with the full 3-row Jacobian acting on (dx, dy, dtheta); "
-        "**2 x 2 force** = pure tip forces, the 2-row position Jacobian and the 2 x 2 force "
+        "", "Two readings of the constant and enhanced stiffness: **`3 x 3`** = the wrench "
+        "stiffness `(J^T)^+ K J^+` with the full three-row Jacobian acting on (dx, dy, dtheta); "
+        "**`2 x 2` force** = pure tip forces, the two-row position Jacobian and the `2 x 2` force "
         "block acting on the tip position (dx, dy) only (`force_only=True` in "
         "`ctr_estimator.stiffness`).", "", texts["3.1"], "", _readings(p), "", _proposed(p), "",
         "### Fig. 3.4: eta sweep (`fig3_4_eta_sweep.png`)", "", texts["eta"], "", _eta(p), "",

@@ -4,9 +4,9 @@ A chapter computes its tables first and writes its text after, taking every meas
 the text from those tables through a :class:`Prose`, which records what it formatted so that a
 test can check the text against ``tables.json``.
 """
-from dataclasses import dataclass, field
 import math
 import os
+from dataclasses import dataclass, field
 
 DIFF_DIGITS = 1
 

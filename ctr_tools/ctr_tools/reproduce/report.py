@@ -4,11 +4,11 @@ A part is a list of chapter modules, each with ``run(out_dir, grid, progress) ->
 that writes its PNGs into ``out_dir``. A part whose library is not installed is skipped with a
 note in the report rather than failing the whole reproduction.
 """
-from dataclasses import dataclass
 import importlib
 import json
 import platform
 import time
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
