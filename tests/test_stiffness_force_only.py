@@ -1,11 +1,14 @@
 """The force-only reading of Eq. (3.1) and (3.4): 2 x n position Jacobian, 2 x 2 force block."""
 import numpy as np
 
-from ctr_sim.tube import inner_tube
-
 from ctr_estimator.prb import PRBModel
-from ctr_estimator.stiffness import (constant_stiffness, constant_wrench, enhanced_stiffness,
-                                     enhanced_wrench)
+from ctr_estimator.stiffness import (
+    constant_stiffness,
+    constant_wrench,
+    enhanced_stiffness,
+    enhanced_wrench,
+)
+from ctr_sim.tube import inner_tube
 
 
 def _toy_model(n=6, seed=4, uniform=False):
