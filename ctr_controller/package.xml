@@ -6,10 +6,17 @@
   <description>Indirect hybrid force/position control, scenarios, safety, the controller node and the ctr CLI.</description>
   <maintainer email="ctr@example.org">ctr developers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ctr_estimator</exec_depend>
+  <exec_depend>ctr_graph</exec_depend>
   <exec_depend>ctr_interfaces</exec_depend>
   <exec_depend>ctr_sim</exec_depend>
-  <exec_depend>ctr_estimator</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

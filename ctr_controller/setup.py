@@ -11,9 +11,9 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     package_data={package_name: ["data/*.yaml", "data/*/*.yaml"]},
-    install_requires=["setuptools"],
+    install_requires=["setuptools", "matplotlib", "numpy", "tqdm"],
     zip_safe=True,
-    description="Indirect hybrid force/position control, scenarios, safety, the controller node and the ctr CLI.",
+    description="Indirect hybrid force/position control, scenarios, safety, the controller node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["ctr_controller = ctr_controller.controller_node:main", "ctr = ctr_controller.cli:main"]},
+    entry_points={"console_scripts": ["ctr_controller = ctr_controller.controller_node:main"]},
 )

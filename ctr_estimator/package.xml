@@ -6,10 +6,17 @@
   <description>PRB model, Cartesian stiffness and intrinsic force estimation, and the estimator node.</description>
   <maintainer email="ctr@example.org">ctr developers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ctr_graph</exec_depend>
   <exec_depend>ctr_interfaces</exec_depend>
   <exec_depend>ctr_sim</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

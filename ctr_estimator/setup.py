@@ -11,9 +11,9 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     package_data={package_name: ["data/*.yaml", "data/*/*.yaml"]},
-    install_requires=["setuptools"],
+    install_requires=["setuptools", "numpy", "pyyaml", "scipy", "tqdm"],
     zip_safe=True,
-    description="PRB model, Cartesian stiffness and intrinsic force estimation, and the estimator node.",
+    description="PRB model, Cartesian stiffness, intrinsic force estimation, estimator node.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["ctr_estimator = ctr_estimator.estimator_node:main"]},
 )

@@ -11,7 +11,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     package_data={package_name: ["data/*.yaml", "data/*/*.yaml"]},
-    install_requires=["setuptools"],
+    install_requires=["setuptools", "numba", "numpy", "pyyaml", "scipy"],
     zip_safe=True,
     description="Concentric-tube robot mechanics (rod and contact BVP) and the simulator node.",
     license="Apache-2.0",

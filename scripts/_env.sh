@@ -8,7 +8,7 @@ CTR_WS="$CTR_ROOT/ros2_ws"
 # Where setup keeps its stamps and logs (inside the venv: a new venv starts clean).
 CTR_STATE="$CTR_VENV/.ctr-setup"
 # The Python packages installed editable into the venv (ament_python).
-CTR_PY_PACKAGES=(ctr_sim ctr_estimator ctr_controller)
+CTR_PY_PACKAGES=(ctr_sim ctr_estimator ctr_controller ctr_graph ctr_bringup ctr_tools)
 
 ctr_say() { printf '[%s] %s\n' "${CTR_TAG:-ctr}" "$*"; }
 ctr_die() { printf '[%s] ERROR: %s\n' "${CTR_TAG:-ctr}" "$*" >&2; exit 1; }

@@ -6,8 +6,8 @@ import platform
 import sys
 import time
 
-BENCH_MODULES = ("ctr_sim.bench", "ctr_estimator.bench", "ctr_controller.bench",
-                 "ctr_controller.graph_bench")
+BENCH_MODULES = ("ctr_tools.bench.mechanics", "ctr_tools.bench.estimation",
+                 "ctr_tools.bench.control", "ctr_bringup.graph_bench")
 
 
 def main(argv=None):

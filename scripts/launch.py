@@ -20,6 +20,6 @@ if Path(sys.prefix).resolve() != VENV.resolve():
     python = str(VENV / "bin" / "python")
     os.execv(python, [python, str(Path(__file__).resolve()), *sys.argv[1:]])
 
-from ctr_controller.launcher import main  # noqa: E402
+from ctr_tools.launch_cli import main  # noqa: E402
 
 sys.exit(main())

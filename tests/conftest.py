@@ -22,6 +22,16 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 
 
+#: Reruns of a failed test that depends on DDS discovery and scheduling (marker ``ros``).
+ROS_RERUNS = 1
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
+
+
 @pytest.fixture
 def rclpy_context():
     """An initialised ``rclpy.context.Context`` of its own, shut down after the test.

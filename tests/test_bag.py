@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from test_topic_cli import RosNode, ctr, ctr_process, finish, fresh_domain, paced, publishing
 
 
@@ -56,9 +55,16 @@ def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
         pose_pub = ros.node.create_publisher(PoseStamped, "/ctr_test/tip_pose", 10)
         status_pub = ros.node.create_publisher(ControllerStatus, "/ctr_test/controller_status", 10)
         lossy_pub = ros.node.create_publisher(
-            String, "/ctr_test/chatter", QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        assert ros.wait_for_subscribers([pose_pub, status_pub, lossy_pub]), "the recorder never subscribed"
-        graph_hash = str(ros.node.get_publishers_info_by_topic("/ctr_test/controller_status")[0].topic_type_hash)
+            String,
+            "/ctr_test/chatter",
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+        )
+        assert ros.wait_for_subscribers([pose_pub, status_pub, lossy_pub]), (
+            "the recorder never subscribed"
+        )
+        graph_hash = str(
+            ros.node.get_publishers_info_by_topic("/ctr_test/controller_status")[0].topic_type_hash
+        )
         sent_at = time.time_ns()
         for i in paced(count, rate=1000.0):
             pose = PoseStamped()
@@ -66,10 +72,17 @@ def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
             pose.header.frame_id = "world"
             pose.pose.position.y = i * 1e-6
             pose_pub.publish(pose)
-            status_pub.publish(ControllerStatus(
-                architecture="partial_hybrid", estimated_force=i * 1e-5, position_error=-i * 1e-7,
-                in_contact=i % 2 == 1, active_limits=["force_ceiling", "joint_q3"][: i % 3],
-                step=2**63 + i, missed_cycles=i))
+            status_pub.publish(
+                ControllerStatus(
+                    architecture="partial_hybrid",
+                    estimated_force=i * 1e-5,
+                    position_error=-i * 1e-7,
+                    in_contact=i % 2 == 1,
+                    active_limits=["force_ceiling", "joint_q3"][: i % 3],
+                    step=2**63 + i,
+                    missed_cycles=i,
+                )
+            )
             if i % 10 == 0:
                 lossy_pub.publish(String(data=f"tick {i}"))
         sent_until = time.time_ns()
@@ -89,7 +102,9 @@ def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
     assert topics["/ctr_test/tip_pose"]["count"] == count
     assert topics["/ctr_test/controller_status"]["count"] == count
     assert topics["/ctr_test/controller_status"]["type"] == "ctr_interfaces/msg/ControllerStatus"
-    assert 0.9 * count / 10 <= topics["/ctr_test/chatter"]["count"] <= count / 10  # best effort: matched
+    assert (
+        0.9 * count / 10 <= topics["/ctr_test/chatter"]["count"] <= count / 10
+    )  # best effort: matched
     assert 0.9 <= info["duration_s"] <= (sent_until - sent_at) * 1e-9 + 0.1
     assert sent_at <= info["start_s"] * 1e9 and info["end_s"] * 1e9 <= sent_until + 0.5e9
 
@@ -97,10 +112,20 @@ def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
     back = _read_back(bag)
     poses, statuses = back["/ctr_test/tip_pose"], back["/ctr_test/controller_status"]
     assert [m.header.stamp.nanosec for _, m in poses] == list(range(count))  # all, in order
-    assert all(m.pose.position.y == i * 1e-6 and m.header.frame_id == "world" for i, (_, m) in enumerate(poses))
+    assert all(
+        m.pose.position.y == i * 1e-6 and m.header.frame_id == "world"
+        for i, (_, m) in enumerate(poses)
+    )
     for i, (_, m) in enumerate(statuses):
-        assert (m.architecture, m.estimated_force, m.position_error) == ("partial_hybrid", i * 1e-5, -i * 1e-7)
-        assert (m.in_contact, list(m.active_limits)) == (i % 2 == 1, ["force_ceiling", "joint_q3"][: i % 3])
+        assert (m.architecture, m.estimated_force, m.position_error) == (
+            "partial_hybrid",
+            i * 1e-5,
+            -i * 1e-7,
+        )
+        assert (m.in_contact, list(m.active_limits)) == (
+            i % 2 == 1,
+            ["force_ceiling", "joint_q3"][: i % 3],
+        )
         assert (m.step, m.missed_cycles) == (2**63 + i, i)
     stamps = [t for t, _ in poses]
     assert stamps == sorted(stamps) and sent_at <= stamps[0] and stamps[-1] <= sent_until + 0.5e9
@@ -109,9 +134,14 @@ def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
     import yaml
 
     metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    by_name = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in metadata["topics_with_message_count"]}
+    by_name = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]
+        for t in metadata["topics_with_message_count"]
+    }
     assert by_name["/ctr_test/controller_status"]["type_description_hash"] == graph_hash
-    assert "reliability: 2" in by_name["/ctr_test/chatter"]["offered_qos_profiles"]  # best effort offered
+    assert (
+        "reliability: 2" in by_name["/ctr_test/chatter"]["offered_qos_profiles"]
+    )  # best effort offered
 
 
 @pytest.mark.ros
@@ -120,13 +150,19 @@ def test_record_selected_topics_until_duration_and_sigterm(tmp_path):
     from std_msgs.msg import Float64
 
     domain = fresh_domain()
-    timed = ctr_process(domain, "bag", "record", tmp_path / "timed", "/ctr_test/wanted", "--duration", "4", "--json")
-    terminated = ctr_process(domain, "bag", "record", tmp_path / "terminated", "-a", "--exclude", "other")
+    timed = ctr_process(
+        domain, "bag", "record", tmp_path / "timed", "/ctr_test/wanted", "--duration", "4", "--json"
+    )
+    terminated = ctr_process(
+        domain, "bag", "record", tmp_path / "terminated", "-a", "--exclude", "other"
+    )
     with RosNode(domain, "ctr_test_graph") as ros:
         wanted = ros.node.create_publisher(Float64, "/ctr_test/wanted", 10)
         other = ros.node.create_publisher(Float64, "/ctr_test/other", 10)
-        with publishing(wanted, lambda i: Float64(data=float(i)), rate=100.0), \
-                publishing(other, lambda i: Float64(data=-1.0), rate=100.0):
+        with (
+            publishing(wanted, lambda i: Float64(data=float(i)), rate=100.0),
+            publishing(other, lambda i: Float64(data=-1.0), rate=100.0),
+        ):
             assert ros.wait_for_subscribers([wanted])
             started = time.monotonic()
             code, out, err = finish(timed, timeout=20)
@@ -134,11 +170,15 @@ def test_record_selected_topics_until_duration_and_sigterm(tmp_path):
             terminated.send_signal(signal.SIGTERM)
             term = finish(terminated, timeout=20)
     assert code == 0, err
-    assert stopped_after < 4.0 + 1.0  # --duration counts from the recorder's start, before the match
+    assert (
+        stopped_after < 4.0 + 1.0
+    )  # --duration counts from the recorder's start, before the match
     summary = json.loads(out)
     assert list(summary["topics"]) == ["/ctr_test/wanted"]
     values = [m.data for _, m in _read_back(tmp_path / "timed")["/ctr_test/wanted"]]
-    assert len(values) > 50 and values == [float(v) for v in range(int(values[0]), int(values[0]) + len(values))]
+    assert len(values) > 50 and values == [
+        float(v) for v in range(int(values[0]), int(values[0]) + len(values))
+    ]
     assert term[0] == 0, term[2]
     recorded = _read_back(tmp_path / "terminated")
     assert "/ctr_test/wanted" in recorded and "/ctr_test/other" not in recorded
@@ -159,8 +199,8 @@ def test_custom_types_described_like_rosidl():
     """Definitions registered from .msg files and from the classes hash like rosidl's own."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    from ctr_controller.ros_tools.typestore import BagTypes, _share_dirs, msg_text_from_class
-    from ctr_controller.ros_tools.messages import get_message
+    from ctr_tools.messages import get_message
+    from ctr_tools.typestore import BagTypes, _share_dirs, msg_text_from_class
 
     share = next(d for d in _share_dirs("ctr_interfaces") if d.is_dir())
     names = sorted(p.stem for p in (share / "msg").glob("*.msg"))
@@ -168,10 +208,14 @@ def test_custom_types_described_like_rosidl():
     types = BagTypes()
     for name in names:
         type_name = f"ctr_interfaces/msg/{name}"
-        rosidl_hash = json.loads((share / "msg" / f"{name}.json").read_text())["type_hashes"][0]["hash_string"]
+        rosidl_hash = json.loads((share / "msg" / f"{name}.json").read_text())["type_hashes"][0][
+            "hash_string"
+        ]
         assert types.definition(type_name)[1] == rosidl_hash
         from_class = get_typestore(Stores.ROS2_JAZZY)
-        from_class.register(get_types_from_msg(msg_text_from_class(get_message(type_name)), type_name))
+        from_class.register(
+            get_types_from_msg(msg_text_from_class(get_message(type_name)), type_name)
+        )
         assert from_class.hash_rihs01(type_name) == rosidl_hash
 
 
@@ -179,11 +223,14 @@ def test_custom_types_described_like_rosidl():
 # Two generations of ControllerStatus, so the plot is tested against both, whatever is installed.
 STATUS_ERRORS_ONLY = (
     "std_msgs/Header header\nstring architecture\nstring working_mode\nfloat64 estimated_force\n"
-    "float64 force_error\nfloat64 position_error\nbool in_contact\nstring[] active_limits\n")
+    "float64 force_error\nfloat64 position_error\nbool in_contact\nstring[] active_limits\n"
+)
 STATUS_WITH_DESIRED = (
     "std_msgs/Header header\nstring architecture\nfloat64 estimated_force\nfloat64 force_error\n"
-    "float64 position_error\nfloat64 desired_force\nfloat64 desired_position\nfloat64 commanded_force\n"
-    "bool in_contact\nstring[] active_limits\n")
+    "float64 position_error\nfloat64 desired_force\nfloat64 desired_position\n"
+    "float64 commanded_force\n"
+    "bool in_contact\nstring[] active_limits\n"
+)
 
 
 def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contact_at=0.1):
@@ -198,7 +245,7 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg
 
-    from ctr_controller.ros_tools.typestore import BagTypes
+    from ctr_tools.typestore import BagTypes
 
     store = BagTypes()
     status_type = "ctr_interfaces/msg/ControllerStatus"
@@ -207,43 +254,74 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
     ts, T = store.store, store.store.types
     writer = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    topics = {"/ctr/controller_status": status_type, "/ctr/true_wrench": "geometry_msgs/msg/WrenchStamped",
-              "/ctr/tip_pose": "geometry_msgs/msg/PoseStamped"}
+    topics = {
+        "/ctr/controller_status": status_type,
+        "/ctr/true_wrench": "geometry_msgs/msg/WrenchStamped",
+        "/ctr/tip_pose": "geometry_msgs/msg/PoseStamped",
+    }
     if variant == "true_pose":
         topics["/ctr/true_tip_pose"] = "geometry_msgs/msg/PoseStamped"
-    conns = {topic: writer.add_connection(topic, kind, typestore=ts) for topic, kind in topics.items()}
+    conns = {
+        topic: writer.add_connection(topic, kind, typestore=ts) for topic, kind in topics.items()
+    }
     zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
 
     def pose(header, y):
-        return T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=1e-3, y=y, z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
+        return T["geometry_msgs/msg/PoseStamped"](
+            header=header,
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=1e-3, y=y, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+        )
 
     for k in range(int(duration * rate)):
         t = k / rate
         sec, nanosec = divmod(k * int(1e9 / rate), 1_000_000_000)
-        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-                                          frame_id="world")
+        header = T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id="world"
+        )
         desired_force = 3e-3 * (1 - math.exp(-t / 0.5))
         true_force = desired_force - 5e-6 * math.sin(7 * t)
         estimated = true_force + 1e-6
         desired_y = 1e-4 * math.cos(2 * math.pi * t / 4)
         y = desired_y - 2e-6 * math.cos(3 * t)
         tracked_y = y + 3e-5 if variant == "true_pose" else y
-        common = dict(header=header, architecture="hybrid", estimated_force=estimated,
-                      in_contact=t >= contact_at - 1e-12)
+        common = dict(
+            header=header,
+            architecture="hybrid",
+            estimated_force=estimated,
+            in_contact=t >= contact_at - 1e-12,
+        )
         if variant == "desired_fields":
-            status = T[status_type](**common, desired_force=desired_force, desired_position=desired_y,
-                                    commanded_force=desired_force + 1e-4, force_error=0.0, position_error=0.0,
-                                    active_limits=["tip_speed"] if 500 <= k < 510 else [])
+            status = T[status_type](
+                **common,
+                desired_force=desired_force,
+                desired_position=desired_y,
+                commanded_force=desired_force + 1e-4,
+                force_error=0.0,
+                position_error=0.0,
+                active_limits=["tip_speed"] if 500 <= k < 510 else [],
+            )
         else:
-            status = T[status_type](**common, working_mode="contact", force_error=desired_force - estimated,
-                                    position_error=desired_y - tracked_y, active_limits=[])
-        messages = {"/ctr/controller_status": status, "/ctr/tip_pose": pose(header, tracked_y),
-                    "/ctr/true_wrench": T["geometry_msgs/msg/WrenchStamped"](
-                        header=header, wrench=T["geometry_msgs/msg/Wrench"](
-                            force=T["geometry_msgs/msg/Vector3"](x=-true_force, y=0.0, z=0.0), torque=zero)),
-                    "/ctr/true_tip_pose": pose(header, y)}
+            status = T[status_type](
+                **common,
+                working_mode="contact",
+                force_error=desired_force - estimated,
+                position_error=desired_y - tracked_y,
+                active_limits=[],
+            )
+        messages = {
+            "/ctr/controller_status": status,
+            "/ctr/tip_pose": pose(header, tracked_y),
+            "/ctr/true_wrench": T["geometry_msgs/msg/WrenchStamped"](
+                header=header,
+                wrench=T["geometry_msgs/msg/Wrench"](
+                    force=T["geometry_msgs/msg/Vector3"](x=-true_force, y=0.0, z=0.0), torque=zero
+                ),
+            ),
+            "/ctr/true_tip_pose": pose(header, y),
+        }
         received = 1_800_000_000 * 10**9 + int(t * 1e9) + 300_000 + (k % 7) * 10_000
         for topic, conn in conns.items():
             writer.write(conn, received, ts.serialize_cdr(messages[topic], conn.msgtype))
@@ -254,21 +332,30 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
     touchdown = (time_s >= contact_at - 1e-9) & ~counted
     force_error = 5e-6 * np.sin(7 * time_s)
     position_error = 2e-6 * np.cos(3 * time_s)
-    expected = {"max_force_error": np.abs(force_error[counted]).max(),
-                "rms_force_error": np.sqrt(np.mean(force_error[counted] ** 2)),
-                "max_position_error": np.abs(position_error[counted]).max(),
-                "rms_position_error": np.sqrt(np.mean(position_error[counted] ** 2)),
-                "max_estimation_error": 1e-6, "contact_time": contact_at,
-                "errors_from": contact_at + settle_time,
-                "max_true_force": np.max(3e-3 * (1 - np.exp(-time_s / 0.5)) - force_error),
-                "contact_lost_ticks": 0}
+    expected = {
+        "max_force_error": np.abs(force_error[counted]).max(),
+        "rms_force_error": np.sqrt(np.mean(force_error[counted] ** 2)),
+        "max_position_error": np.abs(position_error[counted]).max(),
+        "rms_position_error": np.sqrt(np.mean(position_error[counted] ** 2)),
+        "max_estimation_error": 1e-6,
+        "contact_time": contact_at,
+        "errors_from": contact_at + settle_time,
+        "max_true_force": np.max(3e-3 * (1 - np.exp(-time_s / 0.5)) - force_error),
+        "contact_lost_ticks": 0,
+    }
     if touchdown.any():
         expected["touchdown_max_force_error"] = np.abs(force_error[touchdown]).max()
     return expected
 
 
-@pytest.mark.parametrize("variant, settle", [("errors", ["--settle-time", "0"]), ("desired_fields", []),
-                                             ("true_pose", ["--scenario", "case1-soft-a"])])
+@pytest.mark.parametrize(
+    "variant, settle",
+    [
+        ("errors", ["--settle-time", "0"]),
+        ("desired_fields", []),
+        ("true_pose", ["--scenario", "case1-soft-a"]),
+    ],
+)
 def test_plot_tracking_errors_from_a_bag(tmp_path, variant, settle):
     from ctr_controller.scenario import load_scenario
 
@@ -286,13 +373,17 @@ def test_plot_tracking_errors_from_a_bag(tmp_path, variant, settle):
         assert result[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
     if variant == "desired_fields":
         assert result["saturation_ticks"] == {"tip_speed": 10}
-        assert result["max_commanded_force"] == pytest.approx(3e-3 * (1 - math.exp(-1.999 / 0.5)) + 1e-4)
+        assert result["max_commanded_force"] == pytest.approx(
+            3e-3 * (1 - math.exp(-1.999 / 0.5)) + 1e-4
+        )
     else:  # the older status has no commanded force
         assert result["saturated"] is False and result["max_commanded_force"] is None
     sources = result["sources"]
     assert sources["time"] == "header stamps" and sources["start_time_s"] == 0.0
     assert ("desired_force" in sources["desired"]) == (variant == "desired_fields")
-    assert sources["actual_position"].startswith("/ctr/true_tip_pose" if variant == "true_pose" else "/ctr/tip_pose")
+    assert sources["actual_position"].startswith(
+        "/ctr/true_tip_pose" if variant == "true_pose" else "/ctr/tip_pose"
+    )
     assert result["samples"] == 2000 and result["duration"] == pytest.approx(1.999)
     assert plot.stat().st_size > 20_000 and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -304,8 +395,11 @@ def test_plot_names_the_missing_topic(tmp_path):
     bag = tmp_path / "partial"
     writer = Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    writer.add_connection("/ctr/true_wrench", "geometry_msgs/msg/WrenchStamped",
-                          typestore=get_typestore(Stores.ROS2_JAZZY))
+    writer.add_connection(
+        "/ctr/true_wrench",
+        "geometry_msgs/msg/WrenchStamped",
+        typestore=get_typestore(Stores.ROS2_JAZZY),
+    )
     writer.close()
     done = ctr(fresh_domain(), "bag", "plot", bag, timeout=60)
     assert done.returncode == 2
@@ -318,23 +412,46 @@ def _sched_fifo_allowed() -> bool:
     import sys
 
     probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return hasattr(os, "sched_setscheduler") and subprocess.run([sys.executable, "-c", probe]).returncode == 0
+    return (
+        hasattr(os, "sched_setscheduler")
+        and subprocess.run([sys.executable, "-c", probe]).returncode == 0
+    )
 
 
 def test_record_at_realtime_priority(tmp_path):
-    done = ctr(fresh_domain(), "bag", "record", tmp_path / "bad", "-a", "--rt-priority", "100", timeout=30)
-    assert done.returncode == 2 and "--rt-priority: 100 is out of range [1, 99]" in done.stderr
+    done = ctr(
+        fresh_domain(), "bag", "record", tmp_path / "bad", "-a", "--rt-priority", "100", timeout=30
+    )
+    assert done.returncode == 2
+    assert "--rt-priority: expected 0 (normal scheduling) or 1-99, got 100" in done.stderr
     if not _sched_fifo_allowed():
         pytest.skip("this system refuses SCHED_FIFO")
     import os
 
-    recorder = ctr_process(fresh_domain(), "bag", "record", tmp_path / "rt", "-a", "--rt-priority", "5",
-                           "--duration", "3", "--json")
+    recorder = ctr_process(
+        fresh_domain(),
+        "bag",
+        "record",
+        tmp_path / "rt",
+        "-a",
+        "--rt-priority",
+        "5",
+        "--duration",
+        "3",
+        "--json",
+    )
     try:
-        assert _wait_for(lambda: recorder.poll() is not None or
-                         os.sched_getscheduler(recorder.pid) == os.SCHED_FIFO, timeout=20)
+        assert _wait_for(
+            lambda: (
+                recorder.poll() is not None or os.sched_getscheduler(recorder.pid) == os.SCHED_FIFO
+            ),
+            timeout=20,
+        )
         assert os.sched_getparam(recorder.pid).sched_priority == 5
     finally:
         code, out, err = finish(recorder, timeout=20)
     assert code == 0, err
-    assert json.loads(out)["path"] == str(tmp_path / "rt") and (tmp_path / "rt" / "metadata.yaml").is_file()
+    assert (
+        json.loads(out)["path"] == str(tmp_path / "rt")
+        and (tmp_path / "rt" / "metadata.yaml").is_file()
+    )

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ctr_controller.cli import main
-from ctr_controller.closed_loop import COLUMNS, run_scenario, summarize
+from ctr_controller.closed_loop import run_scenario
+from ctr_controller.evaluation import COLUMNS, tracking_summary
 from ctr_controller.scenario import STUDIES, load_scenario
+from ctr_tools.cli import main
 
 SUMMARY_KEYS = {"max_force_error", "max_position_error", "rms_force_error",
                 "rms_position_error", "max_true_force", "max_estimated_force_error",
@@ -109,12 +110,12 @@ def test_summary_counts_errors_only_after_touchdown():
     series["true_force_N"][3] = 0.5e-3          # touch-down transient at 0.3 s
     series["true_force_N"][8] = 0.9e-3          # a real error later
     series["plant_in_contact"][:] = 1
-    summary = summarize(series, [[]] * 10, contact_time=0.2, settle_time=0.15)
+    summary = tracking_summary(series, [[]] * 10, contact_time=0.2, settle_time=0.15)
     assert summary["errors_from"] == pytest.approx(0.35)
     assert summary["max_force_error"] == pytest.approx(0.1e-3)
     assert summary["touchdown_max_force_error"] == pytest.approx(0.5e-3)
     assert summary["rms_force_error"] == pytest.approx(np.sqrt(0.1e-3**2 / 6))
-    assert summarize(series, [[]] * 10, contact_time=None)["max_force_error"] is None
+    assert tracking_summary(series, [[]] * 10, contact_time=None)["max_force_error"] is None
 
 
 def test_redundant_mode_tracks_and_the_weights_share_the_motion():

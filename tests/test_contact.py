@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
 from ctr_sim.reference import contact_bvp
 from ctr_sim.robot import Robot, base_to_world
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import inner_tube, load_tube
+from ctr_sim.validate import InputError
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,11 @@
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
+from ctr_estimator.continuum import ContinuumInverse
 from ctr_sim.robot import Robot
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube, inner_tube
-
-from ctr_estimator.continuum import ContinuumInverse
+from ctr_sim.validate import InputError
 
 WRENCHES = [(3e-3, -4e-3, 1e-5), (-8e-3, 5e-3, -1e-4), (0.0, 1e-2, 0.0), (2e-2, 0.0, 2e-4)]
 

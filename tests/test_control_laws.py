@@ -6,8 +6,15 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ctr_controller.environment import EnvironmentEstimator
-from ctr_controller.laws import ARCHITECTURES, Gains, IndirectHybridLaw, TaskInputs, \
-    architecture, resultant_compliance, weighted_pseudo_inverse
+from ctr_controller.laws import (
+    ARCHITECTURES,
+    Gains,
+    IndirectHybridLaw,
+    TaskInputs,
+    architecture,
+    resultant_compliance,
+    weighted_pseudo_inverse,
+)
 from ctr_sim.validate import InputError
 
 OMEGA = 50.0   # rad/s: both poles of Eq. (4.9) at -50 (critically damped)

@@ -4,12 +4,11 @@ import json
 import numpy as np
 import pytest
 
-from ctr_controller.cli import main
+from ctr_estimator.prb_io import load_prb
 from ctr_sim.robot import exposed_steps
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import inner_tube
-
-from ctr_estimator.prb_io import load_prb
+from ctr_tools.cli import main
 
 TUBE_YAML = """length: 0.027
 youngs_modulus: 71.0e9
@@ -62,7 +61,8 @@ def test_variable_length_fit_and_estimate(tmp_path, tube_file, capsys):
     unloaded = solve_rod(exposed, steps=exposed_steps(tube, exposed))
     deflection = loaded.tip - unloaded.tip
     code, result = _json(capsys, ["prb", "estimate", str(out), "--q3", str(q3),
-                                  f"--dx={float(deflection[0])!r}", f"--dy={float(deflection[1])!r}",
+                                  f"--dx={float(deflection[0])!r}",
+                                  f"--dy={float(deflection[1])!r}",
                                   "--dtheta", repr(float(deflection[2])), "--method", "continuum",
                                   "--json"])
     assert code == 0

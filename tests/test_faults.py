@@ -18,16 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 
-from ctr_interfaces.msg import TaskReference, WrenchEstimate
-
+from ctr_bringup.inprocess import InProcessGraph
+from ctr_bringup.launcher import fresh_domain_id
 from ctr_controller.closed_loop import run_scenario
-from ctr_controller.graph_inprocess import InProcessGraph
-from ctr_controller.launcher import fresh_domain_id
-from ctr_sim import topics
+from ctr_graph import rowlog, topics, wire
+from ctr_interfaces.msg import TaskReference, WrenchEstimate
 
 pytestmark = [pytest.mark.ros, pytest.mark.integration]
 
@@ -120,7 +118,7 @@ def test_stale_estimate_holds_the_joints_then_resumes(tmp_path, rclpy_context):
         assert not controller.holding and controller.counts["holds"] > 0
     finally:
         graph.close()
-    truth, _ = topics.read_row_log(graph.parameters["simulator"]["truth_log"])
+    truth = rowlog.read_row_log(graph.parameters["simulator"]["truth_log"])
     time_s, phases, log = _phases(graph.parameters["controller"]["status_log"])
     held = [t for t, p in zip(time_s, phases) if p == "hold"]
     assert held and 0.6 <= held[0] <= 0.75 and held[-1] <= 0.95
@@ -166,7 +164,7 @@ class Launch:
         self.executor.add_node(self.node)
 
     def _on_timing(self, msg):
-        self.sim_time = topics.from_stamp(msg.header.stamp)
+        self.sim_time = wire.from_stamp(msg.header.stamp)
 
     def wait_sim_time(self, seconds, timeout=90.0):
         deadline = time.monotonic() + timeout
@@ -201,8 +199,8 @@ class Launch:
 
 def _phases(path):
     """(time s, phase names, columns) of a controller status log."""
-    log, meta = topics.read_row_log(path)
-    return log["stamp_ns"] * 1e-9, [meta["phases"][int(p)] for p in log["phase"]], log
+    log = rowlog.read_row_log(path)
+    return log["stamp_ns"] * 1e-9, list(log["phase"]), log
 
 
 @pytest.mark.slow
@@ -222,7 +220,7 @@ def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
     assert held and held[0] >= 1.0, "the controller did not hold while the estimator was dead"
     resumed = [t for t, p in zip(time_s, phases) if t > held[-1] and p == "contact"]
     assert resumed, "the loop did not resume after the restart"
-    truth, _ = topics.read_row_log(launch.run_dir / "truth.log")
+    truth = rowlog.read_row_log(launch.run_dir / "truth.log")
     t = truth["stamp_ns"] * 1e-9
     window = (t >= held[0] + 0.01) & (t <= held[-1])
     assert np.ptp(truth["setpoint_q1"][window]) == 0.0      # the simulator holds the joints
@@ -245,7 +243,7 @@ def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
     after_t, after_phases, after = _phases(launch.run_dir / "controller.1.log")
     died = report["deaths"][0]["at_sim_time"]
     assert after_t[0] > died
-    truth, _ = topics.read_row_log(launch.run_dir / "truth.log")
+    truth = rowlog.read_row_log(launch.run_dir / "truth.log")
     t = truth["stamp_ns"] * 1e-9
     gap = (t > died + 0.1) & (t < after_t[0])
     assert gap.sum() > 100

@@ -4,14 +4,13 @@ import math
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
-from ctr_sim.rod import DEFAULT_STEPS, solve_rod
-from ctr_sim.tube import inner_tube
-
 from ctr_estimator.estimator import ForceEstimator, WrenchEstimate
 from ctr_estimator.loads import LoadGrid
 from ctr_estimator.prb import fit_prb, fit_variable_length
 from ctr_estimator.prb_io import save_prb
+from ctr_sim.rod import DEFAULT_STEPS, solve_rod
+from ctr_sim.tube import inner_tube
+from ctr_sim.validate import InputError
 
 GRID = LoadGrid.from_spec((0.0, 7.5e-3, 6), 10, (0.0, 2e-4, 6))
 
@@ -40,7 +39,8 @@ def test_every_method_returns_a_valid_estimate(fixed, method):
     assert isinstance(result, WrenchEstimate) and result.valid
     assert result.wrench.shape == (3,) and result.stiffness.shape == (3, 3)
     assert np.all(np.isfinite(result.wrench))
-    np.testing.assert_allclose(result.deflection, _pose(0.027, wrench) - estimator.unloaded_tip(0.027))
+    np.testing.assert_allclose(result.deflection,
+                               _pose(0.027, wrench) - estimator.unloaded_tip(0.027))
     if method != "constant":   # Eq. (3.1) is the poor one (Table 3.1)
         assert np.abs(result.wrench[:2] - wrench[:2]).max() < 0.1 * np.abs(wrench).max()
 

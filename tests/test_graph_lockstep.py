@@ -1,11 +1,11 @@
-"""The whole graph in one process: lockstep reproduces ``ctr sim run``; real time closes the loop."""
+"""The whole graph in one process: lockstep reproduces ``ctr sim run``; real time closes the
+loop."""
 
-import numpy as np
 import pytest
 
+from ctr_bringup.inprocess import InProcessGraph
 from ctr_controller.closed_loop import run_scenario
-from ctr_controller.graph_inprocess import InProcessGraph
-from ctr_sim import topics
+from ctr_graph import rowlog
 
 pytestmark = [pytest.mark.ros, pytest.mark.integration]
 
@@ -33,8 +33,8 @@ def test_lockstep_graph_reproduces_ctr_sim_run(tmp_path, rclpy_context, offline)
     for key in SUMMARY_KEYS:
         # stamps carry whole nanoseconds: the only difference from the offline loop
         assert summary[key] == pytest.approx(offline.summary[key], rel=1e-6, abs=1e-12), key
-    truth, _ = topics.read_row_log(graph.parameters["simulator"]["truth_log"])
-    log, _ = topics.read_row_log(graph.parameters["controller"]["status_log"])
+    truth = rowlog.read_row_log(graph.parameters["simulator"]["truth_log"])
+    log = rowlog.read_row_log(graph.parameters["controller"]["status_log"])
     series = offline.timeseries
     assert truth["stamp_ns"] == pytest.approx(series["time_s"] * 1e9, abs=1.0)
     assert truth["true_force"] == pytest.approx(series["true_force_N"], rel=1e-6, abs=1e-12)

@@ -1,19 +1,17 @@
-"""ctr_sim.graph_wire (per-tick messages as CDR templates) and the small graph utilities."""
+"""ctr_graph.wire (per-tick messages as CDR templates) and the small graph utilities."""
 
 import math
 
 import numpy as np
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
-
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from ctr_graph import rowlog, runtime, topics, wire
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
-
-from ctr_sim import graph_wire, topics
 
 RNG = np.random.default_rng(7)
 
@@ -41,12 +39,12 @@ def _get(msg, path):
 
 
 LAYOUTS = {
-    "joint_state": (graph_wire.joint_state_layout, JointState),
-    "pose_world": (lambda: graph_wire.planar_pose_layout("world"), PoseStamped),
-    "wrench_base": (lambda: graph_wire.planar_wrench_layout("tube_base"), WrenchStamped),
-    "clock": (graph_wire.clock_layout, Clock),
-    "estimate": (lambda: graph_wire.wrench_estimate_layout("proposed"), WrenchEstimate),
-    "deflection": (graph_wire.tip_deflection_layout, TipDeflection),
+    "joint_state": (wire.joint_state_layout, JointState),
+    "pose_world": (lambda: wire.planar_pose_layout("world"), PoseStamped),
+    "wrench_base": (lambda: wire.planar_wrench_layout("tube_base"), WrenchStamped),
+    "clock": (wire.clock_layout, Clock),
+    "estimate": (lambda: wire.wrench_estimate_layout("proposed"), WrenchEstimate),
+    "deflection": (wire.tip_deflection_layout, TipDeflection),
 }
 
 
@@ -88,12 +86,12 @@ def _padding(layout):
 
 
 def test_padding_is_found_after_strings():
-    layout = graph_wire.planar_pose_layout("world")   # "world\0" ends 6 bytes short of 8
+    layout = wire.planar_pose_layout("world")   # "world\0" ends 6 bytes short of 8
     assert len(_padding(layout)) > 0
 
 
 def test_other_layouts_are_refused_not_misread():
-    joints = graph_wire.joint_state_layout()
+    joints = wire.joint_state_layout()
     other_names = serialize_message(JointState(name=["a", "b", "c"], position=[1.0, 2.0, 3.0]))
     assert joints.unpack(other_names) is None
     four = serialize_message(JointState(name=["q1", "q2", "q3", "q4"], position=[1.0] * 4))
@@ -101,7 +99,7 @@ def test_other_layouts_are_refused_not_misread():
     with_velocity = JointState(name=["q1", "q2", "q3"], position=[1.0, 2.0, 3.0],
                                velocity=[0.0, 0.0, 0.0])
     assert joints.unpack(serialize_message(with_velocity)) is None
-    pose = graph_wire.planar_pose_layout("world")
+    pose = wire.planar_pose_layout("world")
     other_frame = PoseStamped()
     other_frame.header.frame_id = "tube_base"
     assert pose.unpack(serialize_message(other_frame)) is None
@@ -112,28 +110,28 @@ def test_other_layouts_are_refused_not_misread():
 
 
 def test_decoders_name_the_problem():
-    joints = graph_wire.joint_state_layout()
-    with pytest.raises(graph_wire.BadMessage, match="joint names"):
-        graph_wire.decode_joint_state(joints, serialize_message(
+    joints = wire.joint_state_layout()
+    with pytest.raises(wire.BadMessage, match="joint names"):
+        wire.decode_joint_state(joints, serialize_message(
             JointState(name=["x"], position=[0.0])))
-    with pytest.raises(graph_wire.BadMessage, match="non-finite"):
-        graph_wire.decode_joint_state(joints, joints.pack(0, 0, 0.01, math.nan, 0.02))
-    sec, nanosec, values = graph_wire.decode_joint_state(
+    with pytest.raises(wire.BadMessage, match="non-finite"):
+        wire.decode_joint_state(joints, joints.pack(0, 0, 0.01, math.nan, 0.02))
+    sec, nanosec, values = wire.decode_joint_state(
         joints, serialize_message(JointState(name=["q1", "q2", "q3"], position=[1.0, 2.0, 3.0])))
     assert values.tolist() == [1.0, 2.0, 3.0]
-    pose = graph_wire.planar_pose_layout("world")
-    with pytest.raises(graph_wire.BadMessage, match="frame"):
+    pose = wire.planar_pose_layout("world")
+    with pytest.raises(wire.BadMessage, match="frame"):
         msg = PoseStamped()
         msg.header.frame_id = "map"
-        graph_wire.decode_planar_pose(pose, serialize_message(msg), "world")
+        wire.decode_planar_pose(pose, serialize_message(msg), "world")
     theta = 0.7
-    qz, qw = graph_wire.planar_orientation(theta)
-    assert graph_wire.decode_planar_pose(pose, pose.pack(1, 2, 0.3, -0.4, qz, qw),
+    qz, qw = wire.planar_orientation(theta)
+    assert wire.decode_planar_pose(pose, pose.pack(1, 2, 0.3, -0.4, qz, qw),
                                          "world")[4] == pytest.approx(theta, abs=1e-15)
 
 
 def test_path_layout_packs_a_path():
-    layout = graph_wire.planar_path_layout("world", 5)
+    layout = wire.planar_path_layout("world", 5)
     values = [3, 4]
     for i in range(5):
         values += [3, 4, 0.1 * i, -0.2 * i, 0.0, 1.0]
@@ -146,44 +144,52 @@ def test_path_layout_packs_a_path():
 
 
 def test_split_time_and_stamps():
-    assert graph_wire.split_time(0.0) == (0, 0)
-    assert graph_wire.split_time(1.000000001) == (1, 1)
-    assert graph_wire.split_time(2.9999999996) == (3, 0)
-    stamp = topics.to_stamp(12.345678901, Clock().clock)
+    assert wire.split_time(0.0) == (0, 0)
+    assert wire.split_time(1.000000001) == (1, 1)
+    assert wire.split_time(2.9999999996) == (3, 0)
+    stamp = wire.to_stamp(12.345678901, Clock().clock)
     assert (stamp.sec, stamp.nanosec) == (12, 345678901)
-    assert topics.from_stamp(stamp) == pytest.approx(12.345678901, abs=1e-12)
+    assert wire.from_stamp(stamp) == pytest.approx(12.345678901, abs=1e-12)
 
 
 def test_latency_histogram_percentiles():
     samples = RNG.gamma(4.0, 2.5e-4, 20000)
-    histogram = topics.LatencyHistogram()
+    histogram = runtime.LatencyHistogram()
     for value in samples:
         histogram.add(value)
     for q in (50, 99):
         assert histogram.percentile(q) == pytest.approx(np.percentile(samples, q),
-                                                        abs=topics.LatencyHistogram.BIN)
+                                                        abs=runtime.LatencyHistogram.BIN)
     assert histogram.max == samples.max() and histogram.count == samples.size
-    assert topics.LatencyHistogram().percentile(50) is None
+    assert runtime.LatencyHistogram().percentile(50) is None
 
 
 def test_row_log_streams_blocks(tmp_path):
     path = tmp_path / "log"
-    log = topics.RowLog(("a", "b"), path, meta={"names": ["x"]})
-    for i in range(topics.RowLog.BLOCK + 11):
-        log.add(i, 2.0 * i)
+    schema = rowlog.LogSchema(("stamp_ns", "a", "phase", "limits"), coded=("phase",),
+                              flags=("limits",))
+    names = {"phase": ["approach", "contact"], "limits": ["tip_speed", "hold", "other"]}
+    log = rowlog.RowLog(schema, path, names)
+    for i in range(rowlog.RowLog.BLOCK + 11):
+        log.add(stamp_ns=i * 1_000_000, a=2.0 * i, phase=("approach", "contact")[i % 2],
+                limits=("hold", "unknown") if i == 3 else ())
     # a node killed now has written its full blocks
-    data, meta = topics.read_row_log(path)
-    assert data["a"].tolist() == list(range(topics.RowLog.BLOCK)) and meta == {"names": ["x"]}
+    data = rowlog.read_row_log(path)
+    assert data["stamp_ns"].tolist() == [i * 1_000_000 for i in range(rowlog.RowLog.BLOCK)]
     log.close()
-    data, _ = topics.read_row_log(path)
-    assert data["a"].size == topics.RowLog.BLOCK + 11 and data["b"][-1] == 2.0 * data["a"][-1]
+    data = rowlog.read_row_log(path)
+    assert data["stamp_ns"].size == rowlog.RowLog.BLOCK + 11 and data["a"][-1] == 2.0 * 260
+    assert list(data["phase"][:3]) == ["approach", "contact", "approach"]
+    assert data["limits"][3] == ("hold", "other") and data["limits"][4] == ()
     with open(path, "ab") as stream:    # a row torn by a kill is dropped, not misread
         stream.write(b"\x00" * 5)
-    assert topics.read_row_log(path)[0]["a"].size == topics.RowLog.BLOCK + 11
-    off = topics.RowLog(("a",))
-    off.add(1.0)
+    assert rowlog.read_row_log(path)["a"].size == rowlog.RowLog.BLOCK + 11
+    off = rowlog.RowLog(rowlog.LogSchema(("a",)))
+    off.add(a=1.0)
     off.close()
     assert off.count == 0
+    with pytest.raises(ValueError, match="names"):
+        rowlog.RowLog(schema, None)
 
 
 def test_qos_profiles():

@@ -9,7 +9,6 @@ import sys
 import textwrap
 
 import pytest
-
 from rclpy.serialization import deserialize_message, serialize_message
 
 from ctr_interfaces.msg import ControllerStatus, TaskReference, TipDeflection
@@ -136,12 +135,8 @@ def test_round_trip_of_service_parts():
 
 def test_defaults_and_type_checks():
     ref = TaskReference()
-    assert (ref.desired_force, ref.desired_force_rate, ref.desired_position, ref.desired_velocity) == (
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    )
+    assert (ref.desired_force, ref.desired_force_rate, ref.desired_position,
+            ref.desired_velocity) == (0.0, 0.0, 0.0, 0.0)
     status = ControllerStatus()
     assert list(status.active_limits) == [] and status.step == 0 and status.in_contact is False
     # Field checks are off by default in Jazzy (ROS_PYTHON_CHECK_FIELDS); ask for them.
@@ -194,8 +189,10 @@ def test_service_call_in_process(make_node, rclpy_context, spin_until):
     client_node = make_node("ctr_test_client")
 
     def handle(request, response):
-        response.accepted = request.architecture in {"hybrid", "partial_hybrid", "parallel", "external_loop"}
-        response.message = "ok" if response.accepted else f"unknown architecture {request.architecture!r}"
+        response.accepted = request.architecture in {"hybrid", "partial_hybrid", "parallel",
+                                                     "external_loop"}
+        response.message = "ok" if response.accepted else \
+            f"unknown architecture {request.architecture!r}"
         return response
 
     server.create_service(SetArchitecture, "ctr_test/set_architecture", handle)

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from ctr_bringup.launcher import fresh_domain_id
 from ctr_controller.closed_loop import run_scenario
-from ctr_controller.launcher import fresh_domain_id
 
 pytestmark = [pytest.mark.ros, pytest.mark.integration, pytest.mark.slow]
 
@@ -18,6 +18,12 @@ DURATION = 0.25
 PER_TICK = ("/ctr/joint_states", "/ctr/tip_pose", "/ctr/true_wrench", "/ctr/true_tip_pose",
             "/clock", "/ctr/wrench_estimate", "/ctr/estimated_wrench", "/ctr/tip_deflection",
             "/ctr/joint_setpoint", "/ctr/controller_status")
+#: The tracking summary's keys (ctr_controller.evaluation.tracking_summary).
+TRACKING_KEYS = ("contact_time", "errors_from", "saturated", "saturation_ticks", "max_true_force",
+                 "max_commanded_force", "max_force_error", "max_position_error", "rms_force_error",
+                 "rms_position_error", "max_estimated_force_error", "rms_estimated_force_error",
+                 "max_estimation_error", "contact_lost_ticks", "touchdown_max_force_error",
+                 "touchdown_max_position_error")
 
 
 def test_launch_lockstep_records_and_reproduces(tmp_path):
@@ -51,6 +57,27 @@ def test_launch_lockstep_records_and_reproduces(tmp_path):
     # logs came through, prefixed with the node names
     for name in ("simulator", "estimator", "controller", "launch"):
         assert f"[{name}]" in run.stderr
+    # one summary: the launcher's, `ctr bag plot`'s of its bag and `ctr sim run`'s agree
+    ctr = [sys.executable, "-m", "ctr_tools.cli"]
+    plotted = subprocess.run([*ctr, "bag", "plot", str(bag), "--scenario", "case1-soft-a",
+                              "-o", str(tmp_path / "plot.png"), "--json"],
+                             capture_output=True, text=True, timeout=120)
+    assert plotted.returncode == 0, plotted.stderr[-3000:]
+    simulated = subprocess.run([*ctr, "sim", "run", "case1-soft-a", "--duration", str(DURATION),
+                                "--out", str(tmp_path / "sim"), "--json"],
+                               capture_output=True, text=True, timeout=120)
+    assert simulated.returncode == 0, simulated.stderr[-3000:]
+    summaries = {"launch": report, "bag plot": json.loads(plotted.stdout),
+                 "sim run": json.loads(simulated.stdout)}
+    assert summaries["launch"]["max_force_error"] is not None
+    for key in TRACKING_KEYS:
+        values = {who: summary[key] for who, summary in summaries.items()}
+        reference = values["sim run"]
+        for who, value in values.items():
+            if isinstance(reference, float):
+                assert value == pytest.approx(reference, rel=1e-6, abs=1e-12), (key, who, values)
+            else:
+                assert value == reference, (key, who, values)
 
 
 def test_launch_refuses_bad_arguments(tmp_path):

@@ -6,20 +6,19 @@ import math
 
 import numpy as np
 import pytest
-
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 
+from ctr_bringup.inprocess import parameter_overrides
+from ctr_bringup.launcher import node_parameters
+from ctr_controller.controller_node import ControllerNode
+from ctr_controller.scenario import load_scenario
+from ctr_graph import topics, wire
+from ctr_graph.errors import GraphInputError
 from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
 from ctr_interfaces.srv import SetArchitecture, SetReference
-
-from ctr_controller.controller_node import ControllerNode
-from ctr_controller.graph_inprocess import parameter_overrides
-from ctr_controller.launcher import node_parameters
-from ctr_controller.scenario import load_scenario
-from ctr_sim import graph_wire, topics
-from ctr_sim.validate import InputError
 from ctr_sim.robot import world_to_base
+from ctr_sim.validate import InputError
 
 pytestmark = pytest.mark.ros
 
@@ -51,7 +50,7 @@ class Feed:
 
     def publish_joints(self, time, joints):
         msg = JointState(name=list(topics.JOINT_NAMES), position=[float(v) for v in joints])
-        topics.to_stamp(time, msg.header.stamp)
+        wire.to_stamp(time, msg.header.stamp)
         self.joints_pub.publish(msg)
 
     def publish_measurement(self, state, with_pose=True, with_estimate=True):
@@ -62,16 +61,16 @@ class Feed:
         if with_pose:
             pose = PoseStamped()
             pose.header.frame_id = "world"
-            topics.to_stamp(state.tracked_time, pose.header.stamp)
+            wire.to_stamp(state.tracked_time, pose.header.stamp)
             pose.pose.position.x, pose.pose.position.y = (float(v) for v in state.tracked_tip[:2])
             pose.pose.orientation.z, pose.pose.orientation.w = \
-                graph_wire.planar_orientation(state.tracked_tip[2])
+                wire.planar_orientation(state.tracked_tip[2])
             self.pose_pub.publish(pose)
         if with_estimate:
             msg = WrenchEstimate(method=estimate.method, q3=float(state.joints[2]),
                                  iterations=estimate.iterations)
             msg.header.frame_id = "tube_base"
-            topics.to_stamp(state.tracked_time, msg.header.stamp)
+            wire.to_stamp(state.tracked_time, msg.header.stamp)
             msg.force_x, msg.force_y, msg.torque_z = (float(v) for v in estimate.wrench)
             msg.stiffness = [float(v) for v in estimate.stiffness.ravel()]
             msg.dx, msg.dy, msg.dtheta = (float(v) for v in estimate.deflection)
@@ -110,7 +109,7 @@ def test_setpoints_are_the_hybrid_controllers(setup, spin_until):
         expected = reference.step(state.time, state.joints, state.tracked_tip,
                                   estimate=estimate, tracked_time=state.tracked_time)
         got = feed.setpoints[k]
-        assert topics.from_stamp(got.header.stamp) == pytest.approx(state.time, abs=1e-9)
+        assert wire.from_stamp(got.header.stamp) == pytest.approx(state.time, abs=1e-9)
         assert list(got.name) == ["q1", "q2", "q3"]
         assert list(got.position) == pytest.approx(expected.setpoint.tolist(), rel=1e-9,
                                                    abs=1e-15), k
@@ -234,7 +233,7 @@ def test_bad_parameters_name_the_field(tmp_path, rclpy_context):
     for change, field in (({"scenario": ""}, "scenario"),
                           ({"scenario": "no-such-scenario"}, "scenario"),
                           ({"stale_timeout": 0.0}, "stale_timeout")):
-        with pytest.raises(InputError, match=field):
+        with pytest.raises((InputError, GraphInputError), match=field):
             ControllerNode(context=rclpy_context,
                            parameter_overrides=parameter_overrides({**values, **change}))
 

@@ -5,20 +5,19 @@ import math
 
 import numpy as np
 import pytest
-
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ctr_interfaces.msg import TipDeflection, WrenchEstimate
-
-from ctr_controller.graph_inprocess import parameter_overrides
-from ctr_controller.launcher import node_parameters
+from ctr_bringup.inprocess import parameter_overrides
+from ctr_bringup.launcher import node_parameters
 from ctr_controller.scenario import load_scenario
 from ctr_estimator.estimator_node import EstimatorNode
-from ctr_sim import graph_wire, topics
-from ctr_sim.validate import InputError
+from ctr_graph import topics, wire
+from ctr_graph.errors import GraphInputError
+from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 from ctr_sim.robot import world_to_base
+from ctr_sim.validate import InputError
 
 pytestmark = pytest.mark.ros
 
@@ -57,15 +56,15 @@ class Probe:
 
     def send_joints(self, time, joints, names=("q1", "q2", "q3")):
         msg = JointState(name=list(names), position=[float(v) for v in joints])
-        topics.to_stamp(time, msg.header.stamp)
+        wire.to_stamp(time, msg.header.stamp)
         self.joints.publish(msg)
 
     def send_pose(self, time, tip, frame="world"):
         msg = PoseStamped()
         msg.header.frame_id = frame
-        topics.to_stamp(time, msg.header.stamp)
+        wire.to_stamp(time, msg.header.stamp)
         msg.pose.position.x, msg.pose.position.y = float(tip[0]), float(tip[1])
-        msg.pose.orientation.z, msg.pose.orientation.w = graph_wire.planar_orientation(tip[2])
+        msg.pose.orientation.z, msg.pose.orientation.w = wire.planar_orientation(tip[2])
         self.poses.publish(msg)
 
 
@@ -99,7 +98,7 @@ def test_estimate_is_the_force_estimators(graph, spin_until):
     assert expected.valid and np.linalg.norm(expected.wrench[:2]) > 1e-5
     msg = probe.estimates[0]
     assert msg.header.frame_id == "tube_base" and msg.method == SCENARIO.estimator_method
-    assert topics.from_stamp(msg.header.stamp) == pytest.approx(0.25, abs=1e-12)
+    assert wire.from_stamp(msg.header.stamp) == pytest.approx(0.25, abs=1e-12)
     assert [msg.force_x, msg.force_y, msg.torque_z] == pytest.approx(expected.wrench.tolist(),
                                                                      rel=1e-12, abs=1e-18)
     assert np.reshape(msg.stiffness, (3, 3)) == pytest.approx(expected.stiffness, rel=1e-12)
@@ -137,7 +136,7 @@ def test_a_late_pose_is_paired_with_the_joints_of_its_time(graph, spin_until):
     assert len(probe.estimates) == 1
     probe.send_joints(5e-3, base)
     assert spin_until(executor, lambda: len(probe.estimates) == 2, timeout=10)
-    assert topics.from_stamp(probe.estimates[1].header.stamp) == pytest.approx(5e-3)
+    assert wire.from_stamp(probe.estimates[1].header.stamp) == pytest.approx(5e-3)
 
 
 def test_bad_input_never_reaches_the_output(graph, spin_until, capfd):
@@ -190,6 +189,6 @@ def test_rezero_takes_the_present_deflection_as_zero(graph, spin_until):
                                            ({"method": "magic"}, "method"),
                                            ({"eta": 50.0}, "eta")])
 def test_bad_parameters_name_the_field(tmp_path, rclpy_context, change, field):
-    with pytest.raises(InputError, match=field):
+    with pytest.raises((InputError, GraphInputError), match=field):
         EstimatorNode(context=rclpy_context, parameter_overrides=parameter_overrides(
             estimator_parameters(tmp_path, **change)))

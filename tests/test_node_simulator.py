@@ -5,20 +5,19 @@ import math
 
 import numpy as np
 import pytest
-
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ctr_interfaces.msg import LoopTiming
-
-from ctr_controller.graph_inprocess import parameter_overrides
-from ctr_controller.launcher import node_parameters
+from ctr_bringup.inprocess import parameter_overrides
+from ctr_bringup.launcher import node_parameters
 from ctr_controller.scenario import load_scenario
-from ctr_sim import topics
-from ctr_sim.validate import InputError
+from ctr_graph import rowlog, topics, wire
+from ctr_graph.errors import GraphInputError
+from ctr_interfaces.msg import LoopTiming
 from ctr_sim.simulator_node import SimulatorNode
+from ctr_sim.validate import InputError
 
 pytestmark = pytest.mark.ros
 
@@ -26,8 +25,8 @@ pytestmark = pytest.mark.ros
 def sim_parameters(tmp_path, mode="lockstep", **changes):
     """The launcher's simulator parameters for case1-soft-a, standalone (no start gate)."""
     scenario = load_scenario("case1-soft-a")
-    values = node_parameters(scenario, mode, 1.0, tmp_path, False)["simulator"]
-    values.update(required_subscriptions=[], required_publishers=[])
+    values = node_parameters(scenario, "lockstep", 1.0, tmp_path, False)["simulator"]
+    values.update(mode=mode, required_subscriptions=[], required_publishers=[])
     values.update(changes)
     return scenario, values
 
@@ -155,7 +154,7 @@ def test_tracker_latency_and_contact_truth(tmp_path, rclpy_context, executor, ma
         assert spin_until(executor, lambda: min(len(probe.got[k]) for k in
                                                 ("pose", "wrench", "true_pose")) >= 6,
                           timeout=10)
-        stamp = lambda m: topics.from_stamp(m.header.stamp)  # noqa: E731
+        stamp = lambda m: wire.from_stamp(m.header.stamp)  # noqa: E731
         assert stamp(probe.got["joints"][5]) == pytest.approx(0.005, abs=1e-12)
         assert stamp(probe.got["pose"][5]) == pytest.approx(0.002, abs=1e-12)  # 3 ticks late
         assert stamp(probe.got["true_pose"][5]) == pytest.approx(0.005, abs=1e-12)
@@ -209,9 +208,9 @@ def test_realtime_runs_its_duration_and_reports_timing(tmp_path, rclpy_context, 
     assert timing["ticks"] == 60                        # 0.3 s at 200 Hz, then it stops
     assert timing["mode"] == "realtime" and timing["answered"] == 0
     assert probe.got["timing"] and probe.got["timing"][-1].mode == "realtime"
-    stamps = [topics.from_stamp(m.header.stamp) for m in probe.got["joints"]]
+    stamps = [wire.from_stamp(m.header.stamp) for m in probe.got["joints"]]
     assert stamps == sorted(stamps) and stamps[-1] <= 0.295 + 1e-9
-    truth, _ = topics.read_row_log(values["truth_log"])
+    truth = rowlog.read_row_log(values["truth_log"])
     assert truth["stamp_ns"].size == 60 and np.all(truth["solver_ok"] == 1.0)
 
 
@@ -225,5 +224,5 @@ def test_realtime_runs_its_duration_and_reports_timing(tmp_path, rclpy_context, 
 ])
 def test_bad_parameters_name_the_field(tmp_path, rclpy_context, change, field):
     _, values = sim_parameters(tmp_path, **change)
-    with pytest.raises((InputError, FileNotFoundError), match=field):
+    with pytest.raises((InputError, GraphInputError, FileNotFoundError), match=field):
         SimulatorNode(context=rclpy_context, parameter_overrides=parameter_overrides(values))

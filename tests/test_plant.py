@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
 from ctr_sim.plant import SimulatedRobot
 from ctr_sim.tube import inner_tube
+from ctr_sim.validate import InputError
 
 JOINTS = [0.010, 0.0, 0.027]
 

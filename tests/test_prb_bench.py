@@ -1,7 +1,7 @@
 """The estimator's bench figures: same keys in quick and full mode, finite, SI units."""
 import math
 
-from ctr_estimator.bench import run
+from ctr_tools.bench.estimation import run
 
 
 def test_quick_bench_has_the_figures():

@@ -1,17 +1,23 @@
-"""PRB model and Algorithm 2 fit (Ch. 2.2-2.4) against hand-derivable cases and finite differences."""
+"""PRB model and Algorithm 2 fit (Ch. 2.2-2.4) against hand-derivable cases and finite
+differences."""
 import math
 
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
+from ctr_estimator.loads import LoadGrid, parse_range
+from ctr_estimator.prb import (
+    PowerLaw,
+    PRBModel,
+    fit_prb,
+    fit_variable_length,
+    rest_configuration,
+    unloaded_points,
+)
+from ctr_estimator.prb_io import load_prb, save_prb
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube, inner_tube
-
-from ctr_estimator.loads import LoadGrid, parse_range
-from ctr_estimator.prb import (PRBModel, PowerLaw, fit_prb, fit_variable_length,
-                               rest_configuration, unloaded_points)
-from ctr_estimator.prb_io import load_prb, save_prb
+from ctr_sim.validate import InputError
 
 SMALL_GRID = LoadGrid.from_spec((0.0, 5e-3, 4), 8, (0.0, 1e-4, 3))
 
@@ -70,9 +76,9 @@ def test_uniform_straight_tube_gives_ei_over_l():
     ei, length, n = 2.0e-5, 0.05, 10
     tube = Tube(length, ei, ei)
     fit = fit_prb(tube, n, LoadGrid.from_spec((0.0, 2e-3, 5), 8, (-1e-4, 1e-4, 5)))
-    l = length / n
-    np.testing.assert_allclose(fit.model.stiffness[1:], ei / l, rtol=0.01)
-    np.testing.assert_allclose(fit.model.stiffness[0], 2 * ei / l, rtol=0.03)
+    segment = length / n
+    np.testing.assert_allclose(fit.model.stiffness[1:], ei / segment, rtol=0.01)
+    np.testing.assert_allclose(fit.model.stiffness[0], 2 * ei / segment, rtol=0.03)
     np.testing.assert_allclose(fit.model.rest_angles, 0.0, atol=1e-15)
 
 
@@ -82,9 +88,9 @@ def test_pure_moment_on_straight_tube_is_exact():
     tube = Tube(length, ei, ei)
     moments = np.array([[0.0, 0.0, 1e-4], [0.0, 0.0, -2e-4], [0.0, 0.0, 3e-5]])
     fit = fit_prb(tube, n, moments)
-    l = length / n
-    np.testing.assert_allclose(fit.model.stiffness[1:], ei / l, rtol=1e-8)
-    np.testing.assert_allclose(fit.model.stiffness[0], 2 * ei / l, rtol=1e-8)
+    segment = length / n
+    np.testing.assert_allclose(fit.model.stiffness[1:], ei / segment, rtol=1e-8)
+    np.testing.assert_allclose(fit.model.stiffness[0], 2 * ei / segment, rtol=1e-8)
 
 
 def test_table_2_5_two_valued_stiffness_of_the_ctr_inner_tube():

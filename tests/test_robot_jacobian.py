@@ -4,12 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from ctr_controller.kinematics import base_curvature, tip_jacobian, world_compliance, \
-    world_force
+from ctr_controller.kinematics import base_curvature, tip_jacobian, world_compliance, world_force
 from ctr_controller.laws import resultant_compliance
 from ctr_sim.robot import Robot, base_to_world, world_to_base
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube, inner_tube
+
 
 def rotation(angle):
     return np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])

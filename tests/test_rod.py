@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
 from ctr_sim.reference import rod_bvp
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube, inner_tube, load_tube
+from ctr_sim.validate import InputError
 
 STRAIGHT = Tube(0.027, 8.88e-5, 8.88e-5)
 

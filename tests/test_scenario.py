@@ -6,20 +6,23 @@ import numpy as np
 import pytest
 import yaml
 
-from ctr_controller.scenario import SCENARIO_DIR, STUDIES, Scenario, load_scenario, \
-    shipped_scenarios
-from ctr_controller.trajectory import Constant, Cosine, Exponential, Ramp, \
-    trajectory_from_dict
-from ctr_sim.validate import InputError
+from ctr_controller.scenario import (
+    SCENARIO_DIR,
+    STUDIES,
+    Scenario,
+    load_scenario,
+    shipped_scenarios,
+)
+from ctr_controller.trajectory import Constant, Cosine, Exponential, Ramp, trajectory_from_dict
 from ctr_sim.robot import Robot
+from ctr_sim.validate import InputError
 
 
 @pytest.fixture(scope="module")
 def base_data():
     with open(SCENARIO_DIR / "case1-soft-a.yaml", encoding="utf-8") as stream:
         data = yaml.safe_load(stream)
-    data["prb"]["file"] = str((SCENARIO_DIR / data["prb"]["file"]).resolve())
-    return data
+    return data   # its prb.file names a shipped model: the copy loads from anywhere
 
 
 def changed(data, path, value):

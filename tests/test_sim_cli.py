@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from ctr_controller.cli import main
 from ctr_sim.robot import Robot
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import inner_tube
+from ctr_tools.cli import main
 
 TUBE_FILE = Path(__file__).resolve().parents[1] / "ctr_sim/ctr_sim/data/tubes/ctr_inner.yaml"
 

@@ -2,15 +2,19 @@
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
-from ctr_sim.rod import solve_rod
-from ctr_sim.tube import inner_tube
-
 from ctr_estimator.loads import LoadGrid
 from ctr_estimator.prb import PRBModel, continuum_joint_angles, fit_prb
-from ctr_estimator.stiffness import (ProposedModel, constant_stiffness, constant_wrench,
-                                     enhanced_stiffness, jacobian_directional_derivative,
-                                     prb_inverse_statics)
+from ctr_estimator.stiffness import (
+    ProposedModel,
+    constant_stiffness,
+    constant_wrench,
+    enhanced_stiffness,
+    jacobian_directional_derivative,
+    prb_inverse_statics,
+)
+from ctr_sim.rod import solve_rod
+from ctr_sim.tube import inner_tube
+from ctr_sim.validate import InputError
 
 
 @pytest.fixture(scope="module")

@@ -35,14 +35,26 @@ def cli_env(domain: int) -> dict:
 
 def ctr(domain: int, *args, timeout: float = 60.0) -> subprocess.CompletedProcess:
     """Run ``ctr ARGS`` to the end in ``domain``."""
-    return subprocess.run([sys.executable, "-m", "ctr_controller.cli", *map(str, args)], env=cli_env(domain),
-                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "ctr_tools.cli", *map(str, args)],
+        env=cli_env(domain),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def ctr_process(domain: int, *args) -> subprocess.Popen:
     """Start ``ctr ARGS`` in ``domain``; stdout and stderr are pipes."""
-    return subprocess.Popen([sys.executable, "-m", "ctr_controller.cli", *map(str, args)], env=cli_env(domain),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [sys.executable, "-m", "ctr_tools.cli", *map(str, args)],
+        env=cli_env(domain),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float = 30.0) -> tuple[int, str, str]:
@@ -64,9 +76,11 @@ class RosNode:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        from ctr_controller.ros_tools.graph import fast_discovery_env
+        from ctr_graph.session import fast_discovery_env
 
-        os.environ.update(fast_discovery_env())  # effective if this is the process's first participant
+        os.environ.update(
+            fast_discovery_env()
+        )  # effective if this is the process's first participant
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
@@ -110,7 +124,8 @@ def paced(count: int, rate: float):
 
 @contextlib.contextmanager
 def publishing(publisher, make_message, rate: float):
-    """Publish ``make_message(i)`` at ``rate`` Hz from a thread while the block runs; yields the count."""
+    """Publish ``make_message(i)`` at ``rate`` Hz from a thread while the block runs; yields the
+    count."""
     stop = threading.Event()
     sent = [0]
 
@@ -133,11 +148,17 @@ def publishing(publisher, make_message, rate: float):
 # ============================================================================ tests (no ROS)
 def test_fields_from_yaml_nested_and_checked():
     from ctr_sim.validate import InputError
-    from ctr_controller.ros_tools.messages import get_message, message_to_ordereddict, set_message_fields
+    from ctr_tools.messages import get_message, message_to_ordereddict, set_message_fields
 
-    pose = set_message_fields(get_message("geometry_msgs/PoseWithCovarianceStamped")(), yaml.safe_load(
-        "{header: {frame_id: world, stamp: {sec: 3}}, pose: {pose: {position: {y: -1.5e-3}}, covariance: "
-        + str([0.25] * 36) + "}}"))
+    pose = set_message_fields(
+        get_message("geometry_msgs/PoseWithCovarianceStamped")(),
+        yaml.safe_load(
+            "{header: {frame_id: world, stamp: {sec: 3}}, "
+            "pose: {pose: {position: {y: -1.5e-3}}, covariance: "
+            + str([0.25] * 36)
+            + "}}"
+        ),
+    )
     values = message_to_ordereddict(pose)
     assert values["header"] == {"stamp": {"sec": 3, "nanosec": 0}, "frame_id": "world"}
     assert values["pose"]["pose"]["position"] == {"x": 0.0, "y": -1.5e-3, "z": 0.0}
@@ -146,15 +167,24 @@ def test_fields_from_yaml_nested_and_checked():
     assert list(values) == ["header", "pose"]
 
     status_type = get_message("ctr_interfaces/msg/ControllerStatus")
-    status = set_message_fields(status_type(), {"active_limits": ["tip_speed"], "step": 2**64 - 1,
-                                                "in_contact": True, "force_error": 1})
-    assert (list(status.active_limits), status.step, status.in_contact) == (["tip_speed"], 2**64 - 1, True)
+    status = set_message_fields(
+        status_type(),
+        {"active_limits": ["tip_speed"], "step": 2**64 - 1, "in_contact": True, "force_error": 1},
+    )
+    assert (list(status.active_limits), status.step, status.in_contact) == (
+        ["tip_speed"],
+        2**64 - 1,
+        True,
+    )
     assert isinstance(status.force_error, float)
-    bad = [({"stepp": 1}, "stepp: .*no such field"), ({"step": -1}, r"step: -1 is out of range for uint64"),
-           ({"in_contact": 1}, "in_contact: expected true or false"),
-           ({"header": {"stamp": {"sec": "x"}}}, r"header\.stamp\.sec: expected an integer"),
-           ({"active_limits": "tip_speed"}, "active_limits: expected a list"),
-           ({"force_error": "1 N"}, r"force_error: expected a number \(double\)")]
+    bad = [
+        ({"stepp": 1}, "stepp: .*no such field"),
+        ({"step": -1}, r"step: -1 is out of range for uint64"),
+        ({"in_contact": 1}, "in_contact: expected true or false"),
+        ({"header": {"stamp": {"sec": "x"}}}, r"header\.stamp\.sec: expected an integer"),
+        ({"active_limits": "tip_speed"}, "active_limits: expected a list"),
+        ({"force_error": "1 N"}, r"force_error: expected a number \(double\)"),
+    ]
     for values, message in bad:
         with pytest.raises(InputError, match=message):
             set_message_fields(status_type(), values)
@@ -167,22 +197,27 @@ def test_fields_from_yaml_nested_and_checked():
 def test_auto_header_and_now_stamp():
     from builtin_interfaces.msg import Time
 
-    from ctr_controller.ros_tools.messages import get_message, set_message_fields
+    from ctr_tools.messages import get_message, set_message_fields
 
     def now():
         return Time(sec=42, nanosec=7)
 
-    ref = set_message_fields(get_message("ctr_interfaces/TaskReference")(), {"header": "auto"}, now=now)
+    ref = set_message_fields(
+        get_message("ctr_interfaces/TaskReference")(), {"header": "auto"}, now=now
+    )
     assert (ref.header.stamp.sec, ref.header.stamp.nanosec, ref.header.frame_id) == (42, 7, "")
-    ref = set_message_fields(get_message("ctr_interfaces/TaskReference")(),
-                             {"header": {"stamp": "now", "frame_id": "world"}}, now=now)
+    ref = set_message_fields(
+        get_message("ctr_interfaces/TaskReference")(),
+        {"header": {"stamp": "now", "frame_id": "world"}},
+        now=now,
+    )
     assert (ref.header.stamp.sec, ref.header.frame_id) == (42, "world")
 
 
 def test_rate_window_matches_numpy():
     import numpy as np
 
-    from ctr_controller.ros_tools.topic import RateWindow
+    from ctr_tools.topic import RateWindow
 
     rng = np.random.default_rng(3)
     arrivals = np.cumsum(rng.uniform(0.004, 0.016, 400))  # s
@@ -200,8 +235,16 @@ def test_rate_window_matches_numpy():
 
 
 def test_pub_bad_input_is_refused_before_ros_starts():
-    done = ctr(fresh_domain(), "topic", "pub", "/x", "ctr_interfaces/msg/TaskReference",
-               "{desired_forse: 1}", "--once", timeout=30)
+    done = ctr(
+        fresh_domain(),
+        "topic",
+        "pub",
+        "/x",
+        "ctr_interfaces/msg/TaskReference",
+        "{desired_forse: 1}",
+        "--once",
+        timeout=30,
+    )
     assert done.returncode == 2
     assert "desired_forse" in done.stderr and "desired_force" in done.stderr
     done = ctr(fresh_domain(), "topic", "pub", "/x", "ctr_interfaces/msg/Nope", "{}", timeout=30)
@@ -212,8 +255,15 @@ def test_pub_bad_input_is_refused_before_ros_starts():
 def _status(i):
     from ctr_interfaces.msg import ControllerStatus
 
-    msg = ControllerStatus(architecture="hybrid", working_mode="contact", estimated_force=1e-3 + i * 1e-6,
-                           force_error=-2.5e-6, in_contact=True, active_limits=["tip_speed"], step=i)
+    msg = ControllerStatus(
+        architecture="hybrid",
+        working_mode="contact",
+        estimated_force=1e-3 + i * 1e-6,
+        force_error=-2.5e-6,
+        in_contact=True,
+        active_limits=["tip_speed"],
+        step=i,
+    )
     msg.header.frame_id = "world"
     msg.header.stamp.sec = 100 + i
     return msg
@@ -230,8 +280,12 @@ def test_list_info_and_echo():
         with publishing(publisher, _status, rate=20.0):
             # 5 s: this process's participant may announce itself only every 3 s (see graph.py).
             listing = ctr_process(domain, "topic", "list", "-t", "--spin-time", "5")
-            info = ctr_process(domain, "topic", "info", "/ctr_test/status", "--json", "--spin-time", "5")
-            echo = ctr_process(domain, "topic", "echo", "ctr_test/status", "-n", "2")  # relative name
+            info = ctr_process(
+                domain, "topic", "info", "/ctr_test/status", "--json", "--spin-time", "5"
+            )
+            echo = ctr_process(
+                domain, "topic", "echo", "ctr_test/status", "-n", "2"
+            )  # relative name
             listed, info_out, echoed = finish(listing), finish(info), finish(echo)
     assert listed[0] == 0, listed[2]
     assert "/ctr_test/status [ctr_interfaces/msg/ControllerStatus]" in listed[1].splitlines()
@@ -247,7 +301,10 @@ def test_list_info_and_echo():
     assert second["step"] == first["step"] + 1  # consecutive messages, none dropped
     expected = _status(first["step"])
     assert first["estimated_force"] == expected.estimated_force
-    assert first["header"] == {"stamp": {"sec": 100 + first["step"], "nanosec": 0}, "frame_id": "world"}
+    assert first["header"] == {
+        "stamp": {"sec": 100 + first["step"], "nanosec": 0},
+        "frame_id": "world",
+    }
     assert first["active_limits"] == ["tip_speed"] and first["in_contact"] is True
 
 
@@ -259,16 +316,29 @@ def test_echo_json_once_with_type_given_and_unknown_topic():
     missing = ctr_process(domain, "topic", "echo", "/ctr_test/nobody", "--timeout", "1")
     with RosNode(domain, "ctr_test_topic_talker") as ros:
         publisher = ros.node.create_publisher(Float64MultiArray, "/ctr_test/array", 10)
-        echo = ctr_process(domain, "topic", "echo", "/ctr_test/array", "std_msgs/msg/Float64MultiArray",
-                           "--once", "--json", "--field", "data")
-        with publishing(publisher, lambda i: Float64MultiArray(data=[0.5, -1.0, float(i)]), rate=20.0):
+        echo = ctr_process(
+            domain,
+            "topic",
+            "echo",
+            "/ctr_test/array",
+            "std_msgs/msg/Float64MultiArray",
+            "--once",
+            "--json",
+            "--field",
+            "data",
+        )
+        with publishing(
+            publisher, lambda i: Float64MultiArray(data=[0.5, -1.0, float(i)]), rate=20.0
+        ):
             code, out, err = finish(echo)
     assert code == 0, err
     lines = out.splitlines()
     assert len(lines) == 1 and json.loads(lines[0])[:2] == [0.5, -1.0]
     code, out, err = finish(missing)
     assert code == 1
-    assert "'/ctr_test/nobody' has no publisher after 1 s" in err and f"ROS_DOMAIN_ID={domain}" in err
+    assert (
+        "'/ctr_test/nobody' has no publisher after 1 s" in err and f"ROS_DOMAIN_ID={domain}" in err
+    )
 
 
 @pytest.mark.ros
@@ -281,9 +351,19 @@ def test_pub_delivers_task_references():
         received = []
         ros.node.create_subscription(TaskReference, "/ctr/reference", received.append, 10)
         started = time.time()
-        pub = ctr_process(domain, "topic", "pub", "/ctr/reference", "ctr_interfaces/msg/TaskReference",
-                          "{desired_force: 0.0125, desired_position: -1.5e-3, "
-                          "header: {frame_id: world, stamp: now}}", "-t", "3", "-r", "20")
+        pub = ctr_process(
+            domain,
+            "topic",
+            "pub",
+            "/ctr/reference",
+            "ctr_interfaces/msg/TaskReference",
+            "{desired_force: 0.0125, desired_position: -1.5e-3, "
+            "header: {frame_id: world, stamp: now}}",
+            "-t",
+            "3",
+            "-r",
+            "20",
+        )
         assert ros.spin_until(lambda: len(received) >= 3 or pub.poll() is not None, timeout=30)
         ros.spin_until(lambda: pub.poll() is not None, timeout=10)
         ros.spin_until(lambda: False, timeout=0.3)  # nothing more may arrive
@@ -291,7 +371,11 @@ def test_pub_delivers_task_references():
     assert code == 0, err
     assert len(received) == 3
     for msg in received:
-        assert (msg.desired_force, msg.desired_position, msg.desired_velocity) == (0.0125, -1.5e-3, 0.0)
+        assert (msg.desired_force, msg.desired_position, msg.desired_velocity) == (
+            0.0125,
+            -1.5e-3,
+            0.0,
+        )
         assert msg.header.frame_id == "world"
         assert started - 1 <= msg.header.stamp.sec <= time.time() + 1  # 'now' is the current time
     assert out.startswith("publisher: beginning loop") and out.count("publishing #") == 3
@@ -326,7 +410,7 @@ def test_hz_reports_the_publishing_rate_and_ctrl_c_exits_cleanly():
 def test_fast_discovery_profile_only_where_nothing_else_is_chosen():
     import xml.etree.ElementTree as ET
 
-    from ctr_controller.ros_tools.graph import fast_discovery_env
+    from ctr_graph.session import fast_discovery_env
 
     env = fast_discovery_env({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"})
     root = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from ctr_sim.validate import InputError
 from ctr_sim.tube import Tube, inner_tube, load_tube, shipped_tubes
+from ctr_sim.validate import InputError
 
 
 def write(tmp_path, text):

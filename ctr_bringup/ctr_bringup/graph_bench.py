@@ -24,9 +24,9 @@ SCENARIO = "case1-soft-a"
 
 
 def _launch(mode, duration, run_dir):
-    from .launcher import fresh_domain_id
+    from ctr_bringup.parameters import fresh_domain_id
 
-    argv = [sys.executable, "-m", "ctr_controller.launcher", SCENARIO, f"--{mode}",
+    argv = [sys.executable, "-m", "ctr_tools.launch_cli", SCENARIO, f"--{mode}",
             "--duration", str(duration), "--json", "--domain-id", str(fresh_domain_id()),
             "--run-dir", str(run_dir)]
     run = subprocess.run(argv, capture_output=True, text=True, timeout=120 + 20 * duration)
@@ -45,9 +45,8 @@ def _node_cpu(run_dir, ticks):
 
 def _compute_baseline(ticks):
     """CPU time per tick of plant + estimator + controller in one process (no ROS)."""
+    from ctr_controller.scenario import load_scenario
     from ctr_sim.robot import world_to_base
-
-    from .scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
     plant, estimator = scenario.make_plant(), scenario.make_estimator()
@@ -68,10 +67,9 @@ _PONG = """
 import os, sys, rclpy
 from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
-from ctr_sim import topics
+from ctr_graph import runtime, topics, wire
 priority = int(sys.argv[1])
-if priority:
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+runtime.set_realtime_priority(priority)
 rclpy.init()
 node = rclpy.create_node("bench_pong")
 qos = topics.stream_qos("realtime")
@@ -90,12 +88,10 @@ def _hop(rounds, priority):
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
-
     from sensor_msgs.msg import JointState
 
-    from ctr_sim import graph_wire, topics
-
-    from .launcher import fresh_domain_id
+    from ctr_bringup.parameters import fresh_domain_id
+    from ctr_graph import runtime, topics, wire
 
     domain = fresh_domain_id()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
@@ -104,8 +100,7 @@ def _hop(rounds, priority):
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     try:
-        if priority:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        runtime.set_realtime_priority(priority)
         node = rclpy.create_node("bench_ping", context=context)
         qos = topics.stream_qos("realtime")
         pub = node.create_publisher(JointState, "/bench/ping", qos)
@@ -117,7 +112,7 @@ def _hop(rounds, priority):
         while (pub.get_subscription_count() == 0 or node.count_publishers("/bench/pong") == 0) \
                 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        payload = graph_wire.joint_state_layout().pack(0, 0, 0.01, -0.3, 0.02)
+        payload = wire.joint_state_layout().pack(0, 0, 0.01, -0.3, 0.02)
         trips = []
         cpu = time.process_time()
         for _ in range(rounds):
@@ -143,7 +138,8 @@ def _hop(rounds, priority):
 
 def run(quick=False):
     """Figures of the graph benchmark (SI units in the names)."""
-    from .launcher import DEFAULT_RT_PRIORITY, rt_priority_allowed
+    from ctr_bringup.supervision import DEFAULT_RT_PRIORITY
+    from ctr_graph.runtime import realtime_priority_allowed
 
     duration = 3.0 if quick else 20.0
     figures = {}
@@ -168,7 +164,7 @@ def run(quick=False):
         started = time.perf_counter()
         lockstep = _launch("lockstep", lockstep_duration, Path(tmp) / "lockstep")
         lockstep_timing = lockstep["timing"]
-    from .closed_loop import run_scenario
+    from ctr_controller.closed_loop import run_scenario
 
     offline = run_scenario(SCENARIO, lockstep_duration).summary
     figures["graph_lockstep_rate_hz"] = lockstep_timing["rate"]
@@ -182,7 +178,7 @@ def run(quick=False):
                 for n in ("simulator", "estimator", "controller"))
     figures["graph_cpu_total_us_per_tick"] = total
     figures["graph_cpu_over_compute_ratio"] = total / baseline
-    priority = DEFAULT_RT_PRIORITY if rt_priority_allowed(DEFAULT_RT_PRIORITY) else 0
+    priority = DEFAULT_RT_PRIORITY if realtime_priority_allowed(DEFAULT_RT_PRIORITY) else 0
     hop, cpu = _hop(300 if quick else 2000, priority)
     figures["graph_dds_hop_latency_us"] = hop * 1e6
     figures["graph_dds_cpu_per_publish_and_take_us"] = cpu * 1e6

@@ -1,7 +1,7 @@
 """The node graph in one process: the three nodes on any executor (tests, notebooks, composition).
 
 The nodes get the same parameters as ``ctr launch`` gives them
-(:func:`ctr_controller.launcher.node_parameters`); only the processes differ. ::
+(:func:`ctr_bringup.parameters.node_parameters`); only the processes differ. ::
 
     graph = InProcessGraph("case1-soft-a", "lockstep", duration=0.3, run_dir=tmp)
     graph.run(timeout=60)          # spins until the simulator has run its duration
@@ -45,12 +45,11 @@ class InProcessGraph:
         import rclpy
         from rclpy.context import Context
 
+        from ctr_bringup.parameters import node_parameters
+        from ctr_controller.controller_node import ControllerNode
+        from ctr_controller.scenario import load_scenario
         from ctr_estimator.estimator_node import EstimatorNode
         from ctr_sim.simulator_node import SimulatorNode
-
-        from .controller_node import ControllerNode
-        from .launcher import node_parameters
-        from .scenario import load_scenario
 
         self.scenario = load_scenario(scenario)
         self.run_dir = Path(run_dir)
@@ -107,11 +106,10 @@ class InProcessGraph:
 
     def summary(self):
         """The ``ctr sim run`` summary from the nodes' logs (after :meth:`close`)."""
-        from .launcher import evaluation_series, tracking_summary
+        from ctr_bringup import evaluation
 
-        evaluation = evaluation_series(self.parameters["simulator"]["truth_log"],
-                                       [self.parameters["controller"]["status_log"]])
-        return tracking_summary(evaluation, self.scenario,
-                                self.parameters["simulator"]["mode"],
-                                self.parameters["simulator"]["duration"])
+        run = evaluation.from_logs(self.parameters["simulator"]["truth_log"],
+                                   [self.parameters["controller"]["status_log"]])
+        return evaluation.summary(run, self.scenario, mode=self.parameters["simulator"]["mode"],
+                                  duration=self.parameters["simulator"]["duration"])
 

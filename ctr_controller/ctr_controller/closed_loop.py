@@ -10,22 +10,16 @@ before it there is nothing to track (the approach). Errors count from ``settle_t
 touch-down transient in between (the approach speed meeting the wall through the servo lag) is
 reported on its own as ``touchdown_max_force_error`` / ``touchdown_max_position_error``.
 """
-from dataclasses import dataclass
 import math
 import time as wall_clock
+from dataclasses import dataclass
 
 import numpy as np
 
 from ctr_sim.validate import InputError
 
+from .evaluation import COLUMNS, run_summary
 from .scenario import load_scenario
-
-#: Columns of the time series and of the CSV (SI units in the names).
-COLUMNS = ("time_s", "desired_force_N", "true_force_N", "estimated_force_N",
-           "commanded_force_N", "desired_position_m", "position_m", "tracked_position_m",
-           "tip_x_m", "q1_m", "q2_rad", "q3_m", "setpoint_q1_m", "setpoint_q2_rad",
-           "setpoint_q3_m", "ke_estimate_N_per_m", "plant_in_contact", "controller_in_contact",
-           "saturated")
 
 
 @dataclass
@@ -37,7 +31,7 @@ class RunResult:
     timeseries : dict of str -> ndarray
         One array per entry of :data:`COLUMNS`, one value per tick.
     summary : dict
-        Errors after first contact (see :func:`summarize`), JSON-ready.
+        Errors after first contact (:func:`ctr_controller.evaluation.tracking_summary`).
     limits : list of list of str
         Active limits at each tick.
     scenario : Scenario
@@ -84,62 +78,13 @@ def run_scenario(scenario, duration=None, progress=False, estimator_method=None)
         solver_failures += not state.solver_ok
     elapsed = wall_clock.perf_counter() - started
     series = {name: rows[:, i] for i, name in enumerate(COLUMNS)}
-    summary = summarize(series, limits, controller.contact_time, scenario.settle_time)
+    summary = run_summary(series, limits, controller.contact_time, scenario,
+                          architecture=controller.architecture, estimator=estimator.method,
+                          ke_final=controller.environment.stiffness, duration=duration)
     summary.update({
-        "scenario": scenario.name, "architecture": controller.architecture,
-        "working_mode": scenario.working_mode, "estimator": estimator.method,
-        "ke_true": scenario.ke, "ke_known": scenario.ke_guess is None,
-        "ke_initial": scenario.ke if scenario.ke_guess is None else scenario.ke_guess,
-        "ke_final_estimate": float(controller.environment.stiffness),
-        "duration": duration, "rate": scenario.rate, "steps": ticks,
         "solver_failures": solver_failures, "wall_time_s": elapsed,
         "steps_per_s": ticks / elapsed if elapsed > 0 else None})
     return RunResult(series, summary, limits, scenario)
-
-
-def summarize(series, limits, contact_time, settle_time=0.1):
-    """Tracking errors from ``settle_time`` after first contact (max, RMS), saturation, maxima."""
-    count = {}
-    for active in limits:
-        for name in active:
-            count[name] = count.get(name, 0) + 1
-    errors_from = None if contact_time is None else contact_time + settle_time
-    summary = {"contact_time": contact_time, "errors_from": errors_from,
-               "saturated": bool(count), "saturation_ticks": count,
-               "max_true_force": float(np.max(series["true_force_N"])),
-               "max_commanded_force": float(np.max(series["commanded_force_N"]))}
-    keys = ("max_force_error", "max_position_error", "rms_force_error", "rms_position_error",
-            "max_estimated_force_error", "rms_estimated_force_error", "max_estimation_error",
-            "contact_lost_ticks", "touchdown_max_force_error", "touchdown_max_position_error")
-    time = series["time_s"]
-    counted = np.zeros(time.shape, bool) if errors_from is None else \
-        time >= errors_from - 1e-9
-    if not counted.any():
-        summary.update({key: None for key in keys})
-        return summary
-    force_error = (series["desired_force_N"] - series["true_force_N"])
-    position_error = (series["desired_position_m"] - series["position_m"])
-    touchdown = (time >= contact_time - 1e-9) & ~counted
-    summary["touchdown_max_force_error"] = float(np.max(np.abs(force_error[touchdown]),
-                                                        initial=0.0))
-    summary["touchdown_max_position_error"] = float(np.max(np.abs(position_error[touchdown]),
-                                                           initial=0.0))
-    force_error, position_error = force_error[counted], position_error[counted]
-    feedback_error = (series["desired_force_N"] - series["estimated_force_N"])[counted]
-    estimation_error = (series["estimated_force_N"] - series["true_force_N"])[counted]
-
-    def rms(values):
-        return float(np.sqrt(np.mean(values**2)))
-
-    summary.update({
-        "max_force_error": float(np.max(np.abs(force_error))),
-        "max_position_error": float(np.max(np.abs(position_error))),
-        "rms_force_error": rms(force_error), "rms_position_error": rms(position_error),
-        "max_estimated_force_error": float(np.max(np.abs(feedback_error))),
-        "rms_estimated_force_error": rms(feedback_error),
-        "max_estimation_error": float(np.max(np.abs(estimation_error))),
-        "contact_lost_ticks": int(np.sum(series["plant_in_contact"][counted] == 0))})
-    return summary
 
 
 def write_csv(result, path):

@@ -18,19 +18,24 @@ Working modes (Ch. 4.5): ``case1`` moves q1, q2 (q3 fixed), ``case2`` moves q2, 
 the estimator's PRB follows the exposed length by Eq. 2.18), ``redundant`` moves all three with
 a weighted pseudo-inverse.
 """
+import math
 from collections import deque
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 
-from ctr_sim.validate import InputError
 from ctr_sim.robot import world_to_base
+from ctr_sim.validate import InputError
 
 from .environment import EnvironmentEstimator
 from .kinematics import inverse_3x3, tip_jacobian, world_compliance, world_force
-from .laws import Gains, IndirectHybridLaw, TaskInputs, resultant_compliance, \
-    weighted_pseudo_inverse
+from .laws import (
+    Gains,
+    IndirectHybridLaw,
+    TaskInputs,
+    resultant_compliance,
+    weighted_pseudo_inverse,
+)
 from .laws import architecture as architecture_named
 from .safety import SafetyLimits, clip_joints, limit_force, limit_tip_speed
 from .trajectory import Reference

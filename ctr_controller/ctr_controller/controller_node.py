@@ -28,17 +28,15 @@ import math
 import time
 
 import numpy as np
-from rclpy.node import Node
-
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from ctr_estimator.estimator import WrenchEstimate as Estimate
+from ctr_graph import rowlog, runtime, topics, wire
 from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
 from ctr_interfaces.srv import SetArchitecture, SetReference
-
-from ctr_estimator.estimator import WrenchEstimate as Estimate
-from ctr_sim import graph_wire, topics
 from ctr_sim.validate import InputError
 
 from .kinematics import world_force
@@ -47,12 +45,10 @@ from .scenario import load_scenario
 from .trajectory import Reference
 
 POSE_KEEP = 8  # tip poses kept for matching their estimates (real-time mode)
-#: Codes of the status log: the phase is an index, the active limits a bit set.
+#: Names behind the status log's coded columns (ctr_graph.rowlog.STATUS_LOG).
 PHASES = ("approach", "contact", "hold")
 LIMITS = ("tip_speed", "force_ceiling", "joint_q1", "joint_q2", "joint_q3", "singular_jacobian",
           "estimate_invalid", "bad_input", "hold", "stale_input", "other")
-LIMIT_BITS = {name: 1 << i for i, name in enumerate(LIMITS)}
-OTHER_LIMIT = LIMIT_BITS["other"]
 
 
 class ShapedReference:
@@ -99,7 +95,7 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
-        declare = lambda *a, **k: topics.declare(self, *a, **k)  # noqa: E731
+        declare = lambda *a, **k: runtime.declare(self, *a, **k)  # noqa: E731
         scenario_name = declare("scenario", "", "scenario YAML path or shipped name")
         if not scenario_name:
             raise InputError("parameter scenario: required (a scenario YAML or shipped name)")
@@ -113,7 +109,7 @@ class ControllerNode(Node):
                                "resuming a run, -1: not known", low=-1.0, high=1e6, unit="s")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
         status_file = declare("status_log", "", "log the references and estimates per tick "
-                              "here (ctr_sim.topics.RowLog), for the evaluation of the run")
+                              "here (ctr_graph.rowlog.STATUS_LOG), for the evaluation of the run")
 
         self.scenario = load_scenario(scenario_name)
         self.controller = self.scenario.make_controller(self.scenario.make_estimator())
@@ -135,27 +131,25 @@ class ControllerNode(Node):
         self.holding = False
         self.counts = {"steps": 0, "holds": 0, "missed": 0, "bad_input": 0,
                        "references": 0, "references_refused": 0}
-        self.bad_input = graph_wire.BadInputGuard(self, self.counts)
-        self.latencies = topics.LatencyHistogram()   # joint reading in -> setpoint out
-        self.log = topics.RowLog(("stamp_ns", "desired_force", "estimated_force",
-                                  "commanded_force", "desired_position", "phase", "limits",
-                                  "ke_estimate", "architecture"), status_file,
-                                 meta={"phases": PHASES, "limits": LIMITS,
-                                       "architectures": list(ARCHITECTURES)})
+        self.bad_input = runtime.BadInputGuard(self, self.counts)
+        self.latencies = runtime.LatencyHistogram()   # joint reading in -> setpoint out
+        self.log = rowlog.RowLog(rowlog.STATUS_LOG, status_file,
+                                 names={"phase": PHASES, "limits": LIMITS,
+                                        "architecture": ARCHITECTURES})
 
         stream = topics.stream_qos(self.mode)
         self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, stream)
         self.status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS,
                                                 stream)
-        # per-tick messages as CDR bytes (graph_wire), both ways
+        # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         self.create_subscription(WrenchEstimate, topics.WRENCH_ESTIMATE, self.on_estimate, stream,
                                  raw=True)
         self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
                                  raw=True)
-        self.joint_wire = graph_wire.joint_state_layout()
-        self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
-        self.estimate_wire = graph_wire.wrench_estimate_layout(
+        self.joint_wire = wire.joint_state_layout()
+        self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
+        self.estimate_wire = wire.wrench_estimate_layout(
             self.scenario.estimator_method)
         self.create_subscription(TaskReference, topics.REFERENCE, self.on_reference,
                                  topics.command_qos())
@@ -172,12 +166,12 @@ class ControllerNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------------
     def on_joints(self, data):
-        decoded = self.bad_input.decode("a joint state", graph_wire.decode_joint_state,
+        decoded = self.bad_input.decode("a joint state", wire.decode_joint_state,
                                         self.joint_wire, data)
         if decoded is None:
             return
         sec, nanosec, values = decoded
-        seconds = sec + nanosec * 1e-9
+        seconds = wire.stamp_seconds(sec, nanosec)
         self.joints = (seconds, values, time.perf_counter())
         if not self.started:
             self.controller.reset(values)   # the first setpoint is where the joints are
@@ -191,14 +185,14 @@ class ControllerNode(Node):
         self._try_step()
 
     def on_pose(self, data):
-        decoded = self.bad_input.decode("a tip pose", graph_wire.decode_planar_pose,
+        decoded = self.bad_input.decode("a tip pose", wire.decode_planar_pose,
                                         self.pose_wire, data, topics.WORLD_FRAME)
         if decoded is None:
             return
         sec, nanosec, x, y, theta = decoded
-        seconds = sec + nanosec * 1e-9
+        seconds = wire.stamp_seconds(sec, nanosec)
         self.newest_pose = max(self.newest_pose, seconds)
-        self.poses[sec * 1_000_000_000 + nanosec] = (seconds, np.array([x, y, theta]))
+        self.poses[wire.stamp_ns(sec, nanosec)] = (seconds, np.array([x, y, theta]))
         if len(self.poses) > self.pose_limit:
             del self.poses[min(self.poses)]
         self._try_step()
@@ -217,8 +211,8 @@ class ControllerNode(Node):
             self.bad_input.drop("a non-finite wrench estimate")
             return
         sec, nanosec = values[0], values[1]
-        self.newest_estimate = max(self.newest_estimate, sec + nanosec * 1e-9)
-        self.pending = (sec * 1_000_000_000 + nanosec, numbers, values[-1])
+        self.newest_estimate = max(self.newest_estimate, wire.stamp_seconds(sec, nanosec))
+        self.pending = (wire.stamp_ns(sec, nanosec), numbers, values[-1])
         self._try_step()
 
     # -- the step -------------------------------------------------------------------------------
@@ -249,7 +243,7 @@ class ControllerNode(Node):
         self.last_inputs = (tick, key)
         self.counts["steps"] += 1
         if not had_contact and self.controller.contact_time is not None:
-            sec, nanosec = graph_wire.split_time(self.controller.contact_time)
+            sec, nanosec = wire.split_time(self.controller.contact_time)
             self.contact_pub.publish(Time(sec=sec, nanosec=nanosec))
         self._publish(step, tick, arrival, stale=False)
 
@@ -284,7 +278,7 @@ class ControllerNode(Node):
             if skipped > 0:
                 self.counts["missed"] += skipped
         self.last_answer = tick
-        sec, nanosec = graph_wire.split_time(tick)
+        sec, nanosec = wire.split_time(tick)
         self.last_setpoint = self.joint_wire.pack(sec, nanosec, *step.setpoint)
         self.setpoint_pub.publish(self.last_setpoint)
         latency = time.perf_counter() - arrival
@@ -308,13 +302,11 @@ class ControllerNode(Node):
         status.missed_cycles = self.counts["missed"]
         status.step = self.counts["steps"]
         self.status_pub.publish(status)
-        limits = 0
-        for name in step.active_limits:
-            limits |= LIMIT_BITS.get(name, OTHER_LIMIT)
-        self.log.add(sec * 1_000_000_000 + nanosec, step.desired_force, step.estimated_force,
-                     step.commanded_force, step.desired_position, PHASES.index(step.phase),
-                     limits, step.ke_estimate,
-                     list(ARCHITECTURES).index(self.controller.architecture))
+        self.log.add(stamp_ns=wire.stamp_ns(sec, nanosec), desired_force=step.desired_force,
+                     estimated_force=step.estimated_force, commanded_force=step.commanded_force,
+                     desired_position=step.desired_position, phase=step.phase,
+                     limits=step.active_limits, ke_estimate=step.ke_estimate,
+                     architecture=self.controller.architecture)
 
     # -- commands -------------------------------------------------------------------------------
     def _apply_reference(self, msg):
@@ -377,7 +369,8 @@ class ControllerNode(Node):
         if self.stats_file:
             published = self.counts["steps"] + self.counts["holds"]
             stats = {"node": self.NODE_NAME,
-                     "cpu_time_running_s": time.process_time() - self.cpu_at_start, "counts": self.counts,
+                     "cpu_time_running_s": time.process_time() - self.cpu_at_start,
+                     "counts": self.counts,
                      "published": {topics.JOINT_SETPOINT: published,
                                    topics.CONTROLLER_STATUS: published},
                      "contact_time": self.controller.contact_time,
@@ -390,7 +383,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    return topics.run_node(ControllerNode, args)
+    return runtime.run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

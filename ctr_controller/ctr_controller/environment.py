@@ -11,8 +11,8 @@ force does not inflate the covariance under forgetting (no information, no updat
 """
 import numpy as np
 
-from ctr_sim.validate import InputError
 from ctr_sim.robot import KE_RANGE
+from ctr_sim.validate import InputError
 
 COMPLIANCE_RANGE = (1.0 / KE_RANGE[1], 1.0 / KE_RANGE[0])   # m/N
 

@@ -29,8 +29,8 @@ only (the thesis: PI for the force, PD for the position, so that the force preva
 reference is the tip X at which the environment model gives the desired force (partial hybrid,
 parallel) or the accumulated force displacement (external loop).
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

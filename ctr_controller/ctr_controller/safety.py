@@ -6,8 +6,8 @@ returns the limited value and whether it bound, so the controller can freeze its
 ceiling (which never commands a force increase past the ceiling and, when the estimate is
 already above it, backs off at the tip speed limit), then joint limits.
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -7,7 +7,8 @@ A scenario file (SI units; relative paths are relative to the file)::
     tube: ctr_inner                  # shipped tube name (ctr_sim) or a tube YAML path
     prb:
       dof: 30
-      file: ../prb/ctr_inner_30dof.yaml   # optional `ctr prb fit` output; else fitted on load
+      file: ctr_inner_30dof   # optional: a `ctr prb fit` output or a shipped model's name;
+                              # else fitted on load
       lengths: [0.010, 0.027, 18]    # q3_min, q3_max, count: a variable-length fit on load
     estimator: {method: proposed, eta: 0.5}   # proposed | constant | prb_statics | continuum
                                      # point_contact: true estimates (fx, fy) with m = 0
@@ -46,10 +47,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ctr_sim.validate import InputError
+from ctr_estimator.prb_io import resolve_prb
 from ctr_sim.robot import KE_RANGE, Robot
 from ctr_sim.tube import Tube, load_tube
-from ctr_sim.validate import number, read_yaml
+from ctr_sim.validate import InputError, number, read_yaml
 
 from .controller import WORKING_MODES, HybridController
 from .laws import ARCHITECTURES, Gains
@@ -214,9 +215,10 @@ class Scenario:
         self.prb_file = None
         if prb.get("file") is not None:
             path = _resolve(prb["file"], base_dir)
-            if not path.exists():
-                raise InputError(f"prb.file: no file {str(path)!r}")
-            self.prb_file = path
+            try:
+                self.prb_file = resolve_prb(path if path.exists() else prb["file"])
+            except InputError as err:
+                raise InputError(f"prb.file: {err}") from None
         self.prb_lengths = None
         if prb.get("lengths") is not None:
             low, high, count = _vector(prb["lengths"], "prb.lengths", 3)

@@ -13,11 +13,10 @@ write them as mappings::
 Every one starts at ``start`` (``value`` for constant) at tau = 0; before contact (tau < 0)
 the trajectory holds its start value.
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
-from ctr_sim.validate import InputError
-from ctr_sim.validate import number
+from ctr_sim.validate import InputError, number
 
 
 def _number(data, key, field, *, positive=False, allow_zero=True):

@@ -11,16 +11,15 @@ m - fx y + fy x constant and RK4 keeps linear invariants exactly, so once the sh
 Newton then has three residuals (tip pose minus measured pose) and exact sensitivities from one
 shot with three tangent columns.
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ctr_sim import _kernels
-from ctr_sim.validate import InputError
 from ctr_sim.robot import exposed_steps
 from ctr_sim.rod import DEFAULT_STEPS, integration_grid, solve_rod
-from ctr_sim.validate import number
+from ctr_sim.validate import InputError, number
 
 #: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
 MAX_STEPS = 4096

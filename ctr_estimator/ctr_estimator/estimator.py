@@ -14,20 +14,24 @@ Methods
 ``continuum``  Newton on the wrench of the rod BVP itself, warm-started (``continuum``); its
                stiffness is the inverse of the exact tip compliance.
 """
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
-import math
 
 import numpy as np
 
-from ctr_sim.validate import InputError
 from ctr_sim.rod import DEFAULT_STEPS
-from ctr_sim.validate import number
+from ctr_sim.validate import InputError, number
 
 from .continuum import ContinuumInverse
 from .prb import PRBModel, VariableLengthPRB
-from .stiffness import DEFAULT_ETA, ProposedModel, check_eta, constant_stiffness, \
-    prb_inverse_statics
+from .stiffness import (
+    DEFAULT_ETA,
+    ProposedModel,
+    check_eta,
+    constant_stiffness,
+    prb_inverse_statics,
+)
 
 METHODS = ("proposed", "constant", "prb_statics", "continuum")
 _CACHE_SIZE = 128

@@ -15,22 +15,20 @@ an exposed length outside the PRB model) is not published: it is counted and war
 ``/ctr/estimator/rezero`` (std_srvs/Trigger) takes the current deflection as the new zero (a
 tare). The node holds no other state: a restarted estimator picks up where the old one stopped.
 """
-from collections import deque
 import json
 import time
+from collections import deque
 
 import numpy as np
-from rclpy.node import Node
-
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from ctr_graph import runtime, topics, wire
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
-
-from ctr_sim import graph_wire, topics
-from ctr_sim.validate import InputError
 from ctr_sim.robot import world_to_base
+from ctr_sim.validate import InputError
 
 from .estimator import METHODS, ForceEstimator
 
@@ -44,7 +42,7 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
-        declare = lambda *a, **k: topics.declare(self, *a, **k)  # noqa: E731
+        declare = lambda *a, **k: runtime.declare(self, *a, **k)  # noqa: E731
         prb_file = declare("prb_file", "", "PRB model YAML (ctr prb fit -o)")
         if not prb_file:
             raise InputError("parameter prb_file: required (a PRB model YAML, ctr prb fit -o)")
@@ -64,35 +62,35 @@ class EstimatorNode(Node):
         self.offset = np.zeros(3)                   # deflection taken as zero (rezero)
         self.last_deflection = None
         self.counts = {"poses": 0, "estimates": 0, "invalid": 0, "bad_input": 0}
-        self.bad_input = graph_wire.BadInputGuard(self, self.counts)
+        self.bad_input = runtime.BadInputGuard(self, self.counts)
         self.busy = 0.0                             # s spent estimating
 
         stream = topics.stream_qos(self.mode)
         self.estimate_pub = self.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
         self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream)
         self.deflection_pub = self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream)
-        # per-tick messages as CDR bytes (graph_wire), both ways
+        # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
                                  raw=True)
         self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
         self.create_service(Trigger, "~/rezero", self.on_rezero)
-        self.joint_wire = graph_wire.joint_state_layout()
-        self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
-        self.estimate_wire = graph_wire.wrench_estimate_layout(self.method)
-        self.wrench_wire = graph_wire.planar_wrench_layout(topics.TUBE_BASE_FRAME)
-        self.deflection_wire = graph_wire.tip_deflection_layout()
+        self.joint_wire = wire.joint_state_layout()
+        self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
+        self.estimate_wire = wire.wrench_estimate_layout(self.method)
+        self.wrench_wire = wire.planar_wrench_layout(topics.TUBE_BASE_FRAME)
+        self.deflection_wire = wire.tip_deflection_layout()
         self.cpu_at_start = time.process_time()
         self.get_logger().info(f"{self.method} estimator (eta = {eta:g}) on {prb_file}, "
                                f"{self.mode}")
 
     # -- inputs ---------------------------------------------------------------------------------
     def on_joints(self, data):
-        decoded = self.bad_input.decode("a joint state", graph_wire.decode_joint_state,
+        decoded = self.bad_input.decode("a joint state", wire.decode_joint_state,
                                         self.joint_wire, data)
         if decoded is None:
             return
         sec, nanosec, values = decoded
-        seconds = sec + nanosec * 1e-9
+        seconds = wire.stamp_seconds(sec, nanosec)
         if self.joints and seconds < self.joints[-1][0]:  # time went back: a new run
             self.joints.clear()
             self.poses.clear()
@@ -101,13 +99,14 @@ class EstimatorNode(Node):
         self._process()
 
     def on_pose(self, data):
-        decoded = self.bad_input.decode("a tip pose", graph_wire.decode_planar_pose,
+        decoded = self.bad_input.decode("a tip pose", wire.decode_planar_pose,
                                         self.pose_wire, data, topics.WORLD_FRAME)
         if decoded is None:
             return
         sec, nanosec, x, y, theta = decoded
         self.counts["poses"] += 1
-        self.poses.append((sec + nanosec * 1e-9, (sec, nanosec), np.array([x, y, theta])))
+        self.poses.append((wire.stamp_seconds(sec, nanosec), (sec, nanosec),
+                           np.array([x, y, theta])))
         self._process()
 
     def _joints_at(self, stamp):
@@ -173,7 +172,8 @@ class EstimatorNode(Node):
         if self.stats_file:
             published = self.counts["estimates"]
             stats = {"node": self.NODE_NAME,
-                     "cpu_time_running_s": time.process_time() - self.cpu_at_start, "counts": self.counts,
+                     "cpu_time_running_s": time.process_time() - self.cpu_at_start,
+                     "counts": self.counts,
                      "published": dict.fromkeys((topics.WRENCH_ESTIMATE, topics.ESTIMATED_WRENCH,
                                                  topics.TIP_DEFLECTION), published),
                      "busy_per_estimate": self.busy / published if published else None}
@@ -183,7 +183,7 @@ class EstimatorNode(Node):
 
 
 def main(args=None):
-    return topics.run_node(EstimatorNode, args)
+    return runtime.run_node(EstimatorNode, args)
 
 
 if __name__ == "__main__":

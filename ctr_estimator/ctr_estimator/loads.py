@@ -5,8 +5,8 @@ the thesis: 11 magnitudes in [0, 7.5] mN x 20 directions on [0, 2 pi) x 31 momen
 [0, 200] mN.mm = 6820 loads (Ch. 2.4.2). Wrenches are (fx, fy, m_t) = (f cos psi, f sin psi, m)
 in the tube base frame, SI units.
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

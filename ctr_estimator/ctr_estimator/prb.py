@@ -10,17 +10,16 @@ the chords between segment ends), so the inverse kinematics is exact and the onl
 the stiffnesses, which Eq. (2.15) gives in closed form. Everything here is vectorised over loads:
 one batched rod solve, then array algebra.
 """
-from dataclasses import dataclass, field
 import functools
 import math
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctr_sim.validate import InputError
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import Tube
-from ctr_sim.validate import number
+from ctr_sim.validate import InputError, number
 
 from .loads import LoadGrid, as_wrenches
 

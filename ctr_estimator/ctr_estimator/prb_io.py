@@ -18,13 +18,35 @@ One YAML file carries everything an estimator needs, SI units throughout::
     samples: {lengths: [...], k1: [...], k2: [...]}                       # the fitted points
     fit: {...}                   # optional: errors (Eq. 2.17, %), load grid, timing
 """
+from pathlib import Path
+
 import numpy as np
 
-from ctr_sim.validate import InputError
 from ctr_sim.tube import Tube
-from ctr_sim.validate import number, read_yaml
+from ctr_sim.validate import InputError, number, read_yaml
 
 from .prb import PowerLaw, PRBModel, VariableLengthPRB, check_dof
+
+#: PRB models shipped with the package, usable by name (e.g. ``ctr_inner_30dof``).
+PRB_DIR = Path(__file__).parent / "data" / "prb"
+
+
+def shipped_prb_models() -> list:
+    """Names of the shipped PRB model files."""
+    return sorted(path.stem for path in PRB_DIR.glob("*.yaml"))
+
+
+def resolve_prb(name_or_path) -> Path:
+    """The file of a PRB model given by path or by the name of a shipped one."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    if (PRB_DIR / f"{name_or_path}.yaml").is_file():
+        return PRB_DIR / f"{name_or_path}.yaml"
+    if path.is_dir():
+        raise InputError(f"prb file: {str(path)!r} is a directory, expected a PRB model file")
+    raise InputError(f"prb file: no file {str(name_or_path)!r} and no shipped model of that name "
+                     f"(shipped: {', '.join(shipped_prb_models())})")
 
 FORMAT = "ctr-prb/1"
 
@@ -132,5 +154,6 @@ def from_dict(data):
 
 
 def load_prb(path):
-    """Read a model file written by :func:`save_prb` (``ctr prb fit -o``)."""
-    return read_yaml(path, from_dict)
+    """Read a model file written by :func:`save_prb` (``ctr prb fit -o``), or a shipped one by
+    name."""
+    return read_yaml(resolve_prb(path), from_dict)

@@ -25,7 +25,7 @@ import threading
 import time
 from typing import Callable
 
-from ctr_sim.validate import InputError
+from .errors import GraphInputError
 
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID the default DDS port mapping allows
 
@@ -74,7 +74,7 @@ def fast_discovery_env(environ=None) -> dict:
 
 def check_domain_id(domain_id: int | None) -> int | None:
     if domain_id is not None and not 0 <= domain_id <= MAX_DOMAIN_ID:
-        raise InputError(f"--domain-id: {domain_id} is out of range [0, {MAX_DOMAIN_ID}]")
+        raise GraphInputError(f"--domain-id: {domain_id} is out of range [0, {MAX_DOMAIN_ID}]")
     return domain_id
 
 
@@ -102,11 +102,19 @@ class CliSession:
 
         os.environ.update(fast_discovery_env())  # read by Fast DDS when the participant is made
         self.context = Context()
-        # rclpy's own handlers would shut the context down on Ctrl-C, before queued messages are taken.
-        rclpy.init(context=self.context, domain_id=self.domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"_ctr_{self.purpose}_{os.getpid()}", context=self.context,
-                                      enable_rosout=False, start_parameter_services=False)
+        # rclpy's own handlers would shut the context down on Ctrl-C, before queued messages
+        # are taken.
+        rclpy.init(
+            context=self.context,
+            domain_id=self.domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        self.node = rclpy.create_node(
+            f"_ctr_{self.purpose}_{os.getpid()}",
+            context=self.context,
+            enable_rosout=False,
+            start_parameter_services=False,
+        )
         return self
 
     def __exit__(self, *exc):
@@ -116,18 +124,21 @@ class CliSession:
         return False
 
     def full_name(self, topic: str) -> str:
-        """``topic`` expanded against the node's namespace and validated (``chatter`` -> ``/chatter``)."""
+        """``topic`` expanded against the node's namespace and validated (``chatter`` ->
+        ``/chatter``)."""
         return full_topic_name(self.node, topic)
 
     def topic_types(self) -> dict[str, list[str]]:
         return dict(self.node.get_topic_names_and_types())
 
-    def wait_for_topic(self, topic: str, timeout: float | None, stop: threading.Event) -> list[str] | None:
+    def wait_for_topic(
+        self, topic: str, timeout: float | None, stop: threading.Event
+    ) -> list[str] | None:
         """Types of ``topic`` once it has a publisher; None if stopped.
 
         Raises
         ------
-        InputError
+        GraphInputError
             When no publisher shows up within ``timeout`` s (``None`` or 0: wait for ever).
         """
         deadline = None if not timeout else time.monotonic() + timeout
@@ -138,9 +149,11 @@ class CliSession:
                     return types
             if deadline is not None and time.monotonic() > deadline:
                 known = sorted(t for t in self.topic_types() if not is_hidden(t))
-                raise TopicNotFound(f"topic {topic!r} has no publisher after {timeout:g} s "
-                                    f"(ROS_DOMAIN_ID={self.effective_domain_id()}; topics: "
-                                    f"{', '.join(known) or 'none'})")
+                raise TopicNotFound(
+                    f"topic {topic!r} has no publisher after {timeout:g} s "
+                    f"(ROS_DOMAIN_ID={self.effective_domain_id()}; topics: "
+                    f"{', '.join(known) or 'none'})"
+                )
             stop.wait(0.05)
         return None
 
@@ -148,7 +161,7 @@ class CliSession:
         return self.context.get_domain_id()
 
 
-class TopicNotFound(InputError):
+class TopicNotFound(GraphInputError):
     """The topic asked for did not appear on the graph in time."""
 
 
@@ -161,7 +174,7 @@ def full_topic_name(node, topic: str) -> str:
         name = expand_topic_name(topic, node.get_name(), node.get_namespace())
         validate_full_topic_name(name)
     except (InvalidTopicNameException, ValueError) as err:
-        raise InputError(f"topic {topic!r}: not a valid topic name ({err})") from None
+        raise GraphInputError(f"topic {topic!r}: not a valid topic name ({err})") from None
     return name
 
 
@@ -199,18 +212,25 @@ def subscriber_qos(node, topic: str, depth: int, *, latched: bool = True):
 
     offered = [info.qos_profile for info in node.get_publishers_info_by_topic(topic)]
     reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    latched = latched and bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    latched = (
+        latched
+        and bool(offered)
+        and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    )
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 class Tap:
     """Subscriptions drained together: each wake-up takes every queued message of each.
 
-    ``callback(message, info)`` gets the message (``bytes`` with ``raw=True``) and rmw's message info
-    (``received_timestamp``, ``source_timestamp`` in ns since the epoch, ``publication_sequence_number``).
+    ``callback(message, info)`` gets the message (``bytes`` with ``raw=True``) and rmw's message
+    info (``received_timestamp``, ``source_timestamp`` in ns since the epoch,
+    ``publication_sequence_number``).
     """
 
     def __init__(self, node):
@@ -228,14 +248,17 @@ class Tap:
         return len(self._entries)
 
     def spin_once(self, timeout_sec: float) -> int:
-        """Wait up to ``timeout_sec`` for any message, then take all queued ones; returns the count."""
+        """Wait up to ``timeout_sec`` for any message, then take all queued ones; returns the
+        count."""
         if not self._entries:
             time.sleep(timeout_sec)
             return 0
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
         if self._wait_set is None:
-            self._wait_set = _rclpy.WaitSet(len(self._entries), 0, 0, 0, 0, 0, self.node.context.handle)
+            self._wait_set = _rclpy.WaitSet(
+                len(self._entries), 0, 0, 0, 0, 0, self.node.context.handle
+            )
         wait_set = self._wait_set
         wait_set.clear_entities()
         for subscription, _ in self._entries:

@@ -1,17 +1,16 @@
 """The per-tick messages as CDR bytes: fill a template instead of building Python messages.
 
-At 1 kHz the Python side of rclpy costs more than the work: building and converting a message
-takes 20-40 us, taking one as a Python object ~50 us more than taking its bytes (measured on this
+At 1 kHz the Python side of rclpy costs more than the work: building and converting a message takes
+20-40 us, taking one as a Python object ~50 us more than taking its bytes (measured on this
 machine). The graph's per-tick messages have a fixed layout (same frame, same joint names), so a
 :class:`Layout` serializes a template once with rclpy, finds where each numeric field sits in the
 bytes (by writing distinct sentinel values), and then packs or unpacks only those fields.
 
-Unpacking checks that everything else in the bytes (encapsulation, frame, names, sequence
-lengths) equals the template, except the alignment padding, which serializers leave undefined
-(found once per layout: the bytes whose change the deserializer does not see); a message that differs (another frame, other joint names, another
-length) is not misread: :meth:`Layout.unpack` returns None and the caller deserializes it the
-ordinary way (``rclpy.serialization.deserialize_message``).
-"""
+Unpacking checks that everything else in the bytes (encapsulation, frame, names, sequence lengths)
+equals the template, except the alignment padding, which serializers leave undefined (found once
+per layout: the bytes whose change the deserializer does not see); a message that differs (another
+frame, other joint names, another length) is not misread: :meth:`Layout.unpack` returns None and
+the caller deserializes it the ordinary way (``rclpy.serialization.deserialize_message``)."""
 import contextlib
 import os
 import struct
@@ -188,6 +187,27 @@ def split_time(seconds):
     return divmod(int(round(seconds * 1e9)), 1_000_000_000)
 
 
+def to_stamp(seconds, stamp):
+    """Write ``seconds`` (>= 0) into a builtin_interfaces/Time ``stamp``; returns it."""
+    stamp.sec, stamp.nanosec = split_time(seconds)
+    return stamp
+
+
+def from_stamp(stamp):
+    """Seconds of a builtin_interfaces/Time."""
+    return stamp_seconds(stamp.sec, stamp.nanosec)
+
+
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """Seconds of a (sec, nanosec) stamp."""
+    return sec + nanosec * 1e-9
+
+
+def stamp_ns(sec: int, nanosec: int) -> int:
+    """Nanoseconds of a (sec, nanosec) stamp: the key that pairs messages of one tick."""
+    return sec * 1_000_000_000 + nanosec
+
+
 STAMP = ("header.stamp.sec", "header.stamp.nanosec")
 
 
@@ -256,30 +276,6 @@ def tip_deflection_layout():
 
 class BadMessage(ValueError):
     """A message that cannot be used; the text says why."""
-
-
-class BadInputGuard:
-    """The nodes' policy for a bad message: drop it, count it, warn once, keep running.
-
-    ``decode(what, decoder, *args)`` returns the decoded values, or None for a dropped message;
-    ``drop(what)`` drops one the caller found bad itself.
-    """
-
-    def __init__(self, node, counts, key="bad_input"):
-        self.node = node
-        self.counts = counts
-        self.key = key
-
-    def drop(self, what):
-        self.counts[self.key] += 1
-        self.node.get_logger().warning(f"dropped {what} (said once)", once=True)
-
-    def decode(self, what, decoder, *args):
-        try:
-            return decoder(*args)
-        except BadMessage as problem:
-            self.drop(f"{what}: {problem}")
-            return None
 
 
 def decode_joint_state(layout, data):

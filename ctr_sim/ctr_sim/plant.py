@@ -4,15 +4,14 @@ This is the plant both the offline closed loop (``ctr sim run``) and the simulat
 the two produce the same numbers. The controller sees only what a real one would: joint encoder
 readings and the tracked tip pose (delayed and noisy); the true contact force is for evaluation.
 """
+import math
 from collections import deque
 from dataclasses import dataclass
-import math
 
 import numpy as np
 
-from .validate import InputError
 from .robot import Robot
-from .validate import number
+from .validate import InputError, number
 
 #: RK4 steps over the whole tube for the simulated hardware: four times the solver's default, so
 #: the plant's tip is ~250x more accurate than a model run at the default (well below 1e-10 m).

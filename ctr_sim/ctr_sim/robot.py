@@ -11,15 +11,21 @@ Geometry (Fig. 4.1), shared by every package:
   one-sided contact. In contact the tip sits on the displaced surface and the force on the tip is
   -k_e (X_tip - wall_x) along X (Eq. 4.1).
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import _kernels
+from .rod import (
+    DEFAULT_STEPS,
+    DEFAULT_XTOL,
+    MAX_CONTINUATION,
+    MAX_ITERATIONS,
+    integration_grid,
+    required_steps,
+)
 from .validate import number
-from .rod import DEFAULT_STEPS, DEFAULT_XTOL, MAX_CONTINUATION, MAX_ITERATIONS, \
-    integration_grid, required_steps
 
 KE_RANGE = (1e-3, 1e9)  # N/m; 5 N/m (soft retina) to 5e6 N/m (hard) sit well inside
 

@@ -9,9 +9,9 @@ The method is shooting on the single unknown base moment m(0) with Newton on exa
 sensitivities (the variational equations integrated alongside), fixed-step RK4 on a grid that
 contains every requested arc length, and continuation in load when Newton alone fails.
 """
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-import math
 
 import numpy as np
 

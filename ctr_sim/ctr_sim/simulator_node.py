@@ -28,20 +28,19 @@ import threading
 import time
 
 import numpy as np
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from ctr_graph import rowlog, runtime, topics, wire
 from ctr_interfaces.msg import LoopTiming
 
-from . import graph_wire, topics
-from .validate import InputError
 from .plant import SimulatedRobot
 from .tube import load_tube
+from .validate import InputError
 
 #: Ticks after which an unanswered tick counts as missed.
 ANSWER_WINDOW = 50
@@ -91,18 +90,18 @@ class SimulatorNode(Node):
                                                 topics.command_qos())
         self.setpoint_sub = self.create_subscription(JointState, topics.JOINT_SETPOINT,
                                                      self.on_setpoint, stream, raw=True)
-        # per-tick messages go out as CDR bytes (graph_wire): a fraction of rclpy's cost
-        self.joint_wire = graph_wire.joint_state_layout()
-        self.pose_wire = graph_wire.planar_pose_layout(topics.WORLD_FRAME)
-        self.wrench_wire = graph_wire.planar_wrench_layout(topics.WORLD_FRAME)
-        self.clock_wire = graph_wire.clock_layout()
-        self.shape_wire = graph_wire.planar_path_layout(topics.WORLD_FRAME,
+        # per-tick messages go out as CDR bytes (ctr_graph.wire): a fraction of rclpy's cost
+        self.joint_wire = wire.joint_state_layout()
+        self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
+        self.wrench_wire = wire.planar_wrench_layout(topics.WORLD_FRAME)
+        self.clock_wire = wire.clock_layout()
+        self.shape_wire = wire.planar_path_layout(topics.WORLD_FRAME,
                                                         self.shape_points + 1)
 
         self.tick = -1                  # index of the last published tick
         self.started_wall = None
         self.outstanding = {}           # tick -> wall time its measurements went out
-        self.latencies = topics.LatencyHistogram()   # one per answered tick
+        self.latencies = runtime.LatencyHistogram()   # one per answered tick
         self.window = []                # latencies since the last LoopTiming
         self.unanswered = []            # the first 1000 ticks never answered, for diagnosis
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
@@ -113,10 +112,7 @@ class SimulatorNode(Node):
         self._timing_mark = (None, 0)
         self._shape_every = max(1, int(round(self.rate / self.shape_rate))) \
             if self.shape_rate > 0 else None
-        self.truth = topics.RowLog(("stamp_ns", "true_force", "true_tip_x", "true_tip_y",
-                                    "plant_in_contact", "solver_ok", "q1", "q2", "q3",
-                                    "setpoint_q1", "setpoint_q2", "setpoint_q3"),
-                                   self.truth_file)
+        self.truth = rowlog.RowLog(rowlog.TRUTH_LOG, self.truth_file)
         self._warm_up()
         self.tick_timer = None
         self.lock = threading.Lock()    # the metronome thread and the callbacks share the plant
@@ -132,7 +128,7 @@ class SimulatorNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _declare_parameters(self):
-        declare = lambda *a, **k: topics.declare(self, *a, **k)  # noqa: E731
+        declare = lambda *a, **k: runtime.declare(self, *a, **k)  # noqa: E731
         tube_file = declare("tube_file", "ctr_inner",
                             "shipped tube name or tube YAML path (ctr_sim.tube)")
         self.tube = load_tube(tube_file)
@@ -180,7 +176,7 @@ class SimulatorNode(Node):
             "required_publishers")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
         self.truth_file = declare("truth_log", "", "log the true force, tip, joints and setpoint "
-                                  "per tick here (ctr_sim.topics.RowLog), for the evaluation")
+                                  "per tick here (ctr_graph.rowlog.TRUTH_LOG), for the evaluation")
 
     def _warm_up(self):
         """Run once what the first touch and the first reports would otherwise stall a tick
@@ -298,11 +294,11 @@ class SimulatorNode(Node):
     def _publish_tick(self):
         state = self.plant.state
         self.tick += 1
-        sec, nanosec = graph_wire.split_time(state.time)
+        sec, nanosec = wire.split_time(state.time)
         x, y, theta = state.tracked_tip
         self.measurement = (self.joint_wire.pack(sec, nanosec, *state.joints),
-                            self.pose_wire.pack(*graph_wire.split_time(state.tracked_time), x, y,
-                                                *graph_wire.planar_orientation(theta)))
+                            self.pose_wire.pack(*wire.split_time(state.tracked_time), x, y,
+                                                *wire.planar_orientation(theta)))
         self._publish_measurement()
         now = time.perf_counter()
         self._last_publish_wall = now
@@ -312,10 +308,14 @@ class SimulatorNode(Node):
                                                       0.0))  # the wall pushes the tip to -X
         x, y, theta = state.tip
         self.true_pose_pub.publish(self.pose_wire.pack(sec, nanosec, x, y,
-                                                       *graph_wire.planar_orientation(theta)))
+                                                       *wire.planar_orientation(theta)))
         self.clock_pub.publish(self.clock_wire.pack(sec, nanosec))
-        self.truth.add(sec * 1_000_000_000 + nanosec, state.force, x, y, state.in_contact,
-                       state.solver_ok, *state.joints, *self.plant.setpoint)
+        q1, q2, q3 = state.joints
+        setpoint_q1, setpoint_q2, setpoint_q3 = self.plant.setpoint
+        self.truth.add(stamp_ns=wire.stamp_ns(sec, nanosec), true_force=state.force,
+                       true_tip_x=x, true_tip_y=y, plant_in_contact=state.in_contact,
+                       solver_ok=state.solver_ok, q1=q1, q2=q2, q3=q3, setpoint_q1=setpoint_q1,
+                       setpoint_q2=setpoint_q2, setpoint_q3=setpoint_q3)
         if self._shape_every is not None and self.tick % self._shape_every == 0:
             self._publish_shape(state)
         self._expire(self.tick - ANSWER_WINDOW)
@@ -339,7 +339,7 @@ class SimulatorNode(Node):
         x = np.concatenate(([0.0], x))   # from the entry port along the shaft
         y = np.concatenate(([0.0], y))
         heading = np.append(np.arctan2(np.diff(y), np.diff(x)), state.tip[2])
-        sec, nanosec = graph_wire.split_time(state.time)
+        sec, nanosec = wire.split_time(state.time)
         values = [sec, nanosec]
         for xi, yi, qz, qw in zip(x.tolist(), y.tolist(), np.sin(0.5 * heading).tolist(),
                                   np.cos(0.5 * heading).tolist()):
@@ -350,16 +350,16 @@ class SimulatorNode(Node):
     # -- setpoints ------------------------------------------------------------------------------
     def _checked_setpoint(self, data):
         """(answered tick, joint setpoint) of setpoint bytes; BadMessage when unusable."""
-        sec, nanosec, values = graph_wire.decode_joint_state(self.joint_wire, data)
+        sec, nanosec, values = wire.decode_joint_state(self.joint_wire, data)
         limits = self.plant.limits
         slack = 1e-9 * np.maximum(1.0, np.abs(limits))
         outside = (values < limits[:, 0] - slack[:, 0]) | (values > limits[:, 1] + slack[:, 1])
         if outside.any():
             joint = int(np.flatnonzero(outside)[0])
-            raise graph_wire.BadMessage(
+            raise wire.BadMessage(
                 f"{topics.JOINT_NAMES[joint]} = {values[joint]!r} outside the joint limits "
                 f"[{limits[joint, 0]!r}, {limits[joint, 1]!r}]")
-        return int(round((sec + nanosec * 1e-9) * self.rate)), values
+        return int(round(wire.stamp_seconds(sec, nanosec) * self.rate)), values
 
     def on_setpoint(self, data):
         with self.lock:
@@ -368,7 +368,7 @@ class SimulatorNode(Node):
     def _on_setpoint(self, data):
         try:
             answered, setpoint = self._checked_setpoint(data)
-        except graph_wire.BadMessage as problem:
+        except wire.BadMessage as problem:
             self.counts["dropped_setpoints"] += 1
             self.get_logger().warning(f"dropped a joint setpoint: {problem}; the joints stay "
                                       "where they are (said once)", once=True)
@@ -417,7 +417,7 @@ class SimulatorNode(Node):
                          missed_cycles=self.counts["missed_unanswered"] +
                          self.counts["missed_overrun"], late_cycles=self.counts["late"],
                          dropped_setpoints=self.counts["dropped_setpoints"])
-        topics.to_stamp(self.plant.state.time, msg.header.stamp)
+        wire.to_stamp(self.plant.state.time, msg.header.stamp)
         msg.rate = (self.tick - mark_tick) / (now - mark_wall) if now > mark_wall else 0.0
         if window.size:
             msg.latency_p50, msg.latency_p99 = (float(v) for v in np.percentile(window, [50, 99]))
@@ -460,7 +460,7 @@ class SimulatorNode(Node):
 
 
 def main(args=None):
-    return topics.run_node(SimulatorNode, args)
+    return runtime.run_node(SimulatorNode, args)
 
 
 if __name__ == "__main__":

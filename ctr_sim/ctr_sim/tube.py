@@ -11,14 +11,13 @@ Users write a tube as YAML in SI units::
 Both EI(s) and r(s) are linear in arc length s from the base (s = 0) to the tip (s = S), which
 covers every case study of Ch. 2.4 (Eq. 2.3 with constant, linear-radius and linear-EI tubes).
 """
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .validate import InputError
-from .validate import number, read_yaml
+from .validate import InputError, number, read_yaml
 
 _KNOWN_KEYS = {"name", "length", "youngs_modulus", "outer_diameter", "inner_diameter",
                "flexural_rigidity", "radius_of_curvature"}

@@ -10,7 +10,7 @@ import datetime
 from pathlib import Path
 from typing import Iterator
 
-from ctr_sim.cli_util import InputError, emit
+from ctr_tools.cli_util import InputError, emit
 
 
 def check_bag(path) -> Path:
@@ -19,9 +19,14 @@ def check_bag(path) -> Path:
     if not path.is_dir():
         raise InputError(f"bag {str(path)!r}: no such directory")
     if not (path / "metadata.yaml").is_file():
-        stray = sorted(p.name for p in path.glob("*.mcap")) + sorted(p.name for p in path.glob("*.db3"))
-        hint = (f"; it holds {', '.join(stray)}: the recording was not closed (killed?)" if stray
-                else "")
+        stray = sorted(p.name for p in path.glob("*.mcap")) + sorted(
+            p.name for p in path.glob("*.db3")
+        )
+        hint = (
+            f"; it holds {', '.join(stray)}: the recording was not closed (killed?)"
+            if stray
+            else ""
+        )
         raise InputError(f"bag {str(path)!r}: not a rosbag2 directory (no metadata.yaml{hint})")
     return path
 
@@ -37,18 +42,30 @@ def bag_summary(path) -> dict:
     with Reader(path) as reader:
         topics = {}
         for conn in reader.connections:  # one topic may have several connections (QoS or type)
-            entry = topics.setdefault(conn.topic, {"name": conn.topic, "type": conn.msgtype, "count": 0,
-                                                   "serialization_format": conn.ext.serialization_format})
+            entry = topics.setdefault(
+                conn.topic,
+                {
+                    "name": conn.topic,
+                    "type": conn.msgtype,
+                    "count": 0,
+                    "serialization_format": conn.ext.serialization_format,
+                },
+            )
             entry["count"] += conn.msgcount
         count = reader.message_count
         start, end = (reader.start_time, reader.end_time) if count else (0, 0)
     return {
-        "path": str(path), "files": [f.name for f in files],
+        "path": str(path),
+        "files": [f.name for f in files],
         "size_bytes": sum(f.stat().st_size for f in files if f.exists()),
-        "storage": info["storage_identifier"], "version": info["version"],
+        "storage": info["storage_identifier"],
+        "version": info["version"],
         "ros_distro": info.get("ros_distro") or "",
-        "duration_s": (end - start) * 1e-9, "start_s": start * 1e-9, "end_s": end * 1e-9,
-        "messages": count, "topics": sorted(topics.values(), key=lambda t: t["name"]),
+        "duration_s": (end - start) * 1e-9,
+        "start_s": start * 1e-9,
+        "end_s": end * 1e-9,
+        "messages": count,
+        "topics": sorted(topics.values(), key=lambda t: t["name"]),
     }
 
 
@@ -80,8 +97,10 @@ def bag_info_text(s: dict) -> str:
     ]
     for i, t in enumerate(s["topics"]):
         head = "Topic information: " if i == 0 else " " * 19
-        lines.append(f"{head}Topic: {t['name']:<{width}} | Type: {t['type']:<{tw}} | "
-                     f"Count: {t['count']:>{cw}} | Serialization Format: {t['serialization_format']}")
+        lines.append(
+            f"{head}Topic: {t['name']:<{width}} | Type: {t['type']:<{tw}} | "
+            f"Count: {t['count']:>{cw}} | Serialization Format: {t['serialization_format']}"
+        )
     if not s["topics"]:
         lines.append("Topic information: ")
     return "\n".join(lines)
@@ -106,4 +125,3 @@ def read_topics(path, topics) -> Iterator[tuple[str, int, object]]:
         connections = [c for c in reader.connections if c.topic in set(topics)]
         for conn, timestamp, raw in reader.messages(connections=connections):
             yield conn.topic, timestamp, reader.deserialize(raw, conn.msgtype)
-

@@ -1,16 +1,18 @@
-"""The ``ctr`` command. Each package registers its own subcommands; heavy imports happen inside them."""
+"""The ``ctr`` command. Each verb module registers its subcommands; heavy imports happen inside."""
 import argparse
 import importlib
 import sys
 
-from ctr_sim.cli_util import run
+from ctr_tools.cli_util import run
 
-# Modules exposing ``register(subparsers)``; each handler is set with ``parser.set_defaults(func=...)``.
+# Modules exposing ``register(subparsers)``; handlers via ``parser.set_defaults(func=...)``.
 SUBCOMMAND_MODULES = (
-    "ctr_sim.cli",             # rod, contact, demo
-    "ctr_estimator.cli",       # prb fit, prb estimate
-    "ctr_controller.sim_cli",  # sim run, reproduce
-    "ctr_controller.graph_cli",  # launch, bag, topic
+    "ctr_tools.mechanics_cli",  # rod, contact, demo
+    "ctr_tools.prb_cli",        # prb fit, prb estimate
+    "ctr_tools.sim_cli",        # sim run, sim list, reproduce
+    "ctr_tools.launch_cli",     # launch
+    "ctr_tools.graph_cli",      # topic, bag
+    "ctr_tools.ctr3d_cli",      # ctr3d
 )
 
 

@@ -3,7 +3,8 @@ import json
 import math
 import sys
 
-from .validate import InputError
+from ctr_graph.errors import GraphInputError
+from ctr_sim.validate import InputError
 
 
 def add_json_flag(parser):
@@ -33,7 +34,7 @@ def run(handler, args):
     """Call a subcommand handler; turn input errors into one line on stderr and exit code 2."""
     try:
         code = handler(args)
-    except (InputError, FileNotFoundError) as err:
+    except (InputError, GraphInputError, FileNotFoundError) as err:
         if getattr(args, "json", False):
             print(json.dumps({"error": str(err)}))
         print(f"ctr: error: {err}", file=sys.stderr)

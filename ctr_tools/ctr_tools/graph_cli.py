@@ -1,85 +1,78 @@
-"""``ctr launch``, ``ctr topic ...`` and ``ctr bag ...``: run, inspect and record the node graph.
+"""``ctr topic ...`` and ``ctr bag ...``: inspect and record the node graph.
 
 The ``ros2`` CLI and rosbag2 are not installable from the ROS wheels; ``ctr topic`` and ``ctr bag``
-give their everyday commands (implementation in :mod:`ctr_controller.ros_tools`). Heavy modules
+give their everyday commands (one module per verb: :mod:`ctr_tools.topic`, :mod:`ctr_tools.bag`,
+:mod:`ctr_tools.record`, :mod:`ctr_tools.plot`). Heavy modules
 (rclpy, rosbags, matplotlib) are imported inside the handlers so ``ctr --help`` stays fast.
 """
 
-import argparse
 import importlib
-import importlib.util
-import sys
 
-from ctr_sim import topics
-from ctr_sim.cli_util import add_json_flag
+from ctr_graph import topics
+from ctr_tools.cli_util import add_json_flag
 
-LAUNCHER = "ctr_controller.launcher"
 # Fast DDS (Jazzy wheels) here: a new participant sees an existing one's topics after 0-2.5 s
 # (measured; it often waits for the periodic announcement). There is no ros2 daemon to ask instead.
 DISCOVERY_TIME = 3.0
 
 
 def register(subparsers):
-    _register_launch(subparsers)
     _register_topic(subparsers)
     _register_bag(subparsers)
 
 
-# ----------------------------------------------------------------------------- launch
-def _register_launch(subparsers):
-    help_text = "run the node graph on a scenario (simulator, estimator, controller)"
-    problem = None
-    if importlib.util.find_spec(LAUNCHER) is None:
-        problem = "ctr_controller/launcher.py is not installed"
-    else:
-        try:
-            launcher = importlib.import_module(LAUNCHER)  # its heavy imports live inside launch()
-        except Exception as err:  # a broken launcher must not take ctr topic/bag down with it
-            problem = f"importing {LAUNCHER} failed: {type(err).__name__}: {err}"
-    if problem is not None:
-        parser = subparsers.add_parser("launch", help=f"{help_text} [unavailable]")
-        parser.set_defaults(func=lambda args: _launcher_unavailable(problem))
-        return
-    parser = subparsers.add_parser("launch", help=help_text, description=launcher.__doc__,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
-    launcher.add_arguments(parser)
-    parser.set_defaults(func=launcher.launch)
-
-
-def _launcher_unavailable(problem):
-    print(f"ctr: error: ctr launch is not available: {problem}", file=sys.stderr)
-    return 1
-
-
 # ----------------------------------------------------------------------------- topic
 def _add_domain(parser):
-    parser.add_argument("--domain-id", type=int, default=None, metavar="ID",
-                        help="ROS domain (0-232; default: $ROS_DOMAIN_ID, else 0)")
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="ID",
+        help="ROS domain (0-232; default: $ROS_DOMAIN_ID, else 0)",
+    )
 
 
 def _add_timeout(parser, what):
-    parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                        help=f"give up with exit code 1 when {what} within S s (0: wait for ever; "
-                             "default %(default)g)")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help=f"give up with exit code 1 when {what} within S s (0: wait for ever; "
+        "default %(default)g)",
+    )
 
 
 def _handler(module, name):
     def call(args):
-        return getattr(importlib.import_module(f"ctr_controller.ros_tools.{module}"), name)(args)
+        return getattr(importlib.import_module(f"ctr_tools.{module}"), name)(args)
+
     return call
 
 
 def _register_topic(subparsers):
-    topic = subparsers.add_parser("topic", help="list, echo, publish and measure topics of a running graph",
-                                  description="ros2 topic, for this project: list, info, echo, pub, hz.")
+    topic = subparsers.add_parser(
+        "topic",
+        help="list, echo, publish and measure topics of a running graph",
+        description="ros2 topic, for this project: list, info, echo, pub, hz.",
+    )
     commands = topic.add_subparsers(dest="topic_command", required=True, metavar="COMMAND")
 
     p = commands.add_parser("list", help="topics on the graph")
     p.add_argument("-t", "--show-types", action="store_true", help="show each topic's type")
-    p.add_argument("-c", "--count-topics", action="store_true", help="print only the number of topics")
-    p.add_argument("--include-hidden-topics", action="store_true", help="also topics with a '_' token")
-    p.add_argument("--spin-time", type=float, default=DISCOVERY_TIME, metavar="S",
-                   help="discovery time before listing (default %(default)g s)")
+    p.add_argument(
+        "-c", "--count-topics", action="store_true", help="print only the number of topics"
+    )
+    p.add_argument(
+        "--include-hidden-topics", action="store_true", help="also topics with a '_' token"
+    )
+    p.add_argument(
+        "--spin-time",
+        type=float,
+        default=DISCOVERY_TIME,
+        metavar="S",
+        help="discovery time before listing (default %(default)g s)",
+    )
     _add_domain(p)
     add_json_flag(p)
     p.set_defaults(func=_handler("topic", "topic_list"))
@@ -87,68 +80,136 @@ def _register_topic(subparsers):
     p = commands.add_parser("info", help="type, publishers and subscriptions of a topic")
     p.add_argument("topic")
     p.add_argument("-v", "--verbose", action="store_true", help="list the endpoints and their QoS")
-    p.add_argument("--spin-time", type=float, default=DISCOVERY_TIME, metavar="S",
-                   help="time to wait for the topic to be discovered (default %(default)g s)")
+    p.add_argument(
+        "--spin-time",
+        type=float,
+        default=DISCOVERY_TIME,
+        metavar="S",
+        help="time to wait for the topic to be discovered (default %(default)g s)",
+    )
     _add_domain(p)
     add_json_flag(p)
     p.set_defaults(func=_handler("topic", "topic_info"))
 
-    p = commands.add_parser("echo", help="print the messages on a topic",
-                            description="Print each message as YAML, separated by '---' (or CSV / "
-                                        "JSON lines). The type comes from the graph unless given.")
+    p = commands.add_parser(
+        "echo",
+        help="print the messages on a topic",
+        description="Print each message as YAML, separated by '---' (or CSV / "
+        "JSON lines). The type comes from the graph unless given.",
+    )
     p.add_argument("topic")
     p.add_argument("type", nargs="?", help="message type pkg/msg/Name (default: from the graph)")
     p.add_argument("--once", action="store_true", help="print one message and exit")
-    p.add_argument("-n", "--count", type=int, default=None, metavar="N", help="exit after N messages")
-    p.add_argument("--field", default=None, metavar="PATH", help="print only this field, e.g. header.stamp")
+    p.add_argument(
+        "-n", "--count", type=int, default=None, metavar="N", help="exit after N messages"
+    )
+    p.add_argument(
+        "--field", default=None, metavar="PATH", help="print only this field, e.g. header.stamp"
+    )
     form = p.add_mutually_exclusive_group()
     form.add_argument("--csv", action="store_true", help="one comma-separated line per message")
     form.add_argument("--json", action="store_true", help="one JSON object per line per message")
     p.add_argument("--no-arr", action="store_true", help="show arrays as their length only")
     p.add_argument("--no-str", action="store_true", help="show strings as their length only")
-    p.add_argument("--truncate-length", type=int, default=128, metavar="N",
-                   help="cut strings and arrays after N items (0: never; default %(default)s)")
+    p.add_argument(
+        "--truncate-length",
+        type=int,
+        default=128,
+        metavar="N",
+        help="cut strings and arrays after N items (0: never; default %(default)s)",
+    )
     _add_timeout(p, "the topic has no publisher")
     _add_domain(p)
     p.set_defaults(func=_handler("topic", "topic_echo"))
 
-    p = commands.add_parser("pub", help="publish a message given as YAML",
-                            description="Publish TYPE on TOPIC with fields from a YAML mapping, e.g. "
-                                        "ctr topic pub /ctr/reference ctr_interfaces/msg/TaskReference "
-                                        "'{desired_force: 0.01, header: auto}'. Unset fields keep "
-                                        "their defaults; 'auto' stamps a Header and 'now' a Time.")
+    p = commands.add_parser(
+        "pub",
+        help="publish a message given as YAML",
+        description="Publish TYPE on TOPIC with fields from a YAML mapping, e.g. "
+        "ctr topic pub /ctr/reference ctr_interfaces/msg/TaskReference "
+        "'{desired_force: 0.01, header: auto}'. Unset fields keep "
+        "their defaults; 'auto' stamps a Header and 'now' a Time.",
+    )
     p.add_argument("topic")
     p.add_argument("type", help="message type pkg/msg/Name")
-    p.add_argument("values", nargs="?", default="{}", help="YAML mapping of field values (default {})")
+    p.add_argument(
+        "values", nargs="?", default="{}", help="YAML mapping of field values (default {})"
+    )
     count = p.add_mutually_exclusive_group()
     count.add_argument("-1", "--once", action="store_true", help="publish one message and exit")
-    count.add_argument("-t", "--times", type=int, default=None, metavar="N", help="publish N messages, exit")
-    p.add_argument("-r", "--rate", type=float, default=1.0, metavar="HZ",
-                   help="publishing rate (default %(default)g Hz)")
-    p.add_argument("-p", "--print", type=int, default=1, metavar="N",
-                   help="print every N-th message published (0: none; default %(default)s)")
-    p.add_argument("-w", "--wait-matching-subscriptions", type=int, default=None, metavar="N",
-                   help="wait for N matching subscriptions first (default 1 with --once/--times, else 0)")
-    p.add_argument("--keep-alive", type=float, default=0.1, metavar="S",
-                   help="stay up S s after the last message so reliable delivery completes "
-                        "(default %(default)g)")
+    count.add_argument(
+        "-t", "--times", type=int, default=None, metavar="N", help="publish N messages, exit"
+    )
+    p.add_argument(
+        "-r",
+        "--rate",
+        type=float,
+        default=1.0,
+        metavar="HZ",
+        help="publishing rate (default %(default)g Hz)",
+    )
+    p.add_argument(
+        "-p",
+        "--print",
+        type=int,
+        default=1,
+        metavar="N",
+        help="print every N-th message published (0: none; default %(default)s)",
+    )
+    p.add_argument(
+        "-w",
+        "--wait-matching-subscriptions",
+        type=int,
+        default=None,
+        metavar="N",
+        help="wait for N matching subscriptions first (default 1 with --once/--times, else 0)",
+    )
+    p.add_argument(
+        "--keep-alive",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="stay up S s after the last message so reliable delivery completes "
+        "(default %(default)g)",
+    )
     p.add_argument("--qos-reliability", choices=("reliable", "best_effort"), default="reliable")
-    p.add_argument("--qos-durability", choices=("transient_local", "volatile"), default="transient_local",
-                   help="transient_local (default) matches volatile and latched readers alike")
-    p.add_argument("--qos-depth", type=int, default=1, metavar="N", help="history depth (default 1)")
+    p.add_argument(
+        "--qos-durability",
+        choices=("transient_local", "volatile"),
+        default="transient_local",
+        help="transient_local (default) matches volatile and latched readers alike",
+    )
+    p.add_argument(
+        "--qos-depth", type=int, default=1, metavar="N", help="history depth (default 1)"
+    )
     _add_timeout(p, "the subscriptions to wait for do not match")
     _add_domain(p)
     add_json_flag(p)
     p.set_defaults(func=_handler("topic", "topic_pub"))
 
-    p = commands.add_parser("hz", help="rate of a topic",
-                            description="Average rate and min/max/std dev of the period over the "
-                                        "last --window messages, printed every second.")
+    p = commands.add_parser(
+        "hz",
+        help="rate of a topic",
+        description="Average rate and min/max/std dev of the period over the "
+        "last --window messages, printed every second.",
+    )
     p.add_argument("topic")
-    p.add_argument("-w", "--window", type=int, default=10000, metavar="N",
-                   help="messages in the statistics window (default %(default)s)")
-    p.add_argument("-n", "--duration", type=float, default=None, metavar="S",
-                   help="measure for S seconds, then exit (default: until Ctrl-C)")
+    p.add_argument(
+        "-w",
+        "--window",
+        type=int,
+        default=10000,
+        metavar="N",
+        help="messages in the statistics window (default %(default)s)",
+    )
+    p.add_argument(
+        "-n",
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="measure for S seconds, then exit (default: until Ctrl-C)",
+    )
     _add_timeout(p, "the topic has no publisher")
     _add_domain(p)
     add_json_flag(p)
@@ -157,31 +218,59 @@ def _register_topic(subparsers):
 
 # ----------------------------------------------------------------------------- bag
 def _register_bag(subparsers):
-    bag = subparsers.add_parser("bag", help="record, inspect and plot rosbag2 (MCAP) bags",
-                                description="ros2 bag, for this project: record, info, plot.")
+    bag = subparsers.add_parser(
+        "bag",
+        help="record, inspect and plot rosbag2 (MCAP) bags",
+        description="ros2 bag, for this project: record, info, plot.",
+    )
     commands = bag.add_subparsers(dest="bag_command", required=True, metavar="COMMAND")
 
-    p = commands.add_parser("record", help="record topics into a rosbag2 directory",
-                            description="Record the raw CDR messages of TOPICS (or all with -a) into "
-                                        "a new rosbag2 directory (MCAP storage), with receive time "
-                                        "stamps. New topics are picked up while recording. Stops on "
-                                        "Ctrl-C, SIGTERM or --duration, taking every queued message "
-                                        "before it closes the bag.")
+    p = commands.add_parser(
+        "record",
+        help="record topics into a rosbag2 directory",
+        description="Record the raw CDR messages of TOPICS (or all with -a) into "
+        "a new rosbag2 directory (MCAP storage), with receive time "
+        "stamps. New topics are picked up while recording. Stops on "
+        "Ctrl-C, SIGTERM or --duration, taking every queued message "
+        "before it closes the bag.",
+    )
     p.add_argument("output", metavar="DIR", help="bag directory to create (must not exist)")
     p.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record")
     p.add_argument("-a", "--all", action="store_true", help="record every topic with a publisher")
-    p.add_argument("-e", "--exclude", default=None, metavar="REGEX",
-                   help="with -a: leave out topics matching this regular expression")
-    p.add_argument("--include-hidden-topics", action="store_true", help="with -a: hidden topics too")
+    p.add_argument(
+        "-e",
+        "--exclude",
+        default=None,
+        metavar="REGEX",
+        help="with -a: leave out topics matching this regular expression",
+    )
+    p.add_argument(
+        "--include-hidden-topics", action="store_true", help="with -a: hidden topics too"
+    )
     # No -d: in ros2 bag record it splits the bag; here the recording stops.
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s")
-    p.add_argument("-s", "--storage", choices=("mcap", "sqlite3"), default="mcap",
-                   help="storage plugin (default %(default)s)")
-    p.add_argument("--queue-depth", type=int, default=10000, metavar="N",
-                   help="reader queue per topic, messages (default %(default)s: 10 s at 1 kHz)")
-    p.add_argument("--rt-priority", type=int, default=0, metavar="P",
-                   help="SCHED_FIFO priority 1-99 (0: normal, the default); next to real-time "
-                        "nodes give it one below theirs, or best-effort messages get lost")
+    p.add_argument(
+        "-s",
+        "--storage",
+        choices=("mcap", "sqlite3"),
+        default="mcap",
+        help="storage plugin (default %(default)s)",
+    )
+    p.add_argument(
+        "--queue-depth",
+        type=int,
+        default=10000,
+        metavar="N",
+        help="reader queue per topic, messages (default %(default)s: 10 s at 1 kHz)",
+    )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="P",
+        help="SCHED_FIFO priority 1-99 (0: normal, the default); next to real-time "
+        "nodes give it one below theirs, or best-effort messages get lost",
+    )
     _add_domain(p)
     add_json_flag(p)
     p.set_defaults(func=_handler("record", "bag_record"))
@@ -191,21 +280,43 @@ def _register_bag(subparsers):
     add_json_flag(p)
     p.set_defaults(func=_handler("bag", "bag_info"))
 
-    p = commands.add_parser("plot", help="the Fig. 4.12 tracking plot and tracking-error summary of a bag",
-                            description="Desired vs actual normal force and tangential tip position, "
-                                        "and their errors, vs time, from a recorded run.")
+    p = commands.add_parser(
+        "plot",
+        help="the Fig. 4.12 tracking plot and tracking-error summary of a bag",
+        description="Desired vs actual normal force and tangential tip position, "
+        "and their errors, vs time, from a recorded run.",
+    )
     p.add_argument("bag", metavar="DIR")
-    p.add_argument("-o", "--output", default=None, metavar="FILE.png",
-                   help="plot file (default DIR/tracking.png)")
+    p.add_argument(
+        "-o",
+        "--output",
+        default=None,
+        metavar="FILE.png",
+        help="plot file (default DIR/tracking.png)",
+    )
     p.add_argument("--status-topic", default=topics.CONTROLLER_STATUS)
     p.add_argument("--wrench-topic", default=topics.TRUE_WRENCH, help="true contact wrench (world)")
-    p.add_argument("--pose-topic", default=topics.TIP_POSE, help="tracked tip (default %(default)s)")
-    p.add_argument("--true-pose-topic", default=topics.TRUE_TIP_POSE,
-                   help="true tip, the actual position when recorded (default %(default)s)")
+    p.add_argument(
+        "--pose-topic", default=topics.TIP_POSE, help="tracked tip (default %(default)s)"
+    )
+    p.add_argument(
+        "--true-pose-topic",
+        default=topics.TRUE_TIP_POSE,
+        help="true tip, the actual position when recorded (default %(default)s)",
+    )
     settle = p.add_mutually_exclusive_group()
-    settle.add_argument("--scenario", default=None, metavar="NAME",
-                        help="take the settle time from this scenario (shipped name or YAML path)")
-    settle.add_argument("--settle-time", type=float, default=None, metavar="S",
-                        help="errors count from S s after the first contact (default 0.1)")
+    settle.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME",
+        help="take the settle time from this scenario (shipped name or YAML path)",
+    )
+    settle.add_argument(
+        "--settle-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="errors count from S s after the first contact (default 0.1)",
+    )
     add_json_flag(p)
     p.set_defaults(func=_handler("plot", "bag_plot"))

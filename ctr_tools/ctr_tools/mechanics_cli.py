@@ -1,7 +1,7 @@
 """``ctr rod``, ``ctr contact`` and ``ctr demo``: the mechanics from the command line."""
 import math
 
-from .cli_util import add_json_flag, emit
+from ctr_tools.cli_util import add_json_flag, emit
 
 
 def register(subparsers):
@@ -41,8 +41,8 @@ def register(subparsers):
 def _rod(args):
     import numpy as np
 
-    from .rod import DEFAULT_STEPS, solve_rod
-    from .tube import load_tube
+    from ctr_sim.rod import DEFAULT_STEPS, solve_rod
+    from ctr_sim.tube import load_tube
 
     tube = load_tube(args.tube)
     s_eval = np.linspace(0.0, tube.length, args.points) if args.points > 1 else None
@@ -68,8 +68,8 @@ def _rod(args):
 
 
 def _contact(args):
-    from .robot import Robot
-    from .tube import load_tube
+    from ctr_sim.robot import Robot
+    from ctr_sim.tube import load_tube
 
     solution = Robot(load_tube(args.tube)).solve_contact(args.q1, args.q2, args.q3, args.wall_x,
                                                          args.ke)
@@ -97,9 +97,9 @@ def _demo(args):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from .robot import Robot
-    from .rod import solve_rod
-    from .tube import inner_tube
+    from ctr_sim.robot import Robot
+    from ctr_sim.rod import solve_rod
+    from ctr_sim.tube import inner_tube
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -19,11 +19,16 @@ import rosidl_parser.definition as idl
 from ctr_sim.validate import InputError
 
 _INT_RANGES = {
-    "int8": (-(2**7), 2**7 - 1), "uint8": (0, 2**8 - 1),
-    "int16": (-(2**15), 2**15 - 1), "uint16": (0, 2**16 - 1),
-    "int32": (-(2**31), 2**31 - 1), "uint32": (0, 2**32 - 1),
-    "int64": (-(2**63), 2**63 - 1), "uint64": (0, 2**64 - 1),
-    "octet": (0, 255), "char": (0, 255),
+    "int8": (-(2**7), 2**7 - 1),
+    "uint8": (0, 2**8 - 1),
+    "int16": (-(2**15), 2**15 - 1),
+    "uint16": (0, 2**16 - 1),
+    "int32": (-(2**31), 2**31 - 1),
+    "uint32": (0, 2**32 - 1),
+    "int64": (-(2**63), 2**63 - 1),
+    "uint64": (0, 2**64 - 1),
+    "octet": (0, 255),
+    "char": (0, 255),
 }
 _FLOAT_TYPES = {"float", "double", "long double"}
 
@@ -35,7 +40,9 @@ def split_type_name(type_name: str) -> tuple[str, str, str]:
         parts.insert(1, "msg")
     if len(parts) != 3 or not all(parts) or parts[1] != "msg":
         raise InputError(
-            f"message type {type_name!r}: expected 'package/msg/Name' (e.g. ctr_interfaces/msg/TaskReference)")
+            f"message type {type_name!r}: expected 'package/msg/Name' "
+            "(e.g. ctr_interfaces/msg/TaskReference)"
+        )
     return parts[0], parts[1], parts[2]
 
 
@@ -51,12 +58,16 @@ def get_message(type_name: str) -> type:
     try:
         module = importlib.import_module(f"{pkg}.{sub}")
     except ModuleNotFoundError as err:
-        raise InputError(f"message type {type_name!r}: package {pkg!r} is not installed ({err})") from None
+        raise InputError(
+            f"message type {type_name!r}: package {pkg!r} is not installed ({err})"
+        ) from None
     cls = getattr(module, name, None)
     if not isinstance(cls, type) or not hasattr(cls, "get_fields_and_field_types"):
         known = sorted(n for n in dir(module) if not n.startswith("_") and n[:1].isupper())
-        raise InputError(f"message type {type_name!r}: no message {name!r} in {pkg}/{sub} "
-                         f"(known: {', '.join(known) or 'none'})")
+        raise InputError(
+            f"message type {type_name!r}: no message {name!r} in {pkg}/{sub} "
+            f"(known: {', '.join(known) or 'none'})"
+        )
     return cls
 
 
@@ -78,8 +89,9 @@ def class_of(namespaced: idl.NamespacedType) -> type:
 
 
 # ----------------------------------------------------------------------------- message -> values
-def message_to_ordereddict(msg, *, truncate_length: int | None = None, no_arr: bool = False,
-                           no_str: bool = False) -> dict:
+def message_to_ordereddict(
+    msg, *, truncate_length: int | None = None, no_arr: bool = False, no_str: bool = False
+) -> dict:
     """Field values of ``msg`` as nested (insertion-ordered) dicts, lists and scalars.
 
     ``truncate_length`` shortens strings and sequences (an ``'...'`` marks the cut), ``no_arr`` and
@@ -94,10 +106,13 @@ def message_to_ordereddict(msg, *, truncate_length: int | None = None, no_arr: b
 
 def _value(value, slot, truncate_length, no_arr, no_str):
     if isinstance(slot, idl.NamespacedType):
-        return message_to_ordereddict(value, truncate_length=truncate_length, no_arr=no_arr, no_str=no_str)
+        return message_to_ordereddict(
+            value, truncate_length=truncate_length, no_arr=no_arr, no_str=no_str
+        )
     if isinstance(slot, idl.AbstractNestedType):
         if no_arr:
-            return f"<{_sequence_kind(slot)} type: {_element_name(slot.value_type)}, length: {len(value)}>"
+            kind, element = _sequence_kind(slot), _element_name(slot.value_type)
+            return f"<{kind} type: {element}, length: {len(value)}>"
         items = list(value.tolist() if isinstance(value, np.ndarray) else value)
         cut = truncate_length is not None and len(items) > truncate_length
         if cut:
@@ -134,8 +149,14 @@ def values_to_yaml(values) -> str:
     import yaml
 
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml: 4x faster, same text
-    text = yaml.dump(values, Dumper=dumper, sort_keys=False, allow_unicode=True, default_flow_style=False,
-                     width=1 << 30)
+    text = yaml.dump(
+        values,
+        Dumper=dumper,
+        sort_keys=False,
+        allow_unicode=True,
+        default_flow_style=False,
+        width=1 << 30,
+    )
     return text[:-4] if text.endswith("\n...\n") else text  # a lone scalar gets a document end mark
 
 
@@ -180,7 +201,9 @@ def pick_field(values: dict, path: str | None):
 
 
 # ----------------------------------------------------------------------------- values -> message
-def set_message_fields(msg, values: dict | None, *, now: Callable[[], Any] | None = None, _path: str = ""):
+def set_message_fields(
+    msg, values: dict | None, *, now: Callable[[], Any] | None = None, _path: str = ""
+):
     """Set the fields of ``msg`` from a (YAML-loaded) mapping; unset fields keep their defaults.
 
     Nested messages take mappings, sequences take lists, numbers are range-checked for their type.
@@ -201,7 +224,9 @@ def set_message_fields(msg, values: dict | None, *, now: Callable[[], Any] | Non
     for name, value in values.items():
         path = f"{_path}.{name}" if _path else str(name)
         if name not in slots:
-            raise InputError(f"{path}: {type_name_of(msg)} has no such field (fields: {', '.join(slots)})")
+            raise InputError(
+                f"{path}: {type_name_of(msg)} has no such field (fields: {', '.join(slots)})"
+            )
         setattr(msg, name, _converted(getattr(msg, name), slots[name], value, path, now))
     return msg
 
@@ -223,7 +248,9 @@ def _converted(current, slot, value, path, now):
 
 
 def _sequence(current, slot, value, path, now):
-    if isinstance(value, (str, bytes)) and not isinstance(slot.value_type, idl.AbstractGenericString):
+    if isinstance(value, (str, bytes)) and not isinstance(
+        slot.value_type, idl.AbstractGenericString
+    ):
         if isinstance(value, bytes) and _element_name(slot.value_type) in ("octet", "uint8"):
             value = list(value)
         else:
@@ -251,8 +278,13 @@ def _scalar(slot, value, path):
                 value = str(value)  # YAML reads 'frame_id: 1' as a number
             else:
                 raise InputError(f"{path}: expected a string, got {value!r}")
-        if isinstance(slot, (idl.BoundedString, idl.BoundedWString)) and len(value) > slot.maximum_size:
-            raise InputError(f"{path}: expected at most {slot.maximum_size} characters, got {len(value)}")
+        if (
+            isinstance(slot, (idl.BoundedString, idl.BoundedWString))
+            and len(value) > slot.maximum_size
+        ):
+            raise InputError(
+                f"{path}: expected at most {slot.maximum_size} characters, got {len(value)}"
+            )
         return value
     kind = slot.typename
     if kind == "boolean":

@@ -2,7 +2,7 @@
 import argparse
 import re
 
-from ctr_sim.cli_util import InputError, add_json_flag, emit
+from ctr_tools.cli_util import InputError, add_json_flag, emit
 
 
 def register(subparsers):
@@ -63,11 +63,10 @@ def register(subparsers):
 def _fit(args):
     import numpy as np
 
+    from ctr_estimator.loads import LoadGrid, parse_range
+    from ctr_estimator.prb import fit_prb, fit_variable_length
+    from ctr_estimator.prb_io import save_prb
     from ctr_sim.tube import Tube
-
-    from .loads import LoadGrid, parse_range
-    from .prb import fit_prb, fit_variable_length
-    from .prb_io import save_prb
 
     tube = Tube.from_yaml(args.tube)
     loads = LoadGrid.from_spec(args.forces, args.angles, args.moments)
@@ -144,8 +143,8 @@ def _read_deflections(path):
 def _estimate(args):
     import numpy as np
 
-    from .estimator import ForceEstimator
-    from .prb import VariableLengthPRB
+    from ctr_estimator.estimator import ForceEstimator
+    from ctr_estimator.prb import VariableLengthPRB
 
     single = [args.dx, args.dy, args.dtheta]
     if args.deflections is None:
@@ -157,7 +156,7 @@ def _estimate(args):
         raise InputError("--deflections: give either a CSV file or --dx/--dy/--dtheta, not both")
     else:
         deflections = _read_deflections(args.deflections)
-    from .prb_io import load_prb
+    from ctr_estimator.prb_io import load_prb
 
     estimator = ForceEstimator(load_prb(args.model), method=args.method, eta=args.eta,
                                point_contact=args.point_contact)

@@ -19,11 +19,11 @@ from typing import Callable, Iterable
 
 from rclpy.qos import ReliabilityPolicy
 
-from ctr_sim.cli_util import InputError, emit
-
-from .graph import CliSession, Tap, is_hidden, log, stop_signals, subscriber_qos
-from .messages import get_message
-from .typestore import BagTypes
+from ctr_graph import runtime
+from ctr_graph.session import CliSession, Tap, is_hidden, log, stop_signals, subscriber_qos
+from ctr_tools.cli_util import InputError, emit
+from ctr_tools.messages import get_message
+from ctr_tools.typestore import BagTypes
 
 GRAPH_POLL_PERIOD = 0.1  # s between looks for new topics (a look costs ~20 us)
 PAUSE = 0.005  # s after each drain: fewer wake-ups, same messages (the reader queue holds them)
@@ -53,9 +53,18 @@ class Recorder:
         Receives one line per notable event (subscribed, skipped); default: stderr.
     """
 
-    def __init__(self, node, path, *, topics: Iterable[str] | None = None, exclude: str | None = None,
-                 include_hidden: bool = False, storage: str = "mcap", queue_depth: int = 10000,
-                 on_event: Callable[[str], None] | None = None):
+    def __init__(
+        self,
+        node,
+        path,
+        *,
+        topics: Iterable[str] | None = None,
+        exclude: str | None = None,
+        include_hidden: bool = False,
+        storage: str = "mcap",
+        queue_depth: int = 10000,
+        on_event: Callable[[str], None] | None = None,
+    ):
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         if queue_depth < 1:
@@ -79,8 +88,11 @@ class Recorder:
         self._publishers: dict[str, int] = {}  # topic -> publisher count last seen
         self._reliable: dict[str, bool] = {}  # topic -> subscribed reliable
         self.counts: dict[str, int] = {}
-        self._writer = Writer(self.path, version=BAG_VERSION,
-                              storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
+        self._writer = Writer(
+            self.path,
+            version=BAG_VERSION,
+            storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
+        )
         self._writer.open()
         self.started = time.monotonic()
         self.closed = False
@@ -121,9 +133,12 @@ class Recorder:
         msgdef, digest = self._types.definition(type_name)
         graph_hash = str(offered[0].topic_type_hash) if offered else "INVALID"
         connection = self._writer.add_connection(
-            topic, type_name, msgdef=msgdef,
+            topic,
+            type_name,
+            msgdef=msgdef,
             rihs01=graph_hash if graph_hash.startswith("RIHS01_") else digest,
-            offered_qos_profiles=[_bag_qos(info.qos_profile) for info in offered])
+            offered_qos_profiles=[_bag_qos(info.qos_profile) for info in offered],
+        )
         write = self._writer.write
         self.counts[topic] = 0
         counts = self.counts
@@ -145,10 +160,14 @@ class Recorder:
         if count == self._publishers[topic]:
             return
         self._publishers[topic] = count
-        if self._reliable[topic] and any(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-                                         for info in self.node.get_publishers_info_by_topic(topic)):
-            self._event(f"a best-effort publisher joined {topic}, which is recorded reliable: its "
-                        "messages are not recorded (start the recorder after it to get them)")
+        if self._reliable[topic] and any(
+            info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+            for info in self.node.get_publishers_info_by_topic(topic)
+        ):
+            self._event(
+                f"a best-effort publisher joined {topic}, which is recorded reliable: its "
+                "messages are not recorded (start the recorder after it to get them)"
+            )
             self._reliable[topic] = False  # said once
 
     # ------------------------------------------------------------------ loop
@@ -179,49 +198,48 @@ class Recorder:
         self._writer.close()
         self.closed = True
         self.stopped = time.monotonic()
-        for topic in (self.topics or ()):
+        for topic in self.topics or ():
             if topic not in self.subscribed and topic not in self._skipped:
                 self._event(f"{topic} never had a publisher: not in the bag")
         return self.summary()
 
     def summary(self) -> dict:
         elapsed = (self.stopped if self.closed else time.monotonic()) - self.started
-        return {"path": str(self.path), "recorded_s": elapsed, "messages": sum(self.counts.values()),
-                "topics": {t: {"type": self.subscribed[t], "count": n} for t, n in self.counts.items()},
-                "skipped": sorted(self._skipped)}
+        return {
+            "path": str(self.path),
+            "recorded_s": elapsed,
+            "messages": sum(self.counts.values()),
+            "topics": {t: {"type": self.subscribed[t], "count": n} for t, n in self.counts.items()},
+            "skipped": sorted(self._skipped),
+        }
 
 
 def _bag_qos(profile):
     """rclpy QoSProfile -> rosbags Qos (the enums share rmw's numbering)."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     def span(duration):
         sec, nsec = divmod(duration.nanoseconds, 1_000_000_000)
         return QosTime(sec, nsec)
 
-    return Qos(QosHistory(profile.history.value), profile.depth, QosReliability(profile.reliability.value),
-               QosDurability(profile.durability.value), span(profile.deadline), span(profile.lifespan),
-               QosLiveliness(profile.liveliness.value), span(profile.liveliness_lease_duration),
-               profile.avoid_ros_namespace_conventions)
-
-
-def set_realtime_priority(priority: int) -> None:
-    """Run this process (and the threads it starts later, DDS's included) at SCHED_FIFO ``priority``.
-
-    Needed next to nodes that run SCHED_FIFO themselves: at normal priority the recorder's
-    receive threads starve and best-effort messages are lost (measured with the 1 kHz graph at
-    priority 20: ~25 % lost; with the recorder at 10: none, and the loop keeps its rate).
-    """
-    if not priority:
-        return
-    if not 1 <= priority <= 99:
-        raise InputError(f"--rt-priority: {priority} is out of range [1, 99] (0: normal scheduling)")
-    import os
-
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, OSError) as err:
-        raise InputError(f"--rt-priority {priority}: SCHED_FIFO refused ({err})") from None
+    return Qos(
+        QosHistory(profile.history.value),
+        profile.depth,
+        QosReliability(profile.reliability.value),
+        QosDurability(profile.durability.value),
+        span(profile.deadline),
+        span(profile.lifespan),
+        QosLiveliness(profile.liveliness.value),
+        span(profile.liveliness_lease_duration),
+        profile.avoid_ros_namespace_conventions,
+    )
 
 
 def bag_record(args) -> int:
@@ -231,20 +249,33 @@ def bag_record(args) -> int:
         raise InputError("topics: give either TOPICs or -a, not both")
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration: {args.duration} must be > 0 s")
-    set_realtime_priority(args.rt_priority)  # before the participant: its threads inherit it
+    runtime.set_realtime_priority(
+        args.rt_priority
+    )  # before the participant: its threads inherit it
     with stop_signals() as stop, CliSession("bag_record", args.domain_id) as session:
         topics = [session.full_name(t) for t in args.topics] if args.topics else None
-        recorder = Recorder(session.node, args.output, topics=topics, exclude=args.exclude,
-                            include_hidden=args.include_hidden_topics, storage=args.storage,
-                            queue_depth=args.queue_depth)
-        log("bag record", f"recording into {args.output} (ROS_DOMAIN_ID={session.effective_domain_id()}); "
-                          "Ctrl-C stops")
+        recorder = Recorder(
+            session.node,
+            args.output,
+            topics=topics,
+            exclude=args.exclude,
+            include_hidden=args.include_hidden_topics,
+            storage=args.storage,
+            queue_depth=args.queue_depth,
+        )
+        log(
+            "bag record",
+            f"recording into {args.output} (ROS_DOMAIN_ID={session.effective_domain_id()}); "
+            "Ctrl-C stops",
+        )
         try:
             recorder.run(stop, args.duration)
         finally:
             summary = recorder.close()
-    lines = [f"recorded {summary['messages']} messages on {len(summary['topics'])} topics in "
-             f"{summary['recorded_s']:.1f} s into {summary['path']}"]
+    lines = [
+        f"recorded {summary['messages']} messages on {len(summary['topics'])} topics in "
+        f"{summary['recorded_s']:.1f} s into {summary['path']}"
+    ]
     lines += [f"  {t}: {v['count']} [{v['type']}]" for t, v in summary["topics"].items()]
     emit(args, summary, "\n".join(lines))
     return 0

@@ -1,5 +1,5 @@
 """``ctr sim run``, ``ctr sim list`` and ``ctr reproduce`` (registered by ctr_controller.cli)."""
-from ctr_sim.cli_util import InputError, add_json_flag, emit
+from ctr_tools.cli_util import InputError, add_json_flag, emit
 
 ESTIMATORS = ("proposed", "constant", "prb_statics", "continuum")
 
@@ -43,11 +43,10 @@ def register(subparsers):
 
 
 def _run(args):
+    import json
     from pathlib import Path
 
-    import json
-
-    from .closed_loop import plot, run_scenario, write_csv
+    from ctr_controller.closed_loop import plot, run_scenario, write_csv
 
     if args.duration is not None and not args.duration > 0.0:
         raise InputError(f"--duration: expected a time > 0 in s, got {args.duration!r}")
@@ -99,7 +98,7 @@ def _human(s):
 
 
 def _list(args):
-    from .scenario import load_scenario, shipped_scenarios
+    from ctr_controller.scenario import load_scenario, shipped_scenarios
 
     names = shipped_scenarios()
     descriptions = {name: load_scenario(name).description for name in names}
@@ -108,7 +107,7 @@ def _list(args):
 
 
 def _reproduce(args):
-    from .report import assemble
+    from ctr_tools.reproduce import assemble
 
     parts = tuple(args.only) if args.only else ("estimator", "controller")
     result = assemble(args.out, parts=parts, progress=True)

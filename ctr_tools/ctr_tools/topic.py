@@ -13,11 +13,27 @@ import sys
 import time
 from collections import deque
 
+from ctr_graph.session import (
+    CliSession,
+    Tap,
+    TopicNotFound,
+    flush,
+    is_hidden,
+    log,
+    out,
+    stop_signals,
+    subscriber_qos,
+)
 from ctr_sim.validate import InputError
-
-from .graph import CliSession, TopicNotFound, Tap, flush, is_hidden, log, out, stop_signals, subscriber_qos
-from .messages import (get_message, jsonable, message_to_ordereddict, pick_field, set_message_fields,
-                       values_to_csv, values_to_yaml)
+from ctr_tools.messages import (
+    get_message,
+    jsonable,
+    message_to_ordereddict,
+    pick_field,
+    set_message_fields,
+    values_to_csv,
+    values_to_yaml,
+)
 
 
 def _not_found(err: TopicNotFound, args) -> int:
@@ -31,8 +47,11 @@ def _not_found(err: TopicNotFound, args) -> int:
 def topic_list(args) -> int:
     with stop_signals() as stop, CliSession("topic_list", args.domain_id) as session:
         stop.wait(args.spin_time)
-        topics = {name: types for name, types in sorted(session.topic_types().items())
-                  if args.include_hidden_topics or not is_hidden(name)}
+        topics = {
+            name: types
+            for name, types in sorted(session.topic_types().items())
+            if args.include_hidden_topics or not is_hidden(name)
+        }
     if args.json:
         out(json.dumps({"topics": [{"name": n, "types": t} for n, t in topics.items()]}))
     elif args.count_topics:
@@ -47,16 +66,30 @@ def topic_info(args) -> int:
     with stop_signals() as stop, CliSession("topic_info", args.domain_id) as session:
         topic = session.full_name(args.topic)
         deadline = time.monotonic() + args.spin_time
-        while topic not in session.topic_types() and time.monotonic() < deadline and not stop.is_set():
+        while (
+            topic not in session.topic_types() and time.monotonic() < deadline and not stop.is_set()
+        ):
             stop.wait(0.05)
-        stop.wait(min(0.3, max(0.0, deadline - time.monotonic())))  # the other endpoints of a seen topic
+        stop.wait(
+            min(0.3, max(0.0, deadline - time.monotonic()))
+        )  # the other endpoints of a seen topic
         types = session.topic_types().get(topic)
         if not types:
-            return _not_found(TopicNotFound(f"unknown topic {topic!r} "
-                                            f"(ROS_DOMAIN_ID={session.effective_domain_id()})"), args)
+            return _not_found(
+                TopicNotFound(
+                    f"unknown topic {topic!r} (ROS_DOMAIN_ID={session.effective_domain_id()})"
+                ),
+                args,
+            )
         node = session.node
-        pubs, subs = node.get_publishers_info_by_topic(topic), node.get_subscriptions_info_by_topic(topic)
-    endpoints = {"publishers": [_endpoint(i) for i in pubs], "subscriptions": [_endpoint(i) for i in subs]}
+        pubs, subs = (
+            node.get_publishers_info_by_topic(topic),
+            node.get_subscriptions_info_by_topic(topic),
+        )
+    endpoints = {
+        "publishers": [_endpoint(i) for i in pubs],
+        "subscriptions": [_endpoint(i) for i in subs],
+    }
     if args.json:
         out(json.dumps({"topic": topic, "types": types, **endpoints}))
         return 0
@@ -66,16 +99,21 @@ def topic_info(args) -> int:
     if args.verbose:
         for kind, items in endpoints.items():
             for item in items:
-                out(f"\n{kind[:-1].capitalize()}: {item['node']}  "
-                    f"reliability={item['reliability']} durability={item['durability']}")
+                out(
+                    f"\n{kind[:-1].capitalize()}: {item['node']}  "
+                    f"reliability={item['reliability']} durability={item['durability']}"
+                )
     return 0
 
 
 def _endpoint(info) -> dict:
     ns = info.node_namespace.rstrip("/")
-    return {"node": f"{ns}/{info.node_name}", "type": info.topic_type,
-            "reliability": info.qos_profile.reliability.name.lower(),
-            "durability": info.qos_profile.durability.name.lower()}
+    return {
+        "node": f"{ns}/{info.node_name}",
+        "type": info.topic_type,
+        "reliability": info.qos_profile.reliability.name.lower(),
+        "durability": info.qos_profile.durability.name.lower(),
+    }
 
 
 # ----------------------------------------------------------------------------- echo
@@ -84,8 +122,11 @@ def topic_echo(args) -> int:
         raise InputError(f"-n/--count: {args.count} must be >= 1")
     limit = 1 if args.once else args.count
     # JSON is for programs: whole values, never cut.
-    options = {"truncate_length": None if args.json else args.truncate_length or None,
-               "no_arr": args.no_arr, "no_str": args.no_str}
+    options = {
+        "truncate_length": None if args.json else args.truncate_length or None,
+        "no_arr": args.no_arr,
+        "no_str": args.no_str,
+    }
     msg_type = get_message(args.type) if args.type else None
 
     with stop_signals() as stop, CliSession("topic_echo", args.domain_id) as session:
@@ -138,7 +179,9 @@ def topic_pub(args) -> int:
     except yaml.YAMLError as err:
         raise InputError(f"values: not valid YAML ({err})") from None
     values = {} if values is None else values
-    set_message_fields(msg_type(), values, now=_zero_time)  # bad input fails here, before ROS starts
+    set_message_fields(
+        msg_type(), values, now=_zero_time
+    )  # bad input fails here, before ROS starts
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"-r/--rate: {args.rate} must be a positive number of Hz")
     times = 1 if args.once else args.times
@@ -146,14 +189,19 @@ def topic_pub(args) -> int:
         raise InputError(f"-t/--times: {times} must be >= 1")
     wanted = args.wait_matching_subscriptions
     if wanted is None:
-        wanted = 1 if times is not None else 0  # ros2 topic pub: wait for one reader when the count is bounded
+        wanted = (
+            1 if times is not None else 0
+        )  # ros2 topic pub: wait for one reader when the count is bounded
     restamp = _mentions_now(values)
 
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.qos_depth,
-                     reliability=ReliabilityPolicy[args.qos_reliability.upper()],
-                     durability=DurabilityPolicy[args.qos_durability.upper()])
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=args.qos_depth,
+        reliability=ReliabilityPolicy[args.qos_reliability.upper()],
+        durability=DurabilityPolicy[args.qos_durability.upper()],
+    )
     with stop_signals() as stop, CliSession("topic_pub", args.domain_id) as session:
         topic = session.full_name(args.topic)
         node = session.node
@@ -167,10 +215,15 @@ def topic_pub(args) -> int:
             log("topic pub", f"waiting for {wanted} matching subscription(s) on {topic}")
         while publisher.get_subscription_count() < wanted and not stop.is_set():
             if deadline is not None and time.monotonic() > deadline:
-                return _not_found(TopicNotFound(
-                    f"topic {topic!r}: {publisher.get_subscription_count()} of {wanted} matching "
-                    f"subscription(s) after {args.timeout:g} s "
-                    f"(ROS_DOMAIN_ID={session.effective_domain_id()})"), args)
+                return _not_found(
+                    TopicNotFound(
+                        f"topic {topic!r}: {publisher.get_subscription_count()} of {wanted} "
+                        "matching "
+                        f"subscription(s) after {args.timeout:g} s "
+                        f"(ROS_DOMAIN_ID={session.effective_domain_id()})"
+                    ),
+                    args,
+                )
             stop.wait(0.05)
         if not args.json:
             out("publisher: beginning loop")
@@ -226,15 +279,21 @@ class RateWindow:
         self.total += 1
 
     def stats(self) -> dict | None:
-        """Average rate (Hz) and min/max/std of the periods (s) over the window, None if < 2 messages."""
+        """Average rate (Hz) and min/max/std of the periods (s) over the window; None with fewer
+        than 2 messages."""
         if len(self.times) < 2:
             return None
         t = [x * 1e-9 for x in self.times]
         periods = [b - a for a, b in zip(t, t[1:])]
         mean = (t[-1] - t[0]) / len(periods)
         std = math.sqrt(sum((p - mean) ** 2 for p in periods) / len(periods))
-        return {"rate_hz": 1.0 / mean if mean > 0 else math.inf, "min_period_s": min(periods),
-                "max_period_s": max(periods), "std_period_s": std, "window": len(self.times)}
+        return {
+            "rate_hz": 1.0 / mean if mean > 0 else math.inf,
+            "min_period_s": min(periods),
+            "max_period_s": max(periods),
+            "std_period_s": std,
+            "window": len(self.times),
+        }
 
 
 def topic_hz(args) -> int:
@@ -255,8 +314,13 @@ def topic_hz(args) -> int:
         tap = Tap(session.node)
         # Reception times stamped by the middleware, not by this loop: batching adds no jitter.
         # Volatile: a latched publisher's history would arrive in a burst and skew the periods.
-        tap.add(topic, msg_type, subscriber_qos(session.node, topic, depth=1000, latched=False),
-                lambda _data, info: window.add(info["received_timestamp"] or time.time_ns()), raw=True)
+        tap.add(
+            topic,
+            msg_type,
+            subscriber_qos(session.node, topic, depth=1000, latched=False),
+            lambda _data, info: window.add(info["received_timestamp"] or time.time_ns()),
+            raw=True,
+        )
         start = time.monotonic()
         next_report = start + 1.0
         last_total = 0
@@ -280,12 +344,16 @@ def topic_hz(args) -> int:
     if args.json:
         out(json.dumps({"topic": topic, "messages": window.total, **(stats or {})}))
     if stats is None and args.duration is not None:
-        print(f"ctr: error: fewer than 2 messages on {topic} in {args.duration:g} s", file=sys.stderr)
+        print(
+            f"ctr: error: fewer than 2 messages on {topic} in {args.duration:g} s", file=sys.stderr
+        )
         return 1
     return 0
 
 
 def _hz_text(stats: dict) -> str:
-    return (f"average rate: {stats['rate_hz']:.3f}\n"
-            f"\tmin: {stats['min_period_s']:.3f}s max: {stats['max_period_s']:.3f}s "
-            f"std dev: {stats['std_period_s']:.5f}s window: {stats['window']}")
+    return (
+        f"average rate: {stats['rate_hz']:.3f}\n"
+        f"\tmin: {stats['min_period_s']:.3f}s max: {stats['max_period_s']:.3f}s "
+        f"std dev: {stats['std_period_s']:.5f}s window: {stats['window']}"
+    )

@@ -14,10 +14,15 @@ from pathlib import Path
 
 import rosidl_parser.definition as idl
 
-from .messages import fields, get_message, split_type_name
+from ctr_tools.messages import fields, get_message, split_type_name
 
-_MSG_PRIMITIVES = {"boolean": "bool", "octet": "byte", "float": "float32", "double": "float64",
-                   "long double": "float64"}
+_MSG_PRIMITIVES = {
+    "boolean": "bool",
+    "octet": "byte",
+    "float": "float32",
+    "double": "float64",
+    "long double": "float64",
+}
 
 
 class BagTypes:

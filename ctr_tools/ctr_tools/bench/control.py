@@ -18,10 +18,9 @@ process as the step, so ``controller_law_s / controller_estimate_s`` is meaningf
 import copy
 import time
 
-from ctr_sim.bench import best_time
-
-from .closed_loop import run_scenario
-from .scenario import load_scenario
+from ctr_controller.closed_loop import run_scenario
+from ctr_controller.scenario import load_scenario
+from ctr_tools.bench.mechanics import best_time
 
 SCENARIO = "case1-soft-a"
 

@@ -9,12 +9,11 @@ import time
 
 import numpy as np
 
+from ctr_estimator.estimator import ForceEstimator
+from ctr_estimator.loads import LoadGrid
+from ctr_estimator.prb import fit_prb, fit_variable_length
 from ctr_sim.rod import solve_rod
 from ctr_sim.tube import inner_tube
-
-from .estimator import ForceEstimator
-from .loads import LoadGrid
-from .prb import fit_prb, fit_variable_length
 
 
 def _per_call(func, repeat):

@@ -8,10 +8,10 @@ import time
 
 import numpy as np
 
-from .reference import contact_bvp, rod_bvp
-from .robot import Robot
-from .rod import solve_rod
-from .tube import inner_tube
+from ctr_sim.reference import contact_bvp, rod_bvp
+from ctr_sim.robot import Robot
+from ctr_sim.rod import solve_rod
+from ctr_sim.tube import inner_tube
 
 TIP_ACCURACY = 1e-9  # m
 ROD_LOAD = (0.0075 * np.cos(2.0), 0.0075 * np.sin(2.0), 1e-4)   # 7.5 mN at 115 deg, 0.1 N.mm

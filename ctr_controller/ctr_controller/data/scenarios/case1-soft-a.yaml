@@ -6,7 +6,7 @@ description: case 1, soft wall (5 N/m), exponential force and cosine position
 tube: ctr_inner                     # Table 2.4 inner tube (S = 27 mm, r = 27 mm)
 prb:
   dof: 30                           # the thesis's 30-DoF PRB, variable length (Ch. 2.4.5)
-  file: ../prb/ctr_inner_30dof.yaml # ctr prb fit ctr_inner --dof 30 --lengths 0.010:0.027:18
+  file: ctr_inner_30dof  # shipped; ctr prb fit ctr_inner --dof 30 --lengths 0.010:0.027:18
 estimator: {method: proposed, eta: 0.5}
 environment:
   wall_gap: 2.0e-5                  # the tip starts 20 um short of the tissue

@@ -1,0 +1,140 @@
+"""The parameters of a launched run: one ROS parameter file per node, from the scenario.
+
+The simulator gets the plant's physics, the estimator the PRB file and method, the controller the
+scenario itself (written out with absolute paths); the start gate's counts come from the graph's
+wiring (``ctr_graph.topics``).
+"""
+from __future__ import annotations
+
+import random
+import socket
+import sys
+from pathlib import Path
+
+from ctr_graph import topics
+from ctr_sim.validate import InputError
+
+# RTPS well-known ports (DDS-RTPS 2.x, sec. 9.6.1.1): PB + DG * domain + d1 is participant 0's
+# unicast discovery port; a free one means no participant of this machine uses the domain.
+DISCOVERY_PORT_BASE = 7400
+DOMAIN_PORT_GAIN = 250
+UNICAST_DISCOVERY_OFFSET = 10
+#: The per-node parameter files (``ros__parameters`` form) every launch starts from.
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+#: Domains a launch picks from when none is given (0-100 are left to users and tests).
+FRESH_DOMAINS = range(101, 233)
+
+
+NODE_EXECUTABLES = {"simulator": ("ctr_simulator", "ctr_sim.simulator_node"),
+                    "estimator": ("ctr_estimator", "ctr_estimator.estimator_node"),
+                    "controller": ("ctr_controller", "ctr_controller.controller_node")}
+
+
+# ------------------------------------------------------------------------------ set-up
+def fresh_domain_id(rng=random):
+    """A ROS domain in [101, 232] that no local DDS participant uses (its port is free)."""
+    candidates = list(FRESH_DOMAINS)
+    rng.shuffle(candidates)
+    for domain in candidates:
+        port = DISCOVERY_PORT_BASE + DOMAIN_PORT_GAIN * domain + UNICAST_DISCOVERY_OFFSET
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind(("0.0.0.0", port))
+            except OSError:
+                continue
+        return domain
+    raise InputError("--domain-id: no free ROS domain in [101, 232]; give one")
+
+
+def _dump_yaml(path, data):
+    import yaml
+
+    with open(path, "w", encoding="utf-8") as stream:
+        yaml.safe_dump(data, stream, sort_keys=False)
+
+
+def config_parameters(name: str, config_dir=CONFIG_DIR) -> dict:
+    """The ``ros__parameters`` of node ``name`` in ``config_dir/<name>.yaml``."""
+    import yaml
+
+    path = Path(config_dir) / f"{name}.yaml"
+    with open(path, encoding="utf-8") as stream:
+        data = yaml.safe_load(stream)
+    try:
+        return dict(data[f"{topics.NAMESPACE}/{name}"]["ros__parameters"])
+    except (KeyError, TypeError):
+        raise InputError(f"{path}: expected '{topics.NAMESPACE}/{name}: ros__parameters: ...'") \
+            from None
+
+
+def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True):
+    """Per-node ROS parameters for ``scenario`` (and the files they point to, in ``run_dir``).
+
+    ``recording``: a recorder subscribes to every topic; ``monitored``: the launcher's monitor
+    listens to the loop timing. The simulator starts when all these subscriptions are there.
+    Returns {node name: parameter dict}: the node's file in :data:`CONFIG_DIR`, then what the
+    scenario decides on top (the simulator gets the plant physics, the estimator the PRB file and
+    method, the controller the scenario itself, written out with absolute paths).
+    """
+    from ctr_estimator.prb_io import save_prb
+
+    run_dir = Path(run_dir)
+    tube_file = run_dir / "tube.yaml"
+    _dump_yaml(tube_file, scenario.tube.to_dict())
+    prb_file = scenario.prb_file
+    if prb_file is None:  # fitted on load: save it so both nodes use the same model
+        prb_file = run_dir / "prb.yaml"
+        save_prb(prb_file, scenario.prb_model(progress=True))
+    data = scenario.to_dict()
+    data["prb"]["file"] = str(Path(prb_file).resolve())
+    scenario_file = run_dir / "scenario.yaml"
+    _dump_yaml(scenario_file, data)
+
+    lockstep = mode == "lockstep"
+    subscriptions = topics.required_subscriptions(mode, recording, monitored)
+    limits = [float(v) for v in scenario.joint_limits.ravel()]
+    simulator = {
+        "tube_file": str(tube_file), "wall_x": float(scenario.wall_x), "ke": float(scenario.ke),
+        "initial_joints": [float(v) for v in scenario.initial_joints],
+        "servo_time_constant": float(scenario.servo_time_constant), "joint_limits": limits,
+        "tracker_noise": float(scenario.tracker_noise),
+        "tracker_angle_noise": float(scenario.tracker_angle_noise),
+        "tracker_latency": float(scenario.tracker_latency), "seed": int(scenario.seed),
+        "rate": float(scenario.rate), "mode": mode, "duration": float(duration),
+        "required_subscriptions": [f"{t}={n}" for t, n in subscriptions.items()],
+        "required_publishers": [f"{t}=1" for t in topics.LOOP_OUTPUTS],
+        "stats_file": str(run_dir / "simulator.json"),
+        "truth_log": str(run_dir / "truth.log")}
+    estimator = {
+        "prb_file": str(Path(prb_file).resolve()), "method": scenario.estimator_method,
+        "eta": float(scenario.eta), "mode": mode,
+        "warmup_q3": float(scenario.initial_joints[2]), "use_sim_time": lockstep,
+        "stats_file": str(run_dir / "estimator.json")}
+    controller = {
+        "scenario": str(scenario_file), "mode": mode,
+        "stale_timeout": 0.05 + float(scenario.tracker_latency), "use_sim_time": lockstep,
+        "stats_file": str(run_dir / "controller.json"),
+        "status_log": str(run_dir / "controller.0.log")}
+    derived = {"simulator": simulator, "estimator": estimator, "controller": controller}
+    return {name: {**config_parameters(name), **values} for name, values in derived.items()}
+
+
+def write_parameter_files(parameters, run_dir):
+    """One ROS params YAML per node; returns {node: path}."""
+    paths = {}
+    for name, values in parameters.items():
+        path = Path(run_dir) / f"{name}.params.yaml"
+        _dump_yaml(path, {f"{topics.NAMESPACE}/{name}": {"ros__parameters": values}})
+        paths[name] = path
+    return paths
+
+
+def node_command(name, params_file, extra_parameters=()):
+    """argv that starts node ``name`` with its parameter file (the venv's console script)."""
+    script, module = NODE_EXECUTABLES[name]
+    executable = Path(sys.executable).parent / script
+    argv = [str(executable)] if executable.exists() else [sys.executable, "-m", module]
+    argv += ["--ros-args", "--params-file", str(params_file)]
+    for key, value in extra_parameters:
+        argv += ["-p", f"{key}:={value}"]
+    return argv

@@ -1,0 +1,227 @@
+"""What every ctr node runs on: parameters with ranges, real-time priority, the executor,
+the bad-input policy and the loop statistics."""
+import os
+import threading
+
+from .errors import GraphInputError
+from .wire import BadMessage
+
+
+def set_realtime_priority(priority: int, what: str = "--rt-priority") -> int:
+    """Run this process (and the threads it starts later, DDS's included) at SCHED_FIFO.
+
+    ``priority`` 0 leaves the scheduling alone; else 1-99. Called before ``rclpy.init`` so that
+    the middleware's threads, created after, inherit it. Returns the priority set; raises
+    GraphInputError naming ``what`` when it is out of range or the system refuses.
+    """
+    if not priority:
+        return 0
+    if not 1 <= priority <= 99:
+        raise GraphInputError(f"{what}: expected 0 (normal scheduling) or 1-99, got {priority}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError, ValueError) as err:
+        raise GraphInputError(f"{what}={priority}: SCHED_FIFO refused ({err})") from None
+    return priority
+
+
+def priority_from_environment() -> int:
+    """:func:`set_realtime_priority` at ``$CTR_RT_PRIORITY`` (how the launcher passes it on)."""
+    text = os.environ.get("CTR_RT_PRIORITY", "0")
+    try:
+        priority = int(text)
+    except ValueError:
+        raise GraphInputError(f"CTR_RT_PRIORITY: expected an integer 0-99, got {text!r}") from None
+    return set_realtime_priority(max(priority, 0), "CTR_RT_PRIORITY")
+
+
+def realtime_priority_allowed(priority: int) -> bool:
+    """True when this process may switch a thread to SCHED_FIFO at ``priority``."""
+    if not hasattr(os, "sched_setscheduler"):
+        return False
+    result = []
+
+    def probe():  # on a thread of its own: the main thread's policy stays as it is
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            result.append(True)
+        except (OSError, ValueError):
+            result.append(False)
+
+    thread = threading.Thread(target=probe)
+    thread.start()
+    thread.join()
+    return result[0]
+
+
+def declare(node, name, default, description, *, low=None, high=None, unit="", choices=None,
+            length=None):
+    """Declare a read-only parameter with a descriptor and range; return its checked value.
+
+    ``default`` may be an ``rclpy.Parameter.Type`` for an array that is empty unless given.
+    ``low``/``high`` bound a number (and each element of a number array, checked here since rclpy
+    checks scalars only); ``choices`` lists the allowed strings; ``length`` fixes an array's
+    length (``None``: any, ``(0, 3)``: empty or 3). Raises GraphInputError naming the parameter.
+    """
+    import math
+
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    from rclpy.exceptions import ParameterException
+
+
+    expected = description
+    if low is not None or high is not None:
+        expected += (f" [{low if low is not None else '-inf'}, "
+                     f"{high if high is not None else 'inf'}]")
+    if unit:
+        expected += f" {unit}"
+    if choices:
+        expected += f" ({' | '.join(choices)})"
+    descriptor = ParameterDescriptor(description=expected, read_only=True)
+    if isinstance(default, float) and low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
+                                                              to_value=float(high), step=0.0)]
+    elif isinstance(default, int) and not isinstance(default, bool) and low is not None \
+            and high is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
+    try:
+        value = node.declare_parameter(name, default, descriptor).value
+    except ParameterException as err:
+        raise GraphInputError(f"parameter {name}: expected {expected} ({err})") from None
+    if value is None:  # an array declared by type (rclpy.Parameter.Type), not given
+        return []
+    is_array = not isinstance(value, (str, bool, int, float))
+    values = list(value) if is_array else [value]
+    if length is not None and len(values) not in (length if isinstance(length, tuple)
+                                                  else (length,)):
+        raise GraphInputError(f"parameter {name}: expected {length} values ({expected}), got "
+                         f"{len(values)}")
+    if choices is not None and value not in choices:
+        raise GraphInputError(f"parameter {name}: expected one of {' | '.join(choices)}, "
+                              f"got {value!r}")
+    if low is not None or high is not None:
+        for item in values:
+            if not (math.isfinite(item) and (low is None or item >= low) and
+                    (high is None or item <= high)):
+                raise GraphInputError(f"parameter {name}: expected {expected}, got {value!r}")
+    return values if is_array else value
+
+
+def spin(node):
+    """Spin ``node`` until shutdown (or its ``done`` flag) with the lightest executor available.
+
+    rclpy's EventsExecutor dispatches a callback in ~70 us against ~200 us for the
+    SingleThreadedExecutor (measured on this machine). Its ``spin()`` busy-waits and starves
+    timers in this rclpy (7.1.6), so it is driven with ``spin_once`` instead.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor(context=node.context)
+    except ImportError:  # an rclpy without it
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while rclpy.ok(context=node.context) and not getattr(node, "done", False):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+
+
+def run_node(factory, args=None):
+    """The body of each node's ``main()``: init, build, spin, clean shutdown; returns the exit code.
+
+    A bad parameter or file ends the node with one line naming it (exit code 2).
+    """
+    import gc
+    import sys
+
+    import rclpy
+
+
+    name = getattr(factory, "NODE_NAME", "node")
+    try:
+        priority_from_environment()
+    except GraphInputError as err:
+        print(f"[{name}] error: {err}", file=sys.stderr)
+        return 2
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        # what exists now (modules, models, caches) is never garbage: keep the collector's
+        # pauses out of the ticks
+        gc.collect()
+        gc.freeze()
+        spin(node)
+        return getattr(node, "exit_code", 0)
+    except (ValueError, OSError) as err:  # bad input (GraphInputError, the numerics' InputError)
+        print(f"[{name}] error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:   # Ctrl-C while the node was being built
+        return 0
+    finally:
+        if node is not None:
+            node.close()
+        rclpy.try_shutdown()
+
+
+class LatencyHistogram:
+    """Latencies in 10 us bins up to 100 ms (bounded memory for runs of any length).
+
+    Percentiles are bin centres (+-5 us); the maximum is exact.
+    """
+
+    BIN = 1e-5
+    BINS = 10_000
+
+    def __init__(self):
+        import numpy as np
+
+        self.counts = np.zeros(self.BINS, dtype=np.int64)
+        self.count = 0
+        self.max = 0.0
+
+    def add(self, seconds):
+        self.counts[min(int(seconds / self.BIN), self.BINS - 1)] += 1
+        self.count += 1
+        if seconds > self.max:
+            self.max = seconds
+
+    def percentile(self, q):
+        """The q-th percentile in s (None when empty)."""
+        import numpy as np
+
+        if not self.count:
+            return None
+        index = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.count))
+        return (min(index, self.BINS - 1) + 0.5) * self.BIN
+
+
+class BadInputGuard:
+    """The nodes' policy for a bad message: drop it, count it, warn once, keep running.
+
+    ``decode(what, decoder, *args)`` returns the decoded values, or None for a dropped message;
+    ``drop(what)`` drops one the caller found bad itself.
+    """
+
+    def __init__(self, node, counts, key="bad_input"):
+        self.node = node
+        self.counts = counts
+        self.key = key
+
+    def drop(self, what):
+        self.counts[self.key] += 1
+        self.node.get_logger().warning(f"dropped {what} (said once)", once=True)
+
+    def decode(self, what, decoder, *args):
+        try:
+            return decoder(*args)
+        except BadMessage as problem:
+            self.drop(f"{what}: {problem}")
+            return None

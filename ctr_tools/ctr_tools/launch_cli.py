@@ -1,0 +1,122 @@
+"""``ctr launch`` and ``scripts/launch.py``: the command line of the bring-up's launcher.
+
+``scripts/launch.py SCENARIO`` and ``ctr launch SCENARIO`` turn the scenario (a shipped name or a
+YAML path) into per-node parameter files (:mod:`ctr_bringup.parameters`), start the three nodes in
+a ROS domain of their own (:mod:`ctr_bringup.processes`), supervise them and report
+(:mod:`ctr_bringup.supervision`), and evaluate the run from the nodes' logs
+(:mod:`ctr_bringup.evaluation`).
+
+Modes: ``--realtime`` (default) ticks at the scenario's rate on wall time, with the nodes at real-
+time scheduling priority when the system allows it (``--rt-priority``); ``--lockstep`` advances the
+simulation only when the controller has answered each tick, which reproduces ``ctr sim run``
+exactly."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ctr_bringup.launcher import launch as run_launch
+from ctr_bringup.supervision import DEFAULT_RT_PRIORITY, MAX_RESTARTS
+from ctr_tools.cli_util import add_json_flag, emit
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The command line of ``ctr launch`` / ``scripts/launch.py``."""
+    parser.add_argument("scenario", help="shipped scenario name (ctr sim list) or YAML path")
+    parser.add_argument("--record", metavar="DIR", default=None,
+                        help="record every graph topic into this new rosbag2 (MCAP) directory")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="simulated time to run in s (default: the scenario's)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--realtime", dest="mode", action="store_const", const="realtime",
+                      help="tick on wall time at the scenario's rate (default)")
+    mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep",
+                      help="tick when the controller has answered: deterministic, = ctr sim run")
+    parser.set_defaults(mode="realtime")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
+                        help="ROS domain (0-232; default: a fresh one, printed at start)")
+    parser.add_argument("--respawn", action="store_true",
+                        help="restart a dead estimator or controller instead of stopping "
+                             f"(at most {MAX_RESTARTS} times each)")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="P",
+                        help="SCHED_FIFO priority of the nodes, 0: normal scheduling (default: "
+                             f"{DEFAULT_RT_PRIORITY} in real-time mode when allowed, else 0)")
+    parser.add_argument("--run-dir", default=None, metavar="DIR",
+                        help="keep the parameter files, node statistics and scenario here "
+                             "(default: a temporary directory, removed at the end)")
+    add_json_flag(parser)
+
+
+def _human(report):
+    def micro(value, unit):
+        return "n/a" if value is None else f"{value * 1e6:.3f} {unit}"
+
+    lines = [f"{report['scenario']} on the ROS graph ({report['mode']}, domain "
+             f"{report['domain_id']}): {'complete' if report['completed'] else 'stopped early'}"]
+    if report.get("max_force_error") is not None:
+        lines += [f"  errors from t = {report['errors_from']:.3f} s (first contact "
+                  f"{report['contact_time']:.3f} s + settle):",
+                  f"    force    max {micro(report['max_force_error'], 'uN')}, rms "
+                  f"{micro(report['rms_force_error'], 'uN')}   (true force vs desired)",
+                  f"    position max {micro(report['max_position_error'], 'um')}, rms "
+                  f"{micro(report['rms_position_error'], 'um')}",
+                  f"    feedback max {micro(report['max_estimated_force_error'], 'uN')}"
+                  "   (estimated force vs desired)"]
+    elif "steps" in report:
+        lines.append("  no tracking errors: no contact after the settle time")
+    timing = report.get("timing")
+    if timing and timing.get("latency_p50") is not None:
+        lines.append(f"  loop: {timing['rate']:.1f} Hz (asked {timing['rate_requested']:g}), "
+                     f"latency p50 {timing['latency_p50'] * 1e3:.3f} ms, p99 "
+                     f"{timing['latency_p99'] * 1e3:.3f} ms, max {timing['latency_max'] * 1e3:.3f}"
+                     f" ms; missed cycles {timing['missed_cycles']}, late {timing['late']}")
+    if timing and timing.get("lockstep_timeouts"):
+        lines.append(f"  lockstep: {timing['lockstep_timeouts']} ticks advanced without an answer:"
+                     " this run is not deterministic")
+    lines.append("  topic                          published   recorded")
+    for name, entry in report["topics"].items():
+        if entry["published"] is None and entry["recorded"] is None:
+            continue
+        recorded = "-" if entry["recorded"] is None else entry["recorded"]
+        published = "-" if entry["published"] is None else entry["published"]
+        lines.append(f"  {name:30s} {published:>9}   {recorded:>8}")
+    for death in report["deaths"]:
+        lines.append(f"  node {death['node']} died (exit code {death['exit_code']})")
+    return "\n".join(lines)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "launch", help="run the node graph on a scenario (simulator, estimator, controller)",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    parser.set_defaults(func=launch)
+
+
+def recorded_counts(bag) -> dict:
+    """{topic: messages} read back from the bag ``bag``."""
+    from ctr_tools.bag import bag_summary
+
+    return {t["name"]: t["count"] for t in bag_summary(bag)["topics"]}
+
+
+def launch(args) -> int:
+    """The ``ctr launch`` handler: run, print the report (``--json``: one object)."""
+    code, report = run_launch(args, recorded_counts)
+    if report is not None:
+        emit(args, report, _human(report))
+    return code
+
+
+def main(argv=None):
+    """``scripts/launch.py``."""
+    from ctr_tools.cli_util import run
+
+    parser = argparse.ArgumentParser(prog="launch.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    return run(launch, parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
