@@ -23,6 +23,8 @@ DEPENDENCY_OF = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "py
                  "mpl_toolkits": "python3-matplotlib",
                  "rosidl_parser": "rosidl_parser", "rosidl_runtime_py": "rosidl_runtime_py",
                  "foxglove": "foxglove-sdk", "websockets": "python3-websockets"}
+#: Run only in a scratch venv of their own (the peer comparisons of the bench), never imported here.
+PEERS = {"pyctr"}
 MAX_MODULE_LINES = 450
 MAX_PACKAGE_SHARE = 0.35
 
@@ -78,7 +80,7 @@ def test_package_declares_what_it_imports(package):
     needed = set()
     for path in package_modules(package):
         for root in imported_roots(path):
-            if root == package or root in sys.stdlib_module_names:
+            if root == package or root in sys.stdlib_module_names or root in PEERS:
                 continue
             needed.add(DEPENDENCY_OF.get(root, root))
     assert needed - declared - {package} == set(), f"{package}/package.xml lacks these"

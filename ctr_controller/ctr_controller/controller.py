@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ctr_sim.robot import world_to_base
-from ctr_sim.validate import InputError
+from ctr_sim.validate import InputError, choice
 
 from .environment import EnvironmentEstimator
 from .kinematics import inverse_3x3, tip_jacobian, world_compliance, world_force
@@ -48,10 +48,7 @@ MAX_CONDITION = 1e12
 
 def working_mode_joints(name):
     """Indices of the joints a working mode moves."""
-    if name not in WORKING_MODES:
-        raise InputError(f"working_mode: expected one of {' | '.join(WORKING_MODES)}, "
-                         f"got {name!r}")
-    return WORKING_MODES[name]
+    return WORKING_MODES[choice(name, "working_mode", WORKING_MODES)]
 
 
 @dataclass

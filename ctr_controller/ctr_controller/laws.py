@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ctr_sim.validate import InputError
+from ctr_sim.validate import InputError, choice
 
 
 @dataclass(frozen=True)
@@ -58,10 +58,7 @@ ARCHITECTURES = {
 
 def architecture(name):
     """The :class:`Architecture` called ``name``; InputError naming the choices otherwise."""
-    if name not in ARCHITECTURES:
-        raise InputError(f"architecture: expected one of {' | '.join(ARCHITECTURES)}, "
-                         f"got {name!r}")
-    return ARCHITECTURES[name]
+    return ARCHITECTURES[choice(name, "architecture", ARCHITECTURES)]
 
 
 @dataclass(frozen=True)

@@ -42,39 +42,19 @@ A scenario file (SI units; relative paths are relative to the file)::
 Every field is checked on load; an error names the field and what was expected.
 """
 import copy
-import math
 from pathlib import Path
 
 import numpy as np
 
-from ctr_estimator.prb_io import resolve_prb
-from ctr_sim.robot import KE_RANGE, Robot
-from ctr_sim.tube import Tube, load_tube
+from ctr_sim.robot import Robot
 from ctr_sim.validate import InputError, number, read_yaml
 
-from .controller import WORKING_MODES, HybridController
-from .laws import ARCHITECTURES, Gains
-from .safety import FORCE_CEILING, TIP_SPEED, SafetyLimits
-from .trajectory import ReferenceTrajectories, trajectory_from_dict, trajectory_to_dict
+from .controller import HybridController
+from .scenario_sections import SECTIONS, ScenarioSections, read_section
+from .trajectory import trajectory_to_dict
 
 SCENARIO_DIR = Path(__file__).parent / "data" / "scenarios"
-ESTIMATOR_METHODS = ("proposed", "constant", "prb_statics", "continuum")
 STUDIES = ("case1-soft-a", "case1-soft-b", "case1-hard", "case2-soft", "case2-harder")
-
-_SECTIONS = {
-    "name": None, "description": None, "tube": None, "duration": None,
-    "prb": {"dof", "file", "lengths"},
-    "estimator": {"method", "eta", "point_contact"},
-    "environment": {"wall_gap", "wall_x", "ke"},
-    "controller": {"working_mode", "architecture", "rate", "ke_guess", "contact_threshold",
-                   "approach_speed", "joint_weights"},
-    "gains": {"force", "position", "normal_kp"},
-    "reference": {"force", "position"},
-    "safety": {"force_ceiling", "tip_speed"},
-    "joints": {"initial", "limits", "servo_time_constant"},
-    "tracker": {"noise", "angle_noise", "latency", "seed"},
-    "evaluation": {"settle_time"},
-}
 
 
 def shipped_scenarios():
@@ -82,40 +62,7 @@ def shipped_scenarios():
     return sorted(path.stem for path in SCENARIO_DIR.glob("*.yaml"))
 
 
-# -- field readers ------------------------------------------------------------------------------
-def _section(data, name, required=True):
-    if name not in data:
-        if required:
-            raise InputError(f"{name}: required section")
-        return {}
-    section = data[name]
-    if not isinstance(section, dict):
-        raise InputError(f"{name}: expected a mapping, got {section!r}")
-    unknown = set(section) - _SECTIONS[name]
-    if unknown:
-        raise InputError(f"{name}: unknown field(s) {sorted(unknown)}; known: "
-                         f"{sorted(_SECTIONS[name])}")
-    return section
-
-
-def _choice(value, field, choices):
-    if value not in choices:
-        raise InputError(f"{field}: expected one of {' | '.join(choices)}, got {value!r}")
-    return value
-
-
-def _vector(value, field, size):
-    if not isinstance(value, (list, tuple)) or len(value) != size:
-        raise InputError(f"{field}: expected a list of {size} numbers, got {value!r}")
-    return [number(v, f"{field}[{i}]") for i, v in enumerate(value)]
-
-
-def _resolve(path, base):
-    path = Path(path)
-    return path if path.is_absolute() or base is None else (base / path)
-
-
-class Scenario:
+class Scenario(ScenarioSections):
     """A validated scenario; build the plant, estimator and controller from it.
 
     Attributes (SI units): ``name``, ``description``, ``tube`` (ctr_sim Tube), ``prb_dof``,
@@ -133,10 +80,10 @@ class Scenario:
         if not isinstance(data, dict):
             raise InputError(f"scenario: expected a mapping of sections, got "
                              f"{type(data).__name__}")
-        unknown = set(data) - set(_SECTIONS)
+        unknown = set(data) - set(SECTIONS)
         if unknown:
             raise InputError(f"scenario: unknown section(s) {sorted(unknown)}; known: "
-                             f"{sorted(_SECTIONS)}")
+                             f"{sorted(SECTIONS)}")
         self._data = copy.deepcopy(data)
         self.source = source
         self.name = str(data.get("name", Path(source).stem if source else "scenario"))
@@ -151,185 +98,12 @@ class Scenario:
         self._read_reference(data)
         self._read_safety(data)
         self._read_tracker(data)
-        evaluation = _section(data, "evaluation", required=False)
+        evaluation = read_section(data, "evaluation", required=False)
         self.settle_time = number(evaluation.get("settle_time", 0.1), "evaluation.settle_time",
                                    0.0, 60.0, unit="s")
         self.duration = number(data.get("duration"), "duration", 0.0, 3600.0, low_open=True,
                                 unit="s")
         self._prb_model = None
-
-    # -- sections -------------------------------------------------------------------------------
-    def _read_tube(self, data, base_dir):
-        if "tube" not in data:
-            raise InputError("tube: required (shipped tube name or tube YAML path)")
-        tube = data["tube"]
-        if isinstance(tube, dict):
-            self.tube = Tube.from_dict(tube)
-        elif isinstance(tube, str):
-            candidate = _resolve(tube, base_dir)
-            try:
-                self.tube = load_tube(candidate if candidate.exists() else tube)
-            except InputError as err:
-                raise InputError(f"tube: {err}") from None
-        else:
-            raise InputError(f"tube: expected a tube name, a path or a tube mapping, "
-                             f"got {tube!r}")
-
-    def _read_joints(self, data):
-        joints = _section(data, "joints")
-        if "initial" not in joints:
-            raise InputError("joints.initial: required ([q1 m, q2 rad, q3 m])")
-        self.initial_joints = np.array(_vector(joints["initial"], "joints.initial", 3))
-        length = self.tube.length
-        limits = joints.get("limits", [[0.0, 0.03], [-math.pi / 2, math.pi / 2],
-                                       [1e-4 * length, length]])
-        if not isinstance(limits, (list, tuple)) or len(limits) != 3:
-            raise InputError("joints.limits: expected [[q1_min, q1_max], [q2_min, q2_max], "
-                             "[q3_min, q3_max]]")
-        self.joint_limits = np.array([_vector(pair, f"joints.limits.q{i + 1}", 2)
-                                      for i, pair in enumerate(limits)])
-        for i in range(3):
-            low, high = self.joint_limits[i]
-            if low > high:
-                raise InputError(f"joints.limits.q{i + 1}: expected min <= max, got "
-                                 f"{[low, high]}")
-            if not low <= self.initial_joints[i] <= high:
-                raise InputError(f"joints.initial[{i}]: expected inside joints.limits.q{i + 1} "
-                                 f"{[low, high]}, got {self.initial_joints[i]!r}")
-        if self.joint_limits[2, 0] <= 0.0 or self.joint_limits[2, 1] > length:
-            raise InputError(f"joints.limits.q3: expected 0 < q3_min <= q3_max <= tube length "
-                             f"({length!r} m)")
-        if abs(self.joint_limits[1]).max() >= 2 * math.pi:
-            raise InputError("joints.limits.q2: expected angles within (-2 pi, 2 pi) rad")
-        self.servo_time_constant = number(joints.get("servo_time_constant", 0.0),
-                                           "joints.servo_time_constant", 0.0, 1.0, unit="s")
-
-    def _read_prb(self, data, base_dir):
-        prb = _section(data, "prb")
-        if "dof" not in prb:
-            raise InputError("prb.dof: required (PRB degrees of freedom, e.g. 30)")
-        dof = prb["dof"]
-        if isinstance(dof, bool) or not isinstance(dof, int) or not 1 <= dof <= 200:
-            raise InputError(f"prb.dof: expected an integer in [1, 200], got {dof!r}")
-        self.prb_dof = dof
-        self.prb_file = None
-        if prb.get("file") is not None:
-            path = _resolve(prb["file"], base_dir)
-            try:
-                self.prb_file = resolve_prb(path if path.exists() else prb["file"])
-            except InputError as err:
-                raise InputError(f"prb.file: {err}") from None
-        self.prb_lengths = None
-        if prb.get("lengths") is not None:
-            low, high, count = _vector(prb["lengths"], "prb.lengths", 3)
-            if not (0.0 < low < high <= self.tube.length) or count != int(count) or count < 2:
-                raise InputError(f"prb.lengths: expected [q3_min, q3_max, count] with "
-                                 f"0 < q3_min < q3_max <= {self.tube.length!r} m and an integer "
-                                 f"count >= 2, got {prb['lengths']!r}")
-            self.prb_lengths = (low, high, int(count))
-
-    def _read_estimator(self, data):
-        estimator = _section(data, "estimator", required=False)
-        self.estimator_method = _choice(estimator.get("method", "proposed"),
-                                        "estimator.method", ESTIMATOR_METHODS)
-        self.eta = number(estimator.get("eta", 0.5), "estimator.eta", -10.0, 10.0)
-        point_contact = estimator.get("point_contact", False)
-        if not isinstance(point_contact, bool):
-            raise InputError(f"estimator.point_contact: expected true or false, got "
-                             f"{point_contact!r}")
-        self.point_contact = point_contact
-
-    def _read_environment(self, data):
-        environment = _section(data, "environment")
-        if "ke" not in environment:
-            raise InputError("environment.ke: required (wall stiffness, N/m)")
-        self.ke = number(environment["ke"], "environment.ke", *KE_RANGE, unit="N/m")
-        given = {"wall_gap", "wall_x"} & set(environment)
-        if len(given) != 1:
-            raise InputError("environment: give exactly one of wall_gap (m from the unloaded "
-                             "tip at the initial joints) or wall_x (m, world X of the surface)")
-        if "wall_x" in environment:
-            self.wall_x = number(environment["wall_x"], "environment.wall_x", unit="m")
-        else:
-            gap = number(environment["wall_gap"], "environment.wall_gap", -0.01, 0.01, unit="m")
-            self.wall_x = self.free_tip()[0] + gap
-
-    def _read_controller(self, data):
-        controller = _section(data, "controller")
-        self.working_mode = _choice(controller.get("working_mode", "case1"),
-                                    "controller.working_mode", tuple(WORKING_MODES))
-        self.architecture = _choice(controller.get("architecture", "hybrid"),
-                                    "controller.architecture", tuple(ARCHITECTURES))
-        self.rate = number(controller.get("rate", 1000.0), "controller.rate", 1.0, 1e5,
-                            unit="Hz")
-        guess = controller.get("ke_guess")
-        self.ke_guess = None if guess is None else \
-            number(guess, "controller.ke_guess", *KE_RANGE, unit="N/m")
-        self.contact_threshold = number(controller.get("contact_threshold", 2e-5),
-                                         "controller.contact_threshold", 0.0, FORCE_CEILING,
-                                         low_open=True, unit="N")
-        self.approach_speed = number(controller.get("approach_speed", 2e-4),
-                                      "controller.approach_speed", 0.0, TIP_SPEED,
-                                      low_open=True, unit="m/s")
-        weights = controller.get("joint_weights")
-        self.joint_weights = None if weights is None else \
-            np.array(_vector(weights, "controller.joint_weights", 3))
-        if self.joint_weights is not None and np.any(self.joint_weights <= 0.0):
-            raise InputError("controller.joint_weights: expected three numbers > 0")
-
-    def _read_gains(self, data):
-        gains = _section(data, "gains")
-        values = {}
-        for loop, keys in (("force", ("kp", "ki", "kd")), ("position", ("kp", "ki"))):
-            section = gains.get(loop)
-            if not isinstance(section, dict):
-                raise InputError(f"gains.{loop}: required mapping {{{', '.join(keys)}}}")
-            unknown = set(section) - set(keys)
-            if unknown:
-                raise InputError(f"gains.{loop}: unknown field(s) {sorted(unknown)}; known: "
-                                 f"{list(keys)}")
-            for key in keys:
-                if key == "kd" and key not in section:
-                    continue
-                if key not in section:
-                    raise InputError(f"gains.{loop}.{key}: required")
-                values[f"{loop}_{key}"] = number(section[key], f"gains.{loop}.{key}", 0.0)
-        values["normal_kp"] = number(gains.get("normal_kp", 0.0), "gains.normal_kp", 0.0)
-        self.gains = Gains(**values)
-
-    def _read_reference(self, data):
-        reference = _section(data, "reference")
-        for key in ("force", "position"):
-            if key not in reference:
-                raise InputError(f"reference.{key}: required trajectory")
-        force = trajectory_from_dict(reference["force"], "reference.force")
-        position = trajectory_from_dict(reference["position"], "reference.position")
-        self.reference = ReferenceTrajectories(force, position, self.free_tip()[1])
-
-    def _read_safety(self, data):
-        safety = _section(data, "safety", required=False)
-        self.safety = SafetyLimits(
-            number(safety.get("force_ceiling", FORCE_CEILING), "safety.force_ceiling", 0.0,
-                    low_open=True, unit="N"),
-            number(safety.get("tip_speed", TIP_SPEED), "safety.tip_speed", 0.0, low_open=True,
-                    unit="m/s"))
-        if self.contact_threshold >= self.safety.force_ceiling:
-            raise InputError("controller.contact_threshold: expected below safety.force_ceiling")
-        if self.approach_speed > self.safety.tip_speed:
-            raise InputError("controller.approach_speed: expected <= safety.tip_speed")
-
-    def _read_tracker(self, data):
-        tracker = _section(data, "tracker", required=False)
-        self.tracker_noise = number(tracker.get("noise", 0.0), "tracker.noise", 0.0, 0.01,
-                                     unit="m")
-        self.tracker_angle_noise = number(tracker.get("angle_noise", 0.0),
-                                           "tracker.angle_noise", 0.0, 1.0, unit="rad")
-        self.tracker_latency = number(tracker.get("latency", 0.0), "tracker.latency", 0.0,
-                                       1.0, unit="s")
-        seed = tracker.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise InputError(f"tracker.seed: expected an integer >= 0, got {seed!r}")
-        self.seed = seed
 
     # -- derived --------------------------------------------------------------------------------
     def free_tip(self):

@@ -16,7 +16,7 @@ the trajectory holds its start value.
 import math
 from dataclasses import dataclass
 
-from ctr_sim.validate import InputError, number
+from ctr_sim.validate import InputError, choice, number
 
 
 def _number(data, key, field, *, positive=False, allow_zero=True):
@@ -100,9 +100,7 @@ def trajectory_from_dict(data, field):
     if not isinstance(data, dict):
         raise InputError(f"{field}: expected a mapping with a 'type' "
                          f"({' | '.join(_TYPES)}), got {data!r}")
-    kind = data.get("type")
-    if kind not in _TYPES:
-        raise InputError(f"{field}.type: expected one of {' | '.join(_TYPES)}, got {kind!r}")
+    kind = choice(data.get("type"), f"{field}.type", _TYPES)
     cls, values, durations = _TYPES[kind]
     unknown = set(data) - {"type", *values, *durations}
     if unknown:

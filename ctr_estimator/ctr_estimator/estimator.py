@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ctr_sim.rod import DEFAULT_STEPS
-from ctr_sim.validate import InputError, number
+from ctr_sim.validate import InputError, choice, number
 
 from .continuum import ContinuumInverse
 from .prb import PRBModel, VariableLengthPRB
@@ -111,10 +111,8 @@ class ForceEstimator:
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                              f"{type(model).__name__}")
-        if method not in METHODS:
-            raise InputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
         self.model = model
-        self.method = method
+        self.method = choice(method, "method", METHODS)
         self.eta = check_eta(eta)
         self.point_contact = bool(point_contact)
         noise = np.asarray(tracker_noise, dtype=float)

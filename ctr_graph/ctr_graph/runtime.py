@@ -225,3 +225,48 @@ class BadInputGuard:
         except BadMessage as problem:
             self.drop(f"{what}: {problem}")
             return None
+
+
+class Metronome:
+    """Calls ``tick()`` every ``period`` s on absolute wall-clock deadlines, on a thread.
+
+    rclpy timers drift (the next call is due a period after the last one ran) and the
+    EventsExecutor has no guard conditions, so a thread keeps the deadlines. A deadline missed by
+    whole periods skips them (counted in ``overruns``) rather than catching up in a burst.
+    ``lock`` is held around each call.
+    """
+
+    #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
+    SWITCH_INTERVAL = 5e-4
+
+    def __init__(self, period: float, tick, lock, start: float):
+        import sys
+
+        self.period, self.tick, self.lock = period, tick, lock
+        self.overruns = 0
+        self.stopped = False
+        self._deadline = start + period
+        sys.setswitchinterval(self.SWITCH_INTERVAL)
+        self.thread = threading.Thread(target=self._run, daemon=True, name="metronome")
+        self.thread.start()
+
+    def _run(self):
+        import time
+
+        while not self.stopped:
+            wait = self._deadline - time.perf_counter()
+            if wait > 0.0:
+                time.sleep(wait)
+            with self.lock:
+                if self.stopped:
+                    return
+                late = int((time.perf_counter() - self._deadline) / self.period)
+                if late > 0:
+                    self.overruns += late
+                    self._deadline += late * self.period
+                self.tick()
+            self._deadline += self.period
+
+    def stop(self, timeout: float = 1.0) -> None:
+        self.stopped = True
+        self.thread.join(timeout)

@@ -23,7 +23,6 @@ joint limits) is dropped with one warning; the joints stay where they are.
 """
 import json
 import math
-import sys
 import threading
 import time
 
@@ -36,27 +35,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ctr_graph import rowlog, runtime, topics, wire
+from ctr_graph.startgate import StartGate
 from ctr_interfaces.msg import LoopTiming
 
 from .plant import SimulatedRobot
 from .tube import load_tube
-from .validate import InputError
 
 #: Ticks after which an unanswered tick counts as missed.
 ANSWER_WINDOW = 50
 TIMING_PERIOD = 0.1  # s of wall time between LoopTiming messages
-
-
-def _requirements(entries, name):
-    """Parse ["topic=count", ...] into [(topic, count)]."""
-    parsed = []
-    for entry in entries:
-        topic, _, count = entry.partition("=")
-        if not topic.startswith("/") or not count.isdigit():
-            raise InputError(f"parameter {name}: expected entries 'topic=count' with an absolute "
-                             f"topic and an integer count, got {entry!r}")
-        parsed.append((topic, int(count)))
-    return parsed
 
 
 class SimulatorNode(Node):
@@ -107,7 +94,7 @@ class SimulatorNode(Node):
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
         self.repeats = 0                # start-up repeats of tick 0's measurements
         self._last_publish_wall = None
-        self.counts = {"missed_unanswered": 0, "missed_overrun": 0, "late": 0,
+        self.counts = {"missed_unanswered": 0, "late": 0,
                        "dropped_setpoints": 0, "setpoints": 0, "lockstep_timeouts": 0}
         self._timing_mark = (None, 0)
         self._shape_every = max(1, int(round(self.rate / self.shape_rate))) \
@@ -119,12 +106,17 @@ class SimulatorNode(Node):
         self.metronome = None
         self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
+        self.gate = StartGate(
+            self, self.required_subscriptions, self.required_publishers,
+            own_publishers={topics.JOINT_STATES: self.joint_pub, topics.TIP_POSE: self.pose_pub,
+                            topics.TRUE_WRENCH: self.wrench_pub,
+                            topics.TRUE_TIP_POSE: self.true_pose_pub, topics.CLOCK: self.clock_pub},
+            own_subscriptions={topics.JOINT_SETPOINT: self.setpoint_sub})
         self.cpu_at_start = time.process_time()
         self.get_logger().info(
             f"{self.mode} at {self.rate:g} Hz, wall_x = {self.wall_x:.6g} m, "
             f"k_e = {self.ke:g} N/m, joints {np.round(self.initial_joints, 6).tolist()}; "
-            f"waiting for {len(self.required_subscriptions) + len(self.required_publishers)} "
-            "graph connections")
+            f"waiting for {len(self.gate)} graph connections")
 
     # -- parameters -----------------------------------------------------------------------------
     def _declare_parameters(self):
@@ -166,14 +158,12 @@ class SimulatorNode(Node):
                                   high=1000.0, unit="Hz")
         self.shape_points = declare("shape_points", 32, "stations along the tube shape", low=2,
                                     high=1000)
-        self.required_subscriptions = _requirements(declare(
+        self.required_subscriptions = declare(
             "required_subscriptions", Parameter.Type.STRING_ARRAY,
-            "start when each topic has this many subscriptions ('topic=count')"),
-            "required_subscriptions")
-        self.required_publishers = _requirements(declare(
+            "start when each topic has this many subscriptions ('topic=count')")
+        self.required_publishers = declare(
             "required_publishers", Parameter.Type.STRING_ARRAY,
-            "start when each topic has this many publishers ('topic=count')"),
-            "required_publishers")
+            "start when each topic has this many publishers ('topic=count')")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
         self.truth_file = declare("truth_log", "", "log the true force, tip, joints and setpoint "
                                   "per tick here (ctr_graph.rowlog.TRUTH_LOG), for the evaluation")
@@ -189,26 +179,8 @@ class SimulatorNode(Node):
         LoopTiming(latency_p50=float(np.percentile(np.zeros(2), [50, 99])[0]))
 
     # -- start ----------------------------------------------------------------------------------
-    def _connections_missing(self):
-        own = {topics.JOINT_STATES: self.joint_pub, topics.TIP_POSE: self.pose_pub,
-               topics.TRUE_WRENCH: self.wrench_pub, topics.TRUE_TIP_POSE: self.true_pose_pub,
-               topics.CLOCK: self.clock_pub}
-        missing = []
-        for topic, count in self.required_subscriptions:
-            # our own writers know what matched them; other topics from the graph
-            have = own[topic].get_subscription_count() if topic in own else \
-                self.count_subscribers(topic)
-            if have < count:
-                missing.append(f"{topic} subscriptions {have}/{count}")
-        for topic, count in self.required_publishers:
-            have = self.setpoint_sub.get_publisher_count() if topic == topics.JOINT_SETPOINT \
-                else self.count_publishers(topic)
-            if have < count:
-                missing.append(f"{topic} publishers {have}/{count}")
-        return missing
-
     def _try_start(self):
-        if self._connections_missing():
+        if self.gate.missing():
             return
         self.destroy_timer(self.start_timer)
         self.start_timer = None
@@ -217,8 +189,7 @@ class SimulatorNode(Node):
         self._publish_tick()
         # Tick 0 is answered before the clock starts: then every node is up and spinning and
         # every link matched, and no real-time tick goes unheard while they start.
-        self.awaiting_first_answer = any(topic == topics.JOINT_SETPOINT
-                                         for topic, _ in self.required_publishers)
+        self.awaiting_first_answer = self.gate.waits_for(topics.JOINT_SETPOINT)
         self.get_logger().info("graph connected" + (": waiting for the answer to tick 0"
                                                     if self.awaiting_first_answer else ""))
         self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4),
@@ -235,30 +206,10 @@ class SimulatorNode(Node):
         if self.mode == "realtime":
             self.destroy_timer(self.tick_timer)
             self.tick_timer = None
-            # rclpy timers drift (the next call is due a period after the last one ran) and the
-            # EventsExecutor has no guard conditions: a thread keeps the deadlines
-            sys.setswitchinterval(5e-4)  # the metronome waits at most this for the GIL
-            self.metronome = threading.Thread(target=self._metronome, daemon=True,
-                                              name="metronome")
-            self.metronome.start()
+            self.metronome = runtime.Metronome(self.dt, self._advance, self.lock,
+                                               self.started_wall)
 
     # -- ticks ----------------------------------------------------------------------------------
-    def _metronome(self):
-        deadline = self.started_wall + self.dt
-        while not self.done:
-            wait = deadline - time.perf_counter()
-            if wait > 0.0:
-                time.sleep(wait)
-            with self.lock:
-                if self.done:
-                    return
-                late = int((time.perf_counter() - deadline) / self.dt)
-                if late > 0:  # whole periods passed: they are lost, not caught up in a burst
-                    self.counts["missed_overrun"] += late
-                    deadline += late * self.dt
-                self._advance()
-            deadline += self.dt
-
     def _watchdog(self):
         with self.lock:
             self._watchdog_locked()
@@ -401,8 +352,15 @@ class SimulatorNode(Node):
                 "latency_p50": latencies.percentile(50), "latency_p99": latencies.percentile(99),
                 "latency_max": latencies.max if latencies.count else None,
                 "answered": latencies.count,
-                "missed_cycles": self.counts["missed_unanswered"] + self.counts["missed_overrun"],
-                **self.counts}
+                "missed_cycles": self._missed(), **self.counts,
+                "missed_overrun": self._overruns()}
+
+    def _overruns(self):
+        return 0 if self.metronome is None else self.metronome.overruns
+
+    def _missed(self):
+        """Ticks never answered, and periods the simulator itself was late for."""
+        return self.counts["missed_unanswered"] + self._overruns()
 
     def _publish_timing(self):
         with self.lock:
@@ -414,8 +372,7 @@ class SimulatorNode(Node):
         self._timing_mark = (now, self.tick)
         window, self.window = np.array(self.window), []
         msg = LoopTiming(mode=self.mode, ticks=self.tick + 1,
-                         missed_cycles=self.counts["missed_unanswered"] +
-                         self.counts["missed_overrun"], late_cycles=self.counts["late"],
+                         missed_cycles=self._missed(), late_cycles=self.counts["late"],
                          dropped_setpoints=self.counts["dropped_setpoints"])
         wire.to_stamp(self.plant.state.time, msg.header.stamp)
         msg.rate = (self.tick - mark_tick) / (now - mark_wall) if now > mark_wall else 0.0
@@ -431,6 +388,8 @@ class SimulatorNode(Node):
         if self.done:
             return
         self.done = self.completed = True
+        if self.metronome is not None:
+            self.metronome.stopped = True   # it may be the caller: stopped, joined on close
         self.get_logger().info(f"duration reached: {self.tick + 1} ticks, t = "
                                f"{self.plant.state.time:.6g} s")
 
@@ -446,7 +405,7 @@ class SimulatorNode(Node):
         """Stop ticking, write the statistics and logs (if asked) and destroy the node."""
         self.done = True
         if self.metronome is not None:
-            self.metronome.join(1.0)
+            self.metronome.stop()
         if self.stats_file:
             stats = {"node": self.NODE_NAME,
                      "cpu_time_running_s": time.process_time() - self.cpu_at_start,

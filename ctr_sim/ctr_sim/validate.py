@@ -32,6 +32,14 @@ def number(value, field, low=-math.inf, high=math.inf, *, low_open=False, unit="
     return result
 
 
+def choice(value, field: str, choices):
+    """``value`` if it is one of ``choices``; else an InputError naming ``field`` and them."""
+    if value not in choices:
+        raise InputError(f"{field}: expected one of {' | '.join(map(str, choices))}, "
+                         f"got {value!r}")
+    return value
+
+
 def read_yaml(path, build):
     """Load the YAML file at ``path`` and return ``build(data)``; errors start with the path."""
     import yaml

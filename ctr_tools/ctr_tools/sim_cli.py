@@ -1,7 +1,6 @@
 """``ctr sim run``, ``ctr sim list`` and ``ctr reproduce`` (registered by ctr_controller.cli)."""
+from ctr_estimator.estimator import METHODS
 from ctr_tools.cli_util import InputError, add_json_flag, emit
-
-ESTIMATORS = ("proposed", "constant", "prb_statics", "continuum")
 
 
 def register(subparsers):
@@ -21,7 +20,7 @@ def register(subparsers):
     run.add_argument("--out", required=True, help="output directory")
     run.add_argument("--duration", type=float, default=None,
                      help="simulated time in s (default: the scenario's)")
-    run.add_argument("--estimator", choices=ESTIMATORS, default=None,
+    run.add_argument("--estimator", choices=METHODS, default=None,
                      help="override the scenario's force estimator")
     run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(run)
