@@ -41,14 +41,26 @@ def choice(value, field: str, choices):
 
 
 def read_yaml(path, build):
-    """Load the YAML file at ``path`` and return ``build(data)``; errors start with the path."""
+    """Load the YAML file at ``path`` and return ``build(data)``; errors start with the path.
+
+    A directory, a missing file, bytes that are not UTF-8 text and text that is not YAML are
+    refused with one line naming the file (``InputError``).
+    """
     import yaml
 
-    with open(path, encoding="utf-8") as stream:
-        try:
+    try:
+        with open(path, encoding="utf-8") as stream:
             data = yaml.safe_load(stream)
-        except yaml.YAMLError as err:
-            raise InputError(f"{path}: not valid YAML ({err})") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, expected a YAML file") from None
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except UnicodeDecodeError as err:
+        raise InputError(f"{path}: not a YAML text file (byte {err.start} is not UTF-8)") \
+            from None
+    except yaml.YAMLError as err:
+        reason = " ".join(str(err).split())
+        raise InputError(f"{path}: not valid YAML ({reason})") from None
     try:
         return build(data)
     except InputError as err:

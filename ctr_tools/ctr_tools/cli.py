@@ -1,9 +1,8 @@
 """The ``ctr`` command. Each verb module registers its subcommands; heavy imports happen inside."""
-import argparse
 import importlib
 import sys
 
-from ctr_tools.cli_util import run
+from ctr_tools.cli_util import Parser, run
 
 # Modules exposing ``register(subparsers)``; handlers via ``parser.set_defaults(func=...)``.
 SUBCOMMAND_MODULES = (
@@ -17,9 +16,11 @@ SUBCOMMAND_MODULES = (
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="ctr", description="Model, sense and control a planar concentric-tube robot.")
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    # every subparser is a Parser too (add_subparsers takes the class of its parser)
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                       parser_class=Parser)
     for name in SUBCOMMAND_MODULES:
         importlib.import_module(name).register(subparsers)
     return parser

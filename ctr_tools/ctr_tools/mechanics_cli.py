@@ -1,7 +1,7 @@
 """``ctr rod``, ``ctr contact`` and ``ctr demo``: the mechanics from the command line."""
 import math
 
-from ctr_tools.cli_util import add_json_flag, emit
+from ctr_tools.cli_util import add_json_flag, emit, finite_float, output_dir
 
 
 def register(subparsers):
@@ -9,9 +9,10 @@ def register(subparsers):
         "rod", help="solve the tip-loaded rod BVP (Eq. 2.3)",
         description="Solve a tube clamped at its base under a tip force and moment (base frame).")
     rod.add_argument("tube", help="tube YAML file or shipped tube name (e.g. ctr_inner)")
-    rod.add_argument("--fx", type=float, default=0.0, help="tip force along x in N")
-    rod.add_argument("--fy", type=float, default=0.0, help="tip force along y in N")
-    rod.add_argument("--mt", type=float, default=0.0, help="tip moment in N m (CCW positive)")
+    rod.add_argument("--fx", type=finite_float, default=0.0, help="tip force along x in N")
+    rod.add_argument("--fy", type=finite_float, default=0.0, help="tip force along y in N")
+    rod.add_argument("--mt", type=finite_float, default=0.0,
+                     help="tip moment in N m (CCW positive)")
     rod.add_argument("--points", type=int, default=0,
                      help="also return the shape at this many equally spaced arc lengths")
     rod.add_argument("--steps", type=int, default=None, help="RK4 steps over the tube")
@@ -23,11 +24,13 @@ def register(subparsers):
         description="Robot of Fig. 4.1 (shaft through the entry port, curved tube) against a "
                     "frictionless plate X = wall_x on a spring k_e; world frame at the port.")
     contact.add_argument("tube", help="tube YAML file or shipped tube name")
-    contact.add_argument("--q1", type=float, required=True, help="insertion: shaft end to port, m")
-    contact.add_argument("--q2", type=float, required=True, help="shaft angle from +X, rad")
-    contact.add_argument("--q3", type=float, required=True, help="exposed tube length, m")
-    contact.add_argument("--wall-x", type=float, required=True, help="wall free surface X, m")
-    contact.add_argument("--ke", type=float, required=True, help="wall stiffness, N/m")
+    contact.add_argument("--q1", type=finite_float, required=True,
+                         help="insertion: shaft end to port, m")
+    contact.add_argument("--q2", type=finite_float, required=True, help="shaft angle from +X, rad")
+    contact.add_argument("--q3", type=finite_float, required=True, help="exposed tube length, m")
+    contact.add_argument("--wall-x", type=finite_float, required=True,
+                         help="wall free surface X, m")
+    contact.add_argument("--ke", type=finite_float, required=True, help="wall stiffness, N/m")
     add_json_flag(contact)
     contact.set_defaults(func=_contact)
 
@@ -90,8 +93,6 @@ def _contact(args):
 
 def _demo(args):
     """Mechanics demo: shapes of the Table 2.4 tube under tip loads and pressed on a wall."""
-    from pathlib import Path
-
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -101,7 +102,7 @@ def _demo(args):
     from ctr_sim.rod import solve_rod
     from ctr_sim.tube import inner_tube
 
-    out = Path(args.out)
+    out = output_dir(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     tube = inner_tube()
     s = np.linspace(0.0, tube.length, 60)

@@ -1,8 +1,7 @@
 """``ctr prb fit`` and ``ctr prb estimate``: fit a PRB model to a tube, estimate tip wrenches."""
 import argparse
-import re
 
-from ctr_tools.cli_util import InputError, add_json_flag, emit
+from ctr_tools.cli_util import InputError, add_json_flag, emit, finite_float, output_file
 
 
 def register(subparsers):
@@ -17,7 +16,7 @@ def register(subparsers):
                     "model (with the tube) to YAML. Loads: --forces F0:F1:NF (N, magnitudes), "
                     "--angles NA (directions on [0, 2 pi)), --moments M0:M1:NM (N m).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    fit.add_argument("tube", help="tube YAML (see ctr_sim.tube)")
+    fit.add_argument("tube", help="tube YAML file or shipped tube name (e.g. ctr_inner)")
     fit.add_argument("--dof", type=int, required=True, help="PRB degrees of freedom n >= 1")
     fit.add_argument("--forces", default="0:0.0075:11", help="force magnitudes START:STOP:COUNT, N")
     fit.add_argument("--angles", default="20", help="number of force directions on [0, 2 pi)")
@@ -41,22 +40,21 @@ def register(subparsers):
                     "(measured tip pose minus the unloaded tip pose, base frame).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     estimate.add_argument("model", help="model YAML written by 'ctr prb fit -o'")
-    estimate.add_argument("--dx", type=float, default=None, help="tip deflection along x, m")
-    estimate.add_argument("--dy", type=float, default=None, help="tip deflection along y, m")
-    estimate.add_argument("--dtheta", type=float, default=None, help="tip rotation, rad")
+    estimate.add_argument("--dx", type=finite_float, default=None, help="tip deflection along x, m")
+    estimate.add_argument("--dy", type=finite_float, default=None, help="tip deflection along y, m")
+    estimate.add_argument("--dtheta", type=finite_float, default=None, help="tip rotation, rad")
     estimate.add_argument("--deflections", default=None,
                           help="CSV with header dx,dy,dtheta: one deflection a row")
-    estimate.add_argument("--q3", type=float, default=None,
+    estimate.add_argument("--q3", type=finite_float, default=None,
                           help="exposed length in m (default: the model's length, or the top "
                                "of a variable-length model's range)")
     estimate.add_argument("--method", default="proposed",
                           choices=("proposed", "constant", "prb_statics", "continuum"))
-    estimate.add_argument("--eta", type=float, default=0.5, help="tuning variable of Eq. (3.6)")
+    estimate.add_argument("--eta", type=finite_float, default=0.5,
+                          help="tuning variable of Eq. (3.6)")
     estimate.add_argument("--point-contact", action="store_true",
                           help="the load is a contact force with m = 0: fit (fx, fy) only")
     add_json_flag(estimate)
-    # let "--dx -1e-4" through: argparse's own pattern only knows plain negative decimals
-    estimate._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
     estimate.set_defaults(func=_estimate)
 
 
@@ -66,9 +64,10 @@ def _fit(args):
     from ctr_estimator.loads import LoadGrid, parse_range
     from ctr_estimator.prb import fit_prb, fit_variable_length
     from ctr_estimator.prb_io import save_prb
-    from ctr_sim.tube import Tube
+    from ctr_sim.tube import load_tube
 
-    tube = Tube.from_yaml(args.tube)
+    output_file(args.output, "-o/--output", (".yaml", ".yml"))  # before the fit, not after
+    tube = load_tube(args.tube)
     loads = LoadGrid.from_spec(args.forces, args.angles, args.moments)
     info = {"loads": loads.describe(), "forces": args.forces, "angles": int(args.angles),
             "moments": args.moments}

@@ -1,6 +1,6 @@
 """``ctr sim run``, ``ctr sim list`` and ``ctr reproduce`` (registered by ctr_controller.cli)."""
 from ctr_estimator.estimator import METHODS
-from ctr_tools.cli_util import InputError, add_json_flag, emit
+from ctr_tools.cli_util import InputError, add_json_flag, emit, finite_float, output_dir
 
 
 def register(subparsers):
@@ -18,7 +18,7 @@ def register(subparsers):
                     "from evaluation.settle_time after the first contact.")
     run.add_argument("scenario", help="shipped scenario name (see `ctr sim list`) or YAML path")
     run.add_argument("--out", required=True, help="output directory")
-    run.add_argument("--duration", type=float, default=None,
+    run.add_argument("--duration", type=finite_float, default=None,
                      help="simulated time in s (default: the scenario's)")
     run.add_argument("--estimator", choices=METHODS, default=None,
                      help="override the scenario's force estimator")
@@ -43,16 +43,15 @@ def register(subparsers):
 
 def _run(args):
     import json
-    from pathlib import Path
 
     from ctr_controller.closed_loop import plot, run_scenario, write_csv
 
     if args.duration is not None and not args.duration > 0.0:
         raise InputError(f"--duration: expected a time > 0 in s, got {args.duration!r}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(args.out, "--out")
     result = run_scenario(args.scenario, duration=args.duration,
                           progress=not args.no_progress, estimator_method=args.estimator)
+    out.mkdir(parents=True, exist_ok=True)
     name = result.scenario.name
     csv_path, png_path, json_path = (out / f"{name}.{ext}" for ext in ("csv", "png", "json"))
     write_csv(result, csv_path)
