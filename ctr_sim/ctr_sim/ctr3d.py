@@ -17,6 +17,7 @@ frame at s = 0 is the base frame turned by alpha_i about z. Loads are in the bas
 """
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -152,6 +153,13 @@ def required_steps(robot, length, force, moment) -> int:
     return 4 * math.ceil(length * curvature / MAX_STEP_ANGLE / 4)
 
 
+@lru_cache(maxsize=256)
+def _kernel_table(robot, beta):
+    table = robot.kernel_table(beta)
+    table.flags.writeable = False
+    return table
+
+
 def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None,
                  steps=DEFAULT_STEPS) -> Problem:
     """Check the inputs and build the grid; errors name the argument."""
@@ -164,7 +172,7 @@ def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None
     wrench = np.zeros(6) if wrench is None else _vector(wrench, 6, "wrench", "N and N m")
     if not isinstance(steps, (int, np.integer)) or steps < 4:
         raise InputError(f"steps: expected an integer >= 4, got {steps!r}")
-    table = robot.kernel_table(beta)
+    table = _kernel_table(robot, tuple(beta))
     ends = table[:, kernels.END]
     tip_tube = int(np.argmax(ends))  # ties: the innermost of them carries the tip
     length = float(ends[tip_tube])
@@ -191,24 +199,24 @@ def _newton(problem, alpha, load_fraction, x0, xtol):
             load_fraction * problem.moment, problem.point_s, load_fraction * problem.point_f,
             x0, problem.scale_moment, xtol, MAX_ITERATIONS)
     except np.linalg.LinAlgError:
-        return x0, False, 1
-    return x, bool(ok), int(shots)
+        return x0, False, 1, None
+    return x, bool(ok), int(shots), y
 
 
 def _march(solve_at, x):
     """Natural-parameter continuation over t in (0, 1] with step halving and doubling."""
-    t, dt, shots = 0.0, 0.5, 0
+    t, dt, shots, y = 0.0, 0.5, 0, None
     while t < 1.0:
         t_next = min(1.0, t + dt)
-        x_next, ok, used = solve_at(t_next, x)
+        x_next, ok, used, y_next = solve_at(t_next, x)
         shots += used
         if ok:
-            t, x, dt = t_next, x_next, min(2.0 * dt, 0.5)
+            t, x, y, dt = t_next, x_next, y_next, min(2.0 * dt, 0.5)
         else:
             dt *= 0.5
             if dt < 1.0 / MAX_CONTINUATION:
-                return x, False, shots, t
-    return x, True, shots, 1.0
+                return x, False, shots, t, y
+    return x, True, shots, 1.0, y
 
 
 def _aligned_alpha(problem):
@@ -220,38 +228,43 @@ def _aligned_alpha(problem):
 
 def _solve_unknowns(problem, x0, xtol):
     """Newton from ``x0``; else continuation in alpha (no load) and then in load."""
-    x, ok, shots = _newton(problem, problem.alpha, 1.0, x0, xtol)
+    x, ok, shots, y = _newton(problem, problem.alpha, 1.0, x0, xtol)
     if ok:
-        return x, True, shots, "none", ""
+        return x, True, shots, "none", "", y
     start, target = _aligned_alpha(problem)
     zero = np.zeros_like(x0)  # exact with the tubes aligned and no load: m = 0, no torsion
-    x, ok, used, t = _march(lambda t, x: _newton(problem, start + t * (target - start), 0.0, x,
-                                                 xtol), zero)
+    x, ok, used, t, _ = _march(lambda t, x: _newton(problem, start + t * (target - start), 0.0,
+                                                    x, xtol), zero)
     shots += used
     if not ok:
         return x, False, shots, "alpha", (
             f"no solution connected to the unloaded aligned tubes: continuation in alpha stopped "
-            f"at {t:.3f} of the way (the tubes may snap there; see stability)")
-    x, ok, used, t = _march(lambda t, x: _newton(problem, target, t, x, xtol), x)
+            f"at {t:.3f} of the way (the tubes may snap there; see stability)"), None
+    x, ok, used, t, y = _march(lambda t, x: _newton(problem, target, t, x, xtol), x)
     shots += used
     if not ok:
         return x, False, shots, "alpha and load", (
             f"no solution connected to the unloaded one: continuation in load stopped at "
-            f"{t:.3f} of the load")
-    return x, True, shots, "alpha and load", ""
+            f"{t:.3f} of the load"), None
+    return x, True, shots, "alpha and load", "", y
+
+
+_NO_FORCE, _NO_POINTS, _NO_POINT_FORCES, _NO_COLUMNS = (np.zeros(3), np.zeros(0), np.zeros((0, 3)),
+                                                       np.zeros((0, 3)))
 
 
 def _initial_guess(problem):
     """Base moment of the tip wrench carried rigidly by the unloaded shape (exact as load -> 0)."""
     nt = problem.alpha.size
-    col_dn = np.zeros((2 + nt, 3))
-    y0 = kernels.initial_state(problem.table, problem.alpha, np.zeros(2 + nt), 0)
-    free = kernels.shoot(problem.grid, problem.table, y0, np.zeros(3), problem.point_s,
-                         problem.point_f * 0.0, col_dn, np.empty((0, kernels.state_size(nt))))
+    size = kernels.state_size(nt)
+    y0 = kernels.initial_state(problem.table, problem.alpha, np.zeros(2 + nt), 0)[:size]
+    free = kernels.shoot(problem.grid, problem.table, y0, _NO_FORCE, _NO_POINTS,
+                         _NO_POINT_FORCES, _NO_COLUMNS, np.empty((0, size)))
+    force = problem.force + problem.point_f.sum(axis=0)  # point forces: lever of the tip too
     lever = free[:3]
-    moment = problem.moment + np.cross(lever, problem.force)
-    moment += sum(np.cross(lever * s / problem.length, f)
-                  for s, f in zip(problem.point_s, problem.point_f))
+    moment = problem.moment + np.array([lever[1] * force[2] - lever[2] * force[1],
+                                        lever[2] * force[0] - lever[0] * force[2],
+                                        lever[0] * force[1] - lever[1] * force[0]])
     x = np.zeros(2 + nt)
     x[:2] = moment[:2]
     x[2 + problem.tip_tube] = moment[2] / problem.table[problem.tip_tube, kernels.GJ]
@@ -372,27 +385,33 @@ def solve_ctr3d(robot: SpatialRobot, alpha, beta, wrench=None, *, point_forces=N
     problem = make_problem(robot, alpha, beta, wrench, point_forces, s_eval, steps)
     nt = problem.alpha.size
     x0 = _initial_guess(problem) if guess is None else _vector(guess, 2 + nt, "guess", "N m, 1/m")
-    x, ok, shots, continuation, message = _solve_unknowns(problem, x0, xtol)
+    x, ok, shots, continuation, message, y = _solve_unknowns(problem, x0, xtol)
     if not ok:
         return _nan_solution(nt, message, shots, continuation)
-    extra = 3 if compliance else 0
-    col_dn = np.zeros((2 + nt + extra, 3))
-    col_dn[2 + nt:] = np.eye(3)[:extra]
-    path = np.empty((problem.grid.size, kernels.state_size(nt)))
-    y = kernels.shoot(problem.grid, problem.table,
-                      kernels.initial_state(problem.table, problem.alpha, x, extra),
-                      problem.force, problem.point_s, problem.point_f, col_dn, path)
+    if s_eval is not None or compliance:
+        # one more shot for the shape or the load columns; else Newton's last shot is the answer
+        extra = 3 if compliance else 0
+        col_dn = np.zeros((2 + nt + extra, 3))
+        col_dn[2 + nt:] = np.eye(3)[:extra]
+        path = np.empty((problem.grid.size, kernels.state_size(nt)))
+        y = kernels.shoot(problem.grid, problem.table,
+                          kernels.initial_state(problem.table, problem.alpha, x, extra),
+                          problem.force, problem.point_s, problem.point_f, col_dn, path)
+        shots += 1
+        positions = path[problem.index, :3].copy()
+    else:
+        positions = y[None, :3].copy()
     report = stability_report(problem, y) if stability else None
-    base = path[0]
+    base_moment = np.array([x[0], x[1], problem.table[:, kernels.GJ] @ x[2:]])
     twist = y[kernels.BASE:kernels.BASE + nt] - problem.alpha
     tip_rotation = _tip_rotation(y, problem.tip_tube, nt)
     base_force = problem.force + problem.point_f.sum(axis=0)
     points = problem.grid[problem.index]
     return Ctr3dSolution(
-        True, "converged", shots + 1, y[:3].copy(), tip_rotation, quaternion(tip_rotation),
-        np.concatenate((base_force, base[12:15])), twist, x,
+        True, "converged", shots, y[:3].copy(), tip_rotation, quaternion(tip_rotation),
+        np.concatenate((base_force, base_moment)), twist, x,
         stable=None if report is None else report.stable, stability=report,
-        continuation=continuation, s=points, positions=path[problem.index, :3].copy(),
+        continuation=continuation, s=points, positions=positions,
         sections=(points[:, None] <= problem.table[:, kernels.END][None, :] + 1e-12 * problem.length
                   ).sum(axis=1),
         compliance=_compliance(problem, y) if compliance else None)
