@@ -12,18 +12,27 @@ from typing import Iterator
 
 from ctr_tools.cli_util import InputError, emit
 
+REINDEX_HINT = "`ctr bag reindex` rebuilds a bag whose recorder was killed"
+
+
+def _damaged(path, what, err, hint="") -> InputError:
+    reason = " ".join(str(err).split()) or type(err).__name__
+    return InputError(f"bag {str(path)!r}: {what} ({reason}){hint}")
+
 
 def check_bag(path) -> Path:
     """``path`` as a Path if it is a rosbag2 directory that was closed; clear errors otherwise."""
     path = Path(path)
     if not path.is_dir():
-        raise InputError(f"bag {str(path)!r}: no such directory")
+        what = "is a file, expected a bag directory" if path.exists() else "no such directory"
+        raise InputError(f"bag {str(path)!r}: {what}")
     if not (path / "metadata.yaml").is_file():
         stray = sorted(p.name for p in path.glob("*.mcap")) + sorted(
             p.name for p in path.glob("*.db3")
         )
         hint = (
-            f"; it holds {', '.join(stray)}: the recording was not closed (killed?)"
+            f"; it holds {', '.join(stray)}: the recording was not closed (killed?); "
+            f"{REINDEX_HINT}"
             if stray
             else ""
         )
@@ -31,29 +40,52 @@ def check_bag(path) -> Path:
     return path
 
 
-def bag_summary(path) -> dict:
-    """What ``ros2 bag info`` shows, as a dict in SI units (times in s since the epoch)."""
+def read_metadata(path) -> dict:
+    """The ``rosbag2_bagfile_information`` of bag ``path``, checked for what the readers need."""
     import yaml
-    from rosbags.rosbag2 import Reader
 
     path = check_bag(path)
-    info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        info = info["rosbag2_bagfile_information"]
+        files = [str(name) for name in info["relative_file_paths"]]
+        fields = (info["storage_identifier"], int(info["version"]), int(info["message_count"]))
+    except (yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
+        raise _damaged(path, "metadata.yaml is not rosbag2 metadata", err,
+                       f"; {REINDEX_HINT}") from None
+    if not files or fields[0] not in ("mcap", "sqlite3"):
+        raise InputError(f"bag {str(path)!r}: metadata.yaml names no MCAP or SQLite3 files")
+    for name in files:
+        if not (path / name).is_file():
+            raise InputError(f"bag {str(path)!r}: metadata.yaml names {name}, which is missing")
+    return info
+
+
+def bag_summary(path) -> dict:
+    """What ``ros2 bag info`` shows, as a dict in SI units (times in s since the epoch)."""
+    from rosbags.rosbag2 import Reader
+
+    info = read_metadata(path)
+    path = Path(path)
     files = [path / name for name in info["relative_file_paths"]]
-    with Reader(path) as reader:
-        topics = {}
-        for conn in reader.connections:  # one topic may have several connections (QoS or type)
-            entry = topics.setdefault(
-                conn.topic,
-                {
-                    "name": conn.topic,
-                    "type": conn.msgtype,
-                    "count": 0,
-                    "serialization_format": conn.ext.serialization_format,
-                },
-            )
-            entry["count"] += conn.msgcount
-        count = reader.message_count
-        start, end = (reader.start_time, reader.end_time) if count else (0, 0)
+    try:
+        with Reader(path) as reader:
+            topics = {}
+            for conn in reader.connections:  # one topic may have several connections
+                entry = topics.setdefault(
+                    conn.topic,
+                    {
+                        "name": conn.topic,
+                        "type": conn.msgtype,
+                        "count": 0,
+                        "serialization_format": conn.ext.serialization_format,
+                    },
+                )
+                entry["count"] += conn.msgcount
+            count = reader.message_count
+            start, end = (reader.start_time, reader.end_time) if count else (0, 0)
+    except Exception as err:  # rosbags fails anywhere on a damaged file (lengths, UTF-8, ...)
+        raise _damaged(path, "cannot be read: truncated or corrupt", err) from None
     return {
         "path": str(path),
         "files": [f.name for f in files],
@@ -67,6 +99,26 @@ def bag_summary(path) -> dict:
         "messages": count,
         "topics": sorted(topics.values(), key=lambda t: t["name"]),
     }
+
+
+def verify_bag(path, summary: dict) -> None:
+    """Read and decode every message of the bag; a damaged one is an InputError naming it.
+
+    The summary (index, metadata) of a bag can be intact while its data is not: ``bag info``
+    reads the data too, so that it does not call a bag good that ``bag plot`` cannot read.
+    """
+    from tqdm import tqdm
+
+    counts = dict.fromkeys((t["name"] for t in summary["topics"]), 0)
+    messages = tqdm(read_topics(path, list(counts)), total=summary["messages"], unit="msg",
+                    desc="checking", unit_scale=True, disable=None, leave=False, mininterval=0.5)
+    for topic, _stamp, _msg in messages:
+        counts[topic] += 1
+    for entry in summary["topics"]:
+        if counts[entry["name"]] != entry["count"]:
+            raise InputError(
+                f"bag {str(path)!r}: {entry['name']} has {counts[entry['name']]} readable "
+                f"messages, the index says {entry['count']}: the file is damaged")
 
 
 def _when(t_s: float) -> str:
@@ -108,6 +160,7 @@ def bag_info_text(s: dict) -> str:
 
 def bag_info(args) -> int:
     summary = bag_summary(args.bag)
+    verify_bag(args.bag, summary)
     emit(args, summary, bag_info_text(summary))
     return 0
 
@@ -121,7 +174,15 @@ def read_topics(path, topics) -> Iterator[tuple[str, int, object]]:
     from rosbags.typesys import Stores, get_typestore
 
     path = check_bag(path)
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        connections = [c for c in reader.connections if c.topic in set(topics)]
-        for conn, timestamp, raw in reader.messages(connections=connections):
-            yield conn.topic, timestamp, reader.deserialize(raw, conn.msgtype)
+    wanted = set(topics)
+    done = 0
+    try:
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            connections = [c for c in reader.connections if c.topic in wanted]
+            for conn, timestamp, raw in reader.messages(connections):
+                message = reader.deserialize(raw, conn.msgtype)
+                yield conn.topic, timestamp, message
+                done += 1
+    except Exception as err:  # rosbags fails anywhere on a damaged file (lengths, UTF-8, ...)
+        raise _damaged(path, f"cannot be read after {done} messages: truncated or corrupt",
+                       err) from None
