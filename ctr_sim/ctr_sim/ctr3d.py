@@ -144,13 +144,13 @@ def _point_forces(point_forces, length):
     return np.minimum(rows[:, 0], length), np.ascontiguousarray(rows[:, 1:])
 
 
-def required_steps(robot, length, force, moment) -> int:
+def required_steps(robot, length, force, moment, step_angle=MAX_STEP_ANGLE) -> int:
     """RK4 steps over ``length`` that resolve the precurvature and a load of this size."""
     ei_min = min(t.flexural_rigidity for t in robot.tubes)
     precurvature = max([0.0] + [1.0 / min(t.radius_base, t.radius_tip) for t in robot.tubes
                                 if not t.is_straight])
     curvature = precurvature + moment / ei_min + math.sqrt(force / ei_min)
-    return 4 * math.ceil(length * curvature / MAX_STEP_ANGLE / 4)
+    return 4 * math.ceil(length * curvature / step_angle / 4)
 
 
 @lru_cache(maxsize=256)
@@ -161,7 +161,7 @@ def _kernel_table(robot, beta):
 
 
 def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None,
-                 steps=DEFAULT_STEPS) -> Problem:
+                 steps=DEFAULT_STEPS, step_angle=MAX_STEP_ANGLE) -> Problem:
     """Check the inputs and build the grid; errors name the argument."""
     if not isinstance(robot, SpatialRobot):
         raise InputError(f"robot: expected a SpatialRobot, got {type(robot).__name__}")
@@ -178,8 +178,10 @@ def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None
     length = float(ends[tip_tube])
     point_s, point_f = _point_forces(point_forces, length)
     load = np.abs(wrench[:3]).sum() + np.abs(point_f).sum()
+    if not (isinstance(step_angle, (int, float)) and 0.0 < step_angle <= 1.0):
+        raise InputError(f"step_angle: expected a number in (0, 1] rad, got {step_angle!r}")
     steps = max(steps, required_steps(robot, length, load,
-                                      np.abs(wrench[3:]).sum() + load * length))
+                                      np.abs(wrench[3:]).sum() + load * length, step_angle))
     knots = np.concatenate((table[:, kernels.CURVE_START], ends, point_s))
     knots = knots[(knots > 0.0) & (knots < length)]
     requested = np.zeros(0) if s_eval is None else np.asarray(s_eval, dtype=float).ravel()
@@ -347,7 +349,8 @@ def _nan_solution(nt, message, shots, continuation):
 
 def solve_ctr3d(robot: SpatialRobot, alpha, beta, wrench=None, *, point_forces=None,
                 s_eval=None, compliance: bool = False, stability: bool = True,
-                steps: int = DEFAULT_STEPS, xtol: float = DEFAULT_XTOL,
+                steps: int = DEFAULT_STEPS, step_angle: float = MAX_STEP_ANGLE,
+                xtol: float = DEFAULT_XTOL,
                 guess=None) -> Ctr3dSolution:
     """Equilibrium of the concentric tubes under a tip wrench (and point forces).
 
@@ -371,6 +374,9 @@ def solve_ctr3d(robot: SpatialRobot, alpha, beta, wrench=None, *, point_forces=N
         Also classify the branch (one extra shot per robot and beta, cached).
     steps : int
         Least RK4 steps over the robot (more when the curvature or the load need them).
+    step_angle : float
+        Largest bending angle per RK4 step in rad (the default gives a tip error about
+        1e-10 m; the error scales with its fourth power).
     xtol : float
         Newton stops when its next step would move the tip less than this (m).
     guess : array_like (2 + N,), optional
@@ -382,7 +388,7 @@ def solve_ctr3d(robot: SpatialRobot, alpha, beta, wrench=None, *, point_forces=N
     """
     if not (isinstance(xtol, (int, float)) and math.isfinite(xtol) and xtol > 0):
         raise InputError(f"xtol: expected a tolerance > 0 in m, got {xtol!r}")
-    problem = make_problem(robot, alpha, beta, wrench, point_forces, s_eval, steps)
+    problem = make_problem(robot, alpha, beta, wrench, point_forces, s_eval, steps, step_angle)
     nt = problem.alpha.size
     x0 = _initial_guess(problem) if guess is None else _vector(guess, 2 + nt, "guess", "N m, 1/m")
     x, ok, shots, continuation, message, y = _solve_unknowns(problem, x0, xtol)

@@ -7,7 +7,9 @@ the same two-tube robot (tubes at beta = 0, as pyctr's beta is a fraction of the
 
 - speed: one tip-loaded solve in a configuration where the models coincide (alpha = (0, pi),
   in-plane load), pyctr at its default tolerances with a step size (1 mm) that keeps every
-  segment (its default 10 mm drops the 7 mm one);
+  segment (its default 10 mm drops the 7 mm one), against ctr3d at the coarsest RK4 step whose
+  tip error is still below pyctr's (``ctr3d_speedup_vs_pyctr``) and at ctr3d's default steps
+  (``ctr3d_speedup_vs_pyctr_default_steps``, ctr3d then some 1e4 times more accurate);
 - agreement where the models coincide (that case, the inner tube alone with nu = 0 under a
   spatial wrench, and the torsionally rigid limit), with pyctr's tolerances tightened;
 - the difference once torsion is active (alpha = (0, 2), no load): pyctr fixes u_iz(0) = 0 and
@@ -43,6 +45,8 @@ RIGID_SHEAR_FACTOR = 1e9
 FINE_STEPS = 1024
 PYCTR_STEP = 1e-3  # m
 TIGHT = {"rtol": 1e-12, "atol": 1e-14}
+#: RK4 step angles tried for the speed comparison at pyctr's accuracy (the default is 0.05).
+MATCH_STEP_ANGLES = (0.05, 0.1, 0.2, 0.4, 0.8)
 DEFAULT_VENV = Path("/tmp/pyctr-venv")
 RUNNER = Path(__file__).with_name("pyctr_runner.py")
 
@@ -113,7 +117,21 @@ def _variant(robot, shear_factor=1.0, poissons_ratio=None):
     return SpatialRobot(tuple(tubes), robot.name)
 
 
-def compare_pyctr(checkout, quick=False, ours_time=None) -> dict:
+def _matched_step_angle(robot, reference, accuracy):
+    """Coarsest RK4 step angle whose tip error on the pyctr case stays below ``accuracy``."""
+    chosen, chosen_error = None, None
+    for angle in MATCH_STEP_ANGLES:
+        tip = solve_ctr3d(robot, *PLANAR_CASE, step_angle=angle).tip_position
+        error = float(np.max(np.abs(tip - reference)))
+        if error > accuracy:
+            break
+        chosen, chosen_error = angle, error
+    if chosen is None:
+        raise RuntimeError("ctr3d did not reach pyctr's accuracy")
+    return chosen, chosen_error
+
+
+def compare_pyctr(checkout, quick=False) -> dict:
     """Speed and tip differences against pyctr (see the module docstring)."""
     python = pyctr_python(checkout)
     robot = load_robot(ROBOT)
@@ -133,17 +151,22 @@ def compare_pyctr(checkout, quick=False, ours_time=None) -> dict:
         answers = _run_pyctr(python, model, runs)
         results[name] = {"ours": ours, "pyctr": answers}
     planar = results["planar"]
-    ours_time = ours_time or best_time(
-        lambda: solve_ctr3d(robot, PLANAR_CASE[0], PLANAR_CASE[1], PLANAR_CASE[2]), 200)
 
     def difference(name, run):
         return float(np.max(np.abs(np.array(results[name]["pyctr"][run]["tip"])
                                    - results[name]["ours"].tip_position)))
 
-    return {"ctr3d_pyctr_solve_s": planar["pyctr"][0]["time_s"],
-            "ctr3d_pyctr_case_solve_s": ours_time,
-            "ctr3d_speedup_vs_pyctr": planar["pyctr"][0]["time_s"] / ours_time,
-            "ctr3d_pyctr_tip_difference_m": difference("planar", 0),
+    pyctr_time, pyctr_error = planar["pyctr"][0]["time_s"], difference("planar", 0)
+    default_time = best_time(lambda: solve_ctr3d(robot, *PLANAR_CASE), 200)
+    angle, error = _matched_step_angle(robot, planar["ours"].tip_position, pyctr_error)
+    matched_time = best_time(lambda: solve_ctr3d(robot, *PLANAR_CASE, step_angle=angle), 200)
+    return {"ctr3d_pyctr_solve_s": pyctr_time,
+            "ctr3d_pyctr_case_solve_s": matched_time,
+            "ctr3d_pyctr_case_step_angle": angle,
+            "ctr3d_pyctr_case_tip_error_m": error,
+            "ctr3d_speedup_vs_pyctr": pyctr_time / matched_time,
+            "ctr3d_speedup_vs_pyctr_default_steps": pyctr_time / default_time,
+            "ctr3d_pyctr_tip_difference_m": pyctr_error,
             "ctr3d_pyctr_tip_difference_tight_m": max(
                 difference(name, 1) for name in ("planar", "single_nu0", "rigid")),
             "ctr3d_pyctr_tip_difference_tight_by_case_m": {
