@@ -117,16 +117,19 @@ def test_large_load_converges_and_is_resolved():
 
 
 def test_non_convergence_is_reported_not_returned():
-    # a tolerance below round-off can never be met: the solver must say so, not return numbers
-    sol = solve_rod(inner_tube(), [0.001, 0.002], 0.0, 0.0, xtol=1e-30)
-    assert not sol.success and not sol.converged.any()
-    assert np.isnan(sol.tip).all()
-    assert "did not converge" in sol.message
+    # the branch of the unloaded shape folds (snap-through) before this load: no solution on it
+    tube = inner_tube()
+    scale = tube.flexural_rigidity_base / tube.length
+    sol = solve_rod(tube, [0.001, 0.0], [0.0, -4 * scale / tube.length], [0.0, 2 * scale])
+    assert not sol.success and list(sol.converged) == [True, False]
+    assert np.isnan(sol.tip[1]).all() and np.isfinite(sol.tip[0]).all()
+    assert "did not converge" in sol.message and "fold" in sol.message
 
 
 @pytest.mark.parametrize("kwargs, field", [
     ({"fx": np.nan}, "fx"), ({"mt": [1.0, np.inf]}, "mt"), ({"s_eval": [0.03]}, "s_eval"),
-    ({"steps": 2}, "steps"), ({"xtol": -1.0}, "xtol"),
+    ({"steps": 2}, "steps"), ({"steps": 2**20}, "steps"), ({"xtol": -1.0}, "xtol"),
+    ({"fx": 1e6}, "fx, fy"), ({"mt": [0.0, 1.0]}, "mt"),
     ({"fx": [1, 2], "fy": [1, 2, 3]}, "broadcast"),
 ])
 def test_bad_input_names_the_argument(kwargs, field):

@@ -25,6 +25,11 @@ except ImportError:  # pragma: no cover - numba is pinned in requirements.txt
         return lambda func: func
 
 STATE = 4  # theta, x, y, m
+#: Newton also stops when its step is within this many units of round-off of m0 and the tip it
+#: would move is below ROUNDOFF_TIP_CHANGE S: under a large tension dm(S)/dm0 grows like
+#: exp(S sqrt(|f|/EI)), and the last bit of m0 then moves the tip more than ``xtol``.
+M0_ROUNDOFF = 8.0 * 2.220446049250313e-16
+ROUNDOFF_TIP_CHANGE = 1e-8
 
 
 @njit(cache=True)
@@ -109,6 +114,8 @@ def _newton_rod(grid, params, fx, fy, mt, m0, xtol, max_iter, col_m0, path):
         tip_change = abs(step) * (abs(tip[5]) + abs(tip[6]) + length * abs(tip[4]))
         if tip_change <= xtol:
             return m0, True, shots, tip
+        if abs(step) <= M0_ROUNDOFF * abs(m0) and tip_change <= ROUNDOFF_TIP_CHANGE * length:
+            return m0, True, shots, tip
         scale = 1.0
         for _ in range(12):
             trial_tip = shoot(grid, params, m0 + scale * step, fx, fy, col_m0, 1, path)
@@ -126,63 +133,114 @@ def _newton_rod(grid, params, fx, fy, mt, m0, xtol, max_iter, col_m0, path):
 
 
 @njit(cache=True)
-def solve_rod_one(grid, params, fx, fy, mt, m0_guess, xtol, max_iter, max_continuation, path):
-    """Base moment for one load; falls back to continuation in load when Newton fails.
+def _continuation(grid, params, fx, fy, mt, m0_rate, xtol, controls, col_m0, path):
+    """Follow the equilibrium from zero load to (fx, fy, mt) in adaptive load fractions.
 
-    Returns (m0, converged, shots, tip state); ``path`` holds the shape on success.
+    ``m0_rate`` is dm0/dload fraction at zero load (the rigid-body moment of the load about the
+    clamp), the first predictor; later steps extrapolate the last two. A step is accepted when
+    Newton converges and the tip pose moves by at most ``controls[3]`` (rad, or lengths), so the
+    path cannot jump to another branch; otherwise the fraction step is halved. ``controls`` =
+    (iterations per step, shot budget, first fraction step, largest tip change, least step).
+    Returns (m0, converged, shots, tip, reached fraction, budget exhausted).
     """
-    col_m0 = np.zeros((1, 3))
-    col_m0[0, 0] = 1.0
-    m0, ok, shots, tip = _newton_rod(grid, params, fx, fy, mt, m0_guess, xtol, max_iter,
-                                     col_m0, path)
-    if ok:
-        return m0, True, shots, tip
-    steps = 2
-    while steps <= max_continuation:
-        m0 = 0.0  # exact for zero load: m(s) = 0
-        ok = True
-        for i in range(1, steps + 1):
-            frac = i / steps
-            m0, ok, used, tip = _newton_rod(grid, params, frac * fx, frac * fy, frac * mt, m0,
-                                            xtol, max_iter, col_m0, path)
-            shots += used
-            if not ok:
-                break
-        if ok:
-            return m0, True, shots, tip
-        steps *= 2
-    return m0, False, shots, tip
+    length = params[0]
+    max_iter = int(controls[0])
+    max_shots = controls[1]
+    step = controls[2]
+    max_change = controls[3]
+    least_step = controls[4]
+    tip = shoot(grid, params, 0.0, 0.0, 0.0, col_m0, 1, path)
+    shots = 1
+    reached = 0.0
+    m0 = 0.0
+    rate = m0_rate
+    while reached < 1.0:
+        if shots >= max_shots:
+            return m0, False, shots, tip, reached, True
+        target = min(1.0, reached + step)
+        guess = m0 + rate * (target - reached)
+        trial_m0, ok, used, trial_tip = _newton_rod(grid, params, target * fx, target * fy,
+                                                    target * mt, guess, xtol, max_iter, col_m0,
+                                                    path)
+        shots += used
+        change = abs(trial_tip[0] - tip[0]) + (abs(trial_tip[1] - tip[1])
+                                               + abs(trial_tip[2] - tip[2])) / length
+        if ok and change <= max_change:
+            rate = (trial_m0 - m0) / (target - reached)
+            m0 = trial_m0
+            tip = trial_tip
+            reached = target
+            step *= 2.0
+        else:
+            step *= 0.5
+            if step < least_step:
+                return m0, False, shots, tip, reached, False
+    return m0, True, shots, tip, reached, False
 
 
 @njit(cache=True)
-def solve_rod_batch(grid, index, params, fx, fy, mt, m0_guess, xtol, max_iter,
-                    max_continuation, cols):
+def solve_rod_one(grid, params, fx, fy, mt, m0_guess, m0_rate, direct, xtol, max_iter,
+                  controls, path):
+    """Base moment for one load: Newton from ``m0_guess`` when ``direct``, else (or when that
+    fails) continuation in load from the unloaded shape (:func:`_continuation`).
+
+    Returns (m0, converged, shots, tip state, reached fraction, budget exhausted); ``path``
+    holds the shape on success.
+    """
+    col_m0 = np.zeros((1, 3))
+    col_m0[0, 0] = 1.0
+    shots = 0
+    if direct:
+        m0, ok, shots, tip = _newton_rod(grid, params, fx, fy, mt, m0_guess, xtol, max_iter,
+                                         col_m0, path)
+        if ok:
+            return m0, True, shots, tip, 1.0, False
+    m0, ok, used, tip, reached, exhausted = _continuation(grid, params, fx, fy, mt, m0_rate,
+                                                         xtol, controls, col_m0, path)
+    return m0, ok, shots + used, tip, reached, exhausted
+
+
+@njit(cache=True)
+def solve_rod_batch(grid, index, params, fx, fy, mt, m0_guess, m0_rate, direct, xtol,
+                    max_iter, controls, total_shots, cols):
     """Solve every load of a batch.
 
-    Returns (m0, converged, shots, shape, tip_pose, tips, failures): ``shape``
-    (batch x len(index) x 4) is the state at ``grid[index]``, ``tip_pose`` (batch x 3) the tip
-    (x, y, theta), ``tips`` (batch x (4 + 4 ncol)) the tip state and tangent columns. With more
-    than the m0 column requested (compliance), one extra shot integrates them. Entries of loads
-    that did not converge are NaN; ``failures`` counts them.
+    Returns (m0, status, shots, shape, tip_pose, tips, reached): ``status`` is 0 (converged),
+    1 (not converged) or 2 (work budget spent: this load's ``controls[1]`` shots or the batch's
+    ``total_shots``); ``shape`` (batch x len(index) x 4) is the state at ``grid[index]``,
+    ``tip_pose`` (batch x 3) the tip (x, y, theta), ``tips`` (batch x (4 + 4 ncol)) the tip
+    state and tangent columns, ``reached`` the load fraction followed from zero. With more than
+    the m0 column requested (compliance), one extra shot integrates them. Entries of loads
+    that did not converge are NaN.
     """
     batch = fx.shape[0]
     ncol = cols.shape[0]
     m0_out = np.empty(batch)
-    converged = np.zeros(batch, dtype=np.bool_)
+    status = np.zeros(batch, dtype=np.int64)
     shots = np.zeros(batch, dtype=np.int64)
+    reached = np.zeros(batch)
     shape = np.empty((batch, index.shape[0], STATE))
     tips = np.empty((batch, STATE + STATE * ncol))
     tip_pose = np.empty((batch, 3))
     path = np.empty((grid.shape[0], STATE))
-    failures = 0
+    spent = 0
     for b in range(batch):
-        m0, ok, used, tip = solve_rod_one(grid, params, fx[b], fy[b], mt[b], m0_guess[b], xtol,
-                                          max_iter, max_continuation, path)
-        if ok and ncol > 1:
-            tip = shoot(grid, params, m0, fx[b], fy[b], cols, ncol, path)
-            used += 1
-        converged[b] = ok
-        shots[b] = used
+        ok = False
+        m0 = np.nan
+        tip = np.empty(0)
+        if spent < total_shots:
+            m0, ok, used, tip, fraction, exhausted = solve_rod_one(
+                grid, params, fx[b], fy[b], mt[b], m0_guess[b], m0_rate[b], direct[b], xtol,
+                max_iter, controls, path)
+            reached[b] = fraction
+            if ok and ncol > 1:
+                tip = shoot(grid, params, m0, fx[b], fy[b], cols, ncol, path)
+                used += 1
+            shots[b] = used
+            spent += used
+            status[b] = 0 if ok else (2 if exhausted else 1)
+        else:
+            status[b] = 2
         m0_out[b] = m0 if ok else np.nan
         for k in range(index.shape[0]):
             for q in range(STATE):
@@ -192,8 +250,7 @@ def solve_rod_batch(grid, index, params, fx, fy, mt, m0_guess, xtol, max_iter,
         tip_pose[b, 0] = tips[b, 1]
         tip_pose[b, 1] = tips[b, 2]
         tip_pose[b, 2] = tips[b, 0]
-        failures += 0 if ok else 1
-    return m0_out, converged, shots, shape, tip_pose, tips, failures
+    return m0_out, status, shots, shape, tip_pose, tips, reached
 
 
 @njit(cache=True)
@@ -207,12 +264,13 @@ def _contact_residual(tip, q1, q2, wall_x, ke, length, ei_ref):
 
 @njit(cache=True)
 def solve_contact_one(grid, params, q1, q2, wall_x, ke, m0, force, xtol, max_iter,
-                      max_continuation, free_world_x):
+                      max_continuation, free_world_x, max_shots):
     """Base moment and normal force of a tip pressed on the spring wall X = wall_x.
 
     Unknowns (m0, force): the tip moment vanishes (point contact) and the tip sits on the
     displaced wall, X_tip - wall_x - force / ke = 0 (Eq. 4.1-4.3). Written with 1/ke the
     Jacobian stays regular from soft walls to nearly rigid ones.
+    Stops, not converged, once ``max_shots`` RK4 shots are spent.
     Returns (m0, force, converged, shots, tip state).
     """
     length = params[0]
@@ -242,6 +300,8 @@ def solve_contact_one(grid, params, q1, q2, wall_x, ke, m0, force, xtol, max_ite
             r1, r2 = _contact_residual(tip, q1, q2, wall, ke, length, ei_ref)
             r2 -= force / ke
             for _ in range(max_iter):
+                if shots >= max_shots:
+                    return m0, force, False, shots, tip
                 scale_m = length * length / ei_ref
                 a11 = tip[7] * scale_m
                 a12 = tip[11] * scale_m

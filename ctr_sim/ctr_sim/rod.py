@@ -21,15 +21,40 @@ from .validate import InputError
 #: Least RK4 steps over the tube; :func:`required_steps` adds what the precurvature and the load
 #: need, which keeps the tip error below 1e-9 m (tests/test_rod.py, against solve_bvp).
 DEFAULT_STEPS = 16
+#: Most RK4 steps over the tube (``steps`` and what the load asks for): bounds the work of a shot.
+MAX_STEPS = 2**16
 DEFAULT_XTOL = 1e-12
 MAX_ITERATIONS = 30
+#: Wall-position continuation steps of the contact solve (:mod:`ctr_sim.robot`).
 MAX_CONTINUATION = 64
 #: Largest change of the tangent angle, or of sqrt(|f|/EI) s, allowed in one RK4 step (rad).
 #: Loads that need it get more steps, so a large load is resolved rather than aliased.
 MAX_STEP_ANGLE = 0.08
 
+#: Largest tip force accepted, as the load number |f| S^2 / EI_min (EI_min / S^2 is the force
+#: scale of the tube; 100 is 12 N on the Table 2.4 tube, far past its elastic limit). Larger
+#: loads are refused up front: their shape is resolved only by ever more steps.
+MAX_FORCE_NUMBER = 1e2
+#: Largest tip moment accepted, as |m_t| S / EI_min: the bending angle it causes (16 turns).
+MAX_MOMENT_NUMBER = 1e2
+#: Up to this load number Newton starts from the rigid-body guess (or the caller's warm start);
+#: above it the rod has other (looped) equilibria that Newton can land on, so the solution is
+#: followed by continuation in load from the unloaded shape (tests/test_bounded_solves.py maps
+#: where a direct start leaves the branch).
+DIRECT_FORCE_NUMBER = 1.0
+#: Continuation in load: Newton iterations per step, the largest tip pose change per step (rad,
+#: and lengths S for the position), and the least load fraction step before it gives up (a fold:
+#: the branch of the unloaded shape turns back, the rod snaps through).
+CONTINUATION_ITERATIONS = 8
+CONTINUATION_MAX_CHANGE = 0.2
+CONTINUATION_LEAST_STEP = 1e-6
+#: Work budget in RK4 steps (about 0.2 us each): per load, and for one call (a batch), so that
+#: every solve ends within seconds; loads past the budget come back not converged.
+MAX_RK4_STEPS_PER_LOAD = 10_000_000
+MAX_RK4_STEPS_PER_SOLVE = 25_000_000
 
-def required_steps(tube, force=0.0, moment=0.0):
+
+def required_steps(tube, force: float = 0.0, moment: float = 0.0) -> int:
     """RK4 steps that resolve the tube's precurvature and a load of this size (N, N m).
 
     Rounded up to a multiple of 4, so that a load changing slowly (a 1 kHz loop) keeps its grid.
@@ -40,7 +65,7 @@ def required_steps(tube, force=0.0, moment=0.0):
     return 4 * math.ceil(tube.length * curvature / MAX_STEP_ANGLE / 4)
 
 
-def integration_grid(length, s_eval=None, steps=DEFAULT_STEPS):
+def integration_grid(length: float, s_eval=None, steps: int = DEFAULT_STEPS):
     """RK4 nodes on [0, length] that include every ``s_eval`` point.
 
     Returns ``(grid, index)`` with ``grid[index] == s_eval``. Each interval between requested
@@ -183,15 +208,59 @@ def _compliance(tips):
     return result
 
 
-def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
-              steps=DEFAULT_STEPS, xtol=DEFAULT_XTOL, m0_guess=None):
+def load_limits(tube) -> tuple[float, float]:
+    """Largest tip force (N) and moment (N m) :func:`solve_rod` accepts for ``tube``.
+
+    ``MAX_FORCE_NUMBER`` EI_min / S^2 and ``MAX_MOMENT_NUMBER`` EI_min / S.
+    """
+    ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
+    return MAX_FORCE_NUMBER * ei_min / tube.length**2, MAX_MOMENT_NUMBER * ei_min / tube.length
+
+
+def _check_load_size(tube, force, moment):
+    """Refuse a largest force (N) or moment (N m) beyond :func:`load_limits`."""
+    max_force, max_moment = load_limits(tube)
+    if not force <= max_force:
+        raise InputError(f"fx, fy: expected a tip force of at most {max_force:.6g} N for this "
+                         f"tube (|f| S^2/EI <= {MAX_FORCE_NUMBER:g}), got {force:.6g} N")
+    if not moment <= max_moment:
+        raise InputError(f"mt: expected a tip moment of at most {max_moment:.6g} N m for this "
+                         f"tube (|m_t| S/EI <= {MAX_MOMENT_NUMBER:g}), got {moment:.6g} N m")
+
+
+def _failure_message(status, reached, fx, fy, mt):
+    """Why loads failed: the count, the first one, and whether the budget or the branch ended."""
+    failed = np.flatnonzero(status != 0)
+    first = int(failed[0])
+    load = f"fx={float(fx[first])!r} N, fy={float(fy[first])!r} N, mt={float(mt[first])!r} N m"
+    if status[first] == 2:
+        why = (f"the work budget ({MAX_RK4_STEPS_PER_LOAD:g} RK4 steps a load, "
+               f"{MAX_RK4_STEPS_PER_SOLVE:g} a call) ran out")
+    elif reached[first] > 0.0:
+        why = (f"the equilibrium connected to the unloaded shape was followed to "
+               f"{reached[first]:.4g} of the load only (a fold: the rod snaps through)")
+    else:
+        why = "Newton did not converge"
+    return (f"{failed.size} of {fx.size} loads did not converge (first: index {first}, {load}; "
+            f"{why})")
+
+
+def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance: bool = False,
+              steps: int = DEFAULT_STEPS, xtol: float = DEFAULT_XTOL,
+              m0_guess=None) -> RodSolution:
     """Solve the rod clamped at s = 0 under a tip force (fx, fy) and tip moment m_t.
+
+    The answer is the equilibrium connected to the unloaded shape by continuation in load:
+    loads up to ``DIRECT_FORCE_NUMBER`` start Newton from the rigid-body guess (or
+    ``m0_guess``), larger ones follow the load up from zero. A load whose branch ends in a fold
+    before the full load, or that exceeds the work budget, comes back not converged.
 
     Parameters
     ----------
     tube : ctr_sim.tube.Tube
     fx, fy : float or array_like
-        Tip force in N in the base frame (any broadcastable shapes; a batch of loads).
+        Tip force in N in the base frame (any broadcastable shapes; a batch of loads), at most
+        :func:`load_limits` in magnitude.
     mt : float or array_like
         Tip moment in N m, counter-clockwise positive (Eq. 2.1).
     s_eval : array_like, optional
@@ -199,19 +268,22 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
     compliance : bool
         Also return the 3x3 tip compliance d(tip pose)/d(wrench) of each load.
     steps : int
-        Least number of RK4 steps over the tube length; more are taken when the load or the
-        precurvature needs them (:func:`required_steps`).
+        Least number of RK4 steps over the tube length, in [4, MAX_STEPS]; more are taken when
+        the load or the precurvature needs them (:func:`required_steps`).
     xtol : float
-        Newton stops when its next step would move the tip less than this (m).
+        Newton stops when its next step would move the tip less than this (m), or less than
+        the round-off of m0 moves it (``_kernels.M0_ROUNDOFF``), whichever is larger.
     m0_guess : array_like, optional
-        Warm start for the base moment (e.g. the previous solution in a loop).
+        Warm start for the base moment (e.g. the previous solution in a loop); used for loads up
+        to ``DIRECT_FORCE_NUMBER``.
 
     Returns
     -------
     RodSolution
     """
-    if not isinstance(steps, (int, np.integer)) or steps < 4:
-        raise InputError(f"steps: expected an integer >= 4, got {steps!r}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) \
+            or not 4 <= steps <= MAX_STEPS:
+        raise InputError(f"steps: expected an integer in [4, {MAX_STEPS}], got {steps!r}")
     if not (math.isfinite(xtol) and xtol > 0):
         raise InputError(f"xtol: expected a tolerance > 0 in m, got {xtol!r}")
     (fx, fy, mt), shape = _loads(fx, fy, mt)
@@ -219,39 +291,51 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance=False,
         force, largest_moment = math.hypot(fx[0], fy[0]), abs(float(mt[0]))
     else:
         force, largest_moment = float(np.hypot(fx, fy).max()), float(np.abs(mt).max())
+    _check_load_size(tube, force, largest_moment)
     steps = max(steps, required_steps(tube, force, largest_moment + force * tube.length))
     grid, index = integration_grid(tube.length, s_eval, steps)
     free_x, free_y, params = _unloaded_tip(tube, DEFAULT_STEPS)
-    if m0_guess is None and shape == ():
-        m0_guess = np.array([float(mt[0]) + float(fy[0]) * free_x - float(fx[0]) * free_y])
-    elif m0_guess is None:
-        # rigid-body estimate from the unloaded tip: exact as the load goes to zero
-        m0_guess = mt + fy * free_x - fx * free_y
+    # the rigid-body moment of the load about the clamp: exact as the load goes to zero
+    if shape == ():
+        m0_rate = np.array([float(mt[0]) + float(fy[0]) * free_x - float(fx[0]) * free_y])
+    else:
+        m0_rate = mt + fy * free_x - fx * free_y
+    if m0_guess is None:
+        m0_guess = m0_rate
     else:
         m0_guess = np.ascontiguousarray(np.broadcast_to(np.asarray(m0_guess, dtype=float),
                                                         shape)).ravel()
-    m0, converged, shots, shape_at, tip, tips, failures = _kernels.solve_rod_batch(
-        grid, index, params, fx, fy, mt, m0_guess, xtol, MAX_ITERATIONS, MAX_CONTINUATION,
-        _COLUMNS[compliance])
-    if failures:
-        first = int(np.flatnonzero(~converged)[0])
-        message = (f"{failures} of {fx.size} loads did not converge (first: index {first}, "
-                   f"fx={fx[first]!r} N, fy={fy[first]!r} N, mt={mt[first]!r} N m)")
+    ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
+    to_number = tube.length**2 / ei_min
+    if shape == ():
+        direct = np.array([force * to_number <= DIRECT_FORCE_NUMBER])
     else:
-        message = "all loads converged"
+        direct = np.hypot(fx, fy) * to_number <= DIRECT_FORCE_NUMBER
+    first_step = min(1.0, DIRECT_FORCE_NUMBER / max(force * to_number, 1e-300))
+    rk4_steps = grid.size - 1
+    controls = np.array([CONTINUATION_ITERATIONS, MAX_RK4_STEPS_PER_LOAD // rk4_steps,
+                         first_step, CONTINUATION_MAX_CHANGE, CONTINUATION_LEAST_STEP])
+    m0, status, shots, shape_at, tip, tips, reached = _kernels.solve_rod_batch(
+        grid, index, params, fx, fy, mt, m0_guess, m0_rate, direct, xtol, MAX_ITERATIONS,
+        controls, MAX_RK4_STEPS_PER_SOLVE // rk4_steps, _COLUMNS[compliance])
+    converged = status == 0
+    success = bool(converged.all())
+    message = "all loads converged" if success else \
+        _failure_message(status, reached, fx, fy, mt)
+
     def unflatten(values):
         # batch axis back to the loads' shape; a single load gives its own values unwrapped
         return values[0] if shape == () else values.reshape(shape + values.shape[1:])
 
     return RodSolution(
-        success=failures == 0, message=message, converged=unflatten(converged),
+        success=success, message=message, converged=unflatten(converged),
         iterations=unflatten(shots), base_moment=unflatten(m0), s=grid[index],
         theta=unflatten(shape_at[:, :, 0]), x=unflatten(shape_at[:, :, 1]),
         y=unflatten(shape_at[:, :, 2]), m=unflatten(shape_at[:, :, 3]), tip=unflatten(tip),
         compliance=unflatten(_compliance(tips)) if compliance else None)
 
 
-def unloaded_shape(tube, s_eval=None, steps=DEFAULT_STEPS):
+def unloaded_shape(tube, s_eval=None, steps: int = DEFAULT_STEPS):
     """Shape with no load (m = 0 everywhere): returns (theta, x, y) at ``s_eval``."""
     solution = solve_rod(tube, 0.0, 0.0, 0.0, s_eval, steps=steps)
     return solution.theta, solution.x, solution.y

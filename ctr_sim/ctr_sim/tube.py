@@ -19,6 +19,12 @@ import numpy as np
 
 from .validate import InputError, number, read_yaml
 
+#: Arc lengths accepted, in m: up to a 2 m catheter, down to the shortest exposed part (1 um).
+LENGTH_RANGE = (1e-6, 2.0)
+#: Most precurvature, as the unloaded bending angle S / r_min in rad (two full turns): a radius
+#: below S / MAX_PRECURVATURE_ANGLE is refused, as the RK4 steps it would need grow like S / r.
+MAX_PRECURVATURE_ANGLE = 4.0 * math.pi
+
 _KNOWN_KEYS = {"name", "length", "youngs_modulus", "outer_diameter", "inner_diameter",
                "flexural_rigidity", "radius_of_curvature"}
 
@@ -63,18 +69,20 @@ class Tube:
     name: str = ""
 
     def __post_init__(self):
-        _positive(self.length, "length")
+        number(self.length, "length", *LENGTH_RANGE, unit="m")
         _positive(self.flexural_rigidity_base, "flexural_rigidity.base")
         _positive(self.flexural_rigidity_tip, "flexural_rigidity.tip")
         if (self.radius_base is None) != (self.radius_tip is None):
             raise InputError("radius_of_curvature: give both base and tip, or neither (straight)")
         if self.radius_base is not None:
-            _positive(self.radius_base, "radius_of_curvature.base")
-            _positive(self.radius_tip, "radius_of_curvature.tip")
+            least = self.length / MAX_PRECURVATURE_ANGLE
+            for end in ("base", "tip"):
+                number(getattr(self, f"radius_{end}"), f"radius_of_curvature.{end}", least,
+                       unit=f"m (length / {MAX_PRECURVATURE_ANGLE:.4g}: at most two turns)")
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict) -> "Tube":
         """Build a tube from the YAML mapping; every field is validated with a named error."""
         if not isinstance(data, dict):
             raise InputError(f"tube: expected a mapping of fields, got {type(data).__name__}")
@@ -84,7 +92,7 @@ class Tube:
                              f"{sorted(_KNOWN_KEYS)}")
         if "length" not in data:
             raise InputError("length: required (total arc length S in m)")
-        length = _positive(data["length"], "length")
+        length = number(data["length"], "length", *LENGTH_RANGE, unit="m")
         material = {"youngs_modulus", "outer_diameter", "inner_diameter"} & set(data)
         if "flexural_rigidity" in data:
             if material:
@@ -110,11 +118,11 @@ class Tube:
         return cls(length, ei_base, ei_tip, r_base, r_tip, name)
 
     @classmethod
-    def from_yaml(cls, path):
+    def from_yaml(cls, path) -> "Tube":
         """Read a tube YAML file (see the module docstring for the format)."""
         return read_yaml(path, cls.from_dict)
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """The YAML mapping that ``from_dict`` reads back to an equal tube."""
         def profile(base, tip):
             return base if base == tip else {"base": base, "tip": tip}
@@ -130,16 +138,16 @@ class Tube:
 
     # -- profiles -------------------------------------------------------------------------------
     @property
-    def is_straight(self):
+    def is_straight(self) -> bool:
         return self.radius_base is None
 
-    def flexural_rigidity(self, s):
+    def flexural_rigidity(self, s) -> np.ndarray:
         """EI(s) in N m^2."""
         s = np.asarray(s, dtype=float)
         slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / self.length
         return self.flexural_rigidity_base + slope * s
 
-    def precurvature(self, s):
+    def precurvature(self, s) -> np.ndarray:
         """1/r(s) in 1/m (zero for a straight tube)."""
         s = np.asarray(s, dtype=float)
         if self.is_straight:
@@ -147,7 +155,7 @@ class Tube:
         slope = (self.radius_tip - self.radius_base) / self.length
         return 1.0 / (self.radius_base + slope * s)
 
-    def exposed(self, exposed_length):
+    def exposed(self, exposed_length: float) -> "Tube":
         """The distal ``exposed_length`` of this tube as a tube of its own (Ch. 4.1.1, q3).
 
         The exposed part keeps the precurvature and EI of the tube's last metres, so its base
@@ -161,7 +169,7 @@ class Tube:
         return Tube(exposed_length, float(self.flexural_rigidity(start)),
                     self.flexural_rigidity_tip, radius[0], radius[1], self.name)
 
-    def kernel_parameters(self):
+    def kernel_parameters(self) -> np.ndarray:
         """Packed parameters for the compiled integrator: [S, EI0, dEI/ds, r0, dr/ds, curved]."""
         ei_slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / self.length
         if self.is_straight:
@@ -174,12 +182,12 @@ class Tube:
 TUBE_DIR = Path(__file__).parent / "data" / "tubes"
 
 
-def shipped_tubes():
+def shipped_tubes() -> list[str]:
     """Names of the tube files shipped with ctr_sim (the case studies of Ch. 2.4)."""
     return sorted(path.stem for path in TUBE_DIR.glob("*.yaml"))
 
 
-def load_tube(name_or_path):
+def load_tube(name_or_path) -> Tube:
     """A tube from a YAML path, or by the name of a shipped file (e.g. ``ctr_inner``)."""
     path = Path(name_or_path)
     if not path.exists() and (TUBE_DIR / f"{name_or_path}.yaml").exists():
@@ -190,6 +198,6 @@ def load_tube(name_or_path):
     return Tube.from_yaml(path)
 
 
-def inner_tube():
+def inner_tube() -> Tube:
     """The inner tube of the eye-surgery CTR of Table 2.4 (nitinol, E = 71 GPa)."""
     return load_tube("ctr_inner")
