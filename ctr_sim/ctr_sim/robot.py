@@ -22,15 +22,22 @@ from .rod import (
     DEFAULT_XTOL,
     MAX_CONTINUATION,
     MAX_ITERATIONS,
+    MAX_RK4_STEPS_PER_LOAD,
     integration_grid,
+    load_limits,
     required_steps,
 )
-from .validate import number
+from .validate import InputError, number
 
 KE_RANGE = (1e-3, 1e9)  # N/m; 5 N/m (soft retina) to 5e6 N/m (hard) sit well inside
+#: Insertion q1 accepted, in m: the shaft end within 1 m of the entry port either way.
+Q1_RANGE = (-1.0, 1.0)
+#: Shaft angle q2 accepted, in rad.
+Q2_RANGE = (-2.0 * math.pi, 2.0 * math.pi)
 
 
-def exposed_steps(tube, exposed, force=0.0, moment=0.0, steps=DEFAULT_STEPS):
+def exposed_steps(tube, exposed, force: float = 0.0, moment: float = 0.0,
+                  steps: int = DEFAULT_STEPS) -> int:
     """RK4 steps over the ``exposed`` part of ``tube`` under a tip force (N) and moment (N m).
 
     The one rule the robot, and anything that must reproduce its numbers (the continuum-inverse
@@ -42,13 +49,30 @@ def exposed_steps(tube, exposed, force=0.0, moment=0.0, steps=DEFAULT_STEPS):
                required_steps(exposed, force, abs(moment) + abs(force) * exposed.length))
 
 
-def base_to_world(q1, q2, x, y, theta=0.0):
+def check_geometry(q1, q2, wall_x) -> tuple[float, float, float]:
+    """(q1, q2, wall_x) as floats if the robot can stand so, else InputError with the range.
+
+    q1 in ``Q1_RANGE``, q2 in ``Q2_RANGE``, and the wall beyond the entry port and the shaft end
+    (wall_x > max(0, q1 cos q2)): the rigid shaft passes through the port to its end, so a wall
+    short of either would cut through the shaft, which the point-contact model cannot hold.
+    """
+    q1 = number(q1, "q1", *Q1_RANGE, unit="m")
+    q2 = number(q2, "q2", *Q2_RANGE, unit="rad")
+    wall_x = number(wall_x, "wall_x", unit="m")
+    shaft_x = max(0.0, q1 * math.cos(q2))
+    if not wall_x > shaft_x:
+        raise InputError(f"wall_x: expected a wall beyond the entry port and the shaft end, "
+                         f"wall_x > {shaft_x:.6g} m (max(0, q1 cos q2)), got {wall_x!r}")
+    return q1, q2, wall_x
+
+
+def base_to_world(q1: float, q2: float, x: float, y: float, theta: float = 0.0) -> tuple:
     """Map a tube-base-frame pose to the world frame."""
     c, s = math.cos(q2), math.sin(q2)
     return (q1 + x) * c - y * s, (q1 + x) * s + y * c, q2 + theta
 
 
-def world_to_base(joints, tip_world):
+def world_to_base(joints, tip_world) -> np.ndarray:
     """Tip pose (x, y, theta) in the tube base frame from the world pose (X, Y, theta).
 
     The inverse of :func:`base_to_world`; what an estimator does with a tracked pose and the
@@ -96,7 +120,7 @@ class ContactSolution:
     iterations: int
     wall_displacement: float
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         return {"tip": dict(zip(("X", "Y", "theta"), self.tip)),
                 "tip_base": dict(zip(("x", "y", "theta"), self.tip_base)),
                 "force": self.force, "wrench_base": dict(zip(("fx", "fy", "m"),
@@ -119,7 +143,7 @@ class Robot:
         Tip accuracy of the Newton iterations in m.
     """
 
-    def __init__(self, tube, steps=DEFAULT_STEPS, xtol=DEFAULT_XTOL):
+    def __init__(self, tube, steps: int = DEFAULT_STEPS, xtol: float = DEFAULT_XTOL):
         self.tube = tube
         self.steps = steps
         self.xtol = xtol
@@ -127,12 +151,12 @@ class Robot:
         self._cache = None
         self._last_force = 0.0  # picks the first grid of a solve without a warm start
 
-    def grid(self, exposed, force):
+    def grid(self, exposed, force: float) -> np.ndarray:
         """RK4 grid of the exposed tube under a tip force (cached by ctr_sim.rod)."""
         return integration_grid(exposed.length, None,
                                 exposed_steps(self.tube, exposed, force, 0.0, self.steps))[0]
 
-    def exposed(self, q3):
+    def exposed(self, q3: float) -> tuple:
         """(tube, unloaded grid, params, free tip state) for exposed length q3, cached for the
         last q3."""
         if q3 != self._cached_q3:
@@ -147,20 +171,21 @@ class Robot:
             self._cache = (exposed, grid, params, free)
         return self._cache
 
-    def free_tip(self, q1, q2, q3):
+    def free_tip(self, q1: float, q2: float, q3: float) -> tuple:
         """World tip pose of the unloaded robot (no wall)."""
         _, _, _, free = self.exposed(q3)
         return base_to_world(q1, q2, free[1], free[2], free[0])
 
-    def solve_contact(self, q1, q2, q3, wall_x, ke, warm_start=None):
+    def solve_contact(self, q1: float, q2: float, q3: float, wall_x: float, ke: float,
+                      warm_start=None) -> ContactSolution:
         """Solve the interaction BVP (Eq. 4.1-4.3) for joints (q1, q2, q3) and wall (X_w, k_e).
 
         ``warm_start`` is a previous :class:`ContactSolution` (e.g. the last tick at 1 kHz);
-        it only changes the starting point of Newton, never the answer.
+        it only changes the starting point of Newton, never the answer. Geometry that cannot be
+        is refused (:func:`check_geometry`); a contact force beyond the tube's load limit
+        (:func:`ctr_sim.rod.load_limits`) or past the work budget comes back not converged.
         """
-        q1 = number(q1, "q1", unit="m")
-        q2 = number(q2, "q2", -2 * math.pi, 2 * math.pi, unit="rad")
-        wall_x = number(wall_x, "wall_x", unit="m")
+        q1, q2, wall_x = check_geometry(q1, q2, wall_x)
         ke = number(ke, "ke", *KE_RANGE, unit="N/m")
         exposed, grid, params, free = self.exposed(q3)
         free_world = base_to_world(q1, q2, free[1], free[2], free[0])
@@ -172,21 +197,30 @@ class Robot:
         if warm_start is not None and warm_start.in_contact and warm_start.converged:
             m0, force = warm_start.base_moment, warm_start.force
             grid_force = force
-        grid = self.grid(exposed, grid_force)
-        shots = 0
+        max_force = load_limits(exposed)[0]
+        grid = self.grid(exposed, min(grid_force, max_force))
+        shots, budget, message = 0, MAX_RK4_STEPS_PER_LOAD, "contact BVP did not converge"
         for _ in range(3):
             m0, force, ok, used, tip = _kernels.solve_contact_one(
                 grid, params, q1, q2, wall_x, ke, m0, force, self.xtol, MAX_ITERATIONS,
-                MAX_CONTINUATION, free_world[0])
+                MAX_CONTINUATION, free_world[0], max(1, budget // (grid.size - 1)))
             shots += used
+            budget -= used * (grid.size - 1)
             if not ok:
+                if budget <= 0:
+                    message += f" (work budget of {MAX_RK4_STEPS_PER_LOAD:g} RK4 steps spent)"
+                break
+            if not abs(force) <= max_force:
+                ok = False
+                message = (f"contact BVP: the wall force {force:.6g} N exceeds the tube's load "
+                           f"limit {max_force:.6g} N (ctr_sim.rod.MAX_FORCE_NUMBER)")
                 break
             needed = self.grid(exposed, force)
             if needed is grid:
                 break
             grid = needed  # the grid follows the force (exposed_steps): solve again on it
         if not ok or force < 0.0:
-            return ContactSolution(False, "contact BVP did not converge", True, math.nan,
+            return ContactSolution(False, message, True, math.nan,
                                    (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,
                                    int(shots), math.nan)
         self._last_force = force
@@ -196,7 +230,8 @@ class Robot:
                                (tip[1], tip[2], tip[0]), (fx, fy, 0.0), m0, int(shots),
                                force / ke)
 
-    def shape(self, q1, q2, q3, wrench_base=(0.0, 0.0, 0.0), points=32):
+    def shape(self, q1: float, q2: float, q3: float, wrench_base=(0.0, 0.0, 0.0),
+              points: int = 32) -> tuple[np.ndarray, np.ndarray]:
         """World (X, Y) of the shaft end and ``points`` stations along the loaded tube."""
         from .rod import solve_rod
 
