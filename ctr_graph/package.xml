@@ -7,6 +7,7 @@
   <maintainer email="ctr@example.org">ctr developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>ctr_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

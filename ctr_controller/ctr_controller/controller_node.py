@@ -4,10 +4,12 @@ Inputs: ``/ctr/wrench_estimate`` (the estimator's wrench and stiffness), ``/ctr/
 ``/ctr/joint_states`` and ``/ctr/reference``; never the evaluation-only truth. Outputs:
 ``/ctr/joint_setpoint`` (stamped with the tick it answers) and ``/ctr/controller_status``.
 
-A control step runs when the estimate of a tip pose has arrived together with that pose and the
-joint reading of its tick (in lockstep mode: of a tick not answered yet), and calls
+A control step answers the newest joint reading's tick T once, when the estimate of the pose
+tracked at T has arrived with that pose (paired by tick, ``ctr_graph.pairing``: the estimate's
+stamp s must satisfy s <= T <= s + tracker latency; never the latest of anything), and calls
 ``HybridController.step(tick time, joints, tracked tip, estimate, tracked_time=pose stamp)``,
-exactly as ``ctr_controller.closed_loop`` does.
+exactly as ``ctr_controller.closed_loop`` does. In lockstep mode, a tick whose estimate cannot
+come (no estimator publishes) is answered with a hold at once.
 
 Safety on the graph:
 
@@ -34,13 +36,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ctr_estimator.estimator import WrenchEstimate as Estimate
-from ctr_graph import rowlog, runtime, topics, wire
+from ctr_graph import diagnostics, rowlog, runtime, topics, wire
+from ctr_graph.pairing import TickPairing
 from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
 from ctr_interfaces.srv import SetArchitecture, SetReference
 from ctr_sim.validate import InputError
 
 from .kinematics import world_force
 from .laws import ARCHITECTURES
+from .retune import TUNABLE, retune
 from .scenario import load_scenario
 from .trajectory import Reference
 
@@ -102,9 +106,11 @@ class ControllerNode(Node):
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
         self.stale_timeout = declare("stale_timeout", 0.05,
                                      "hold when the tip pose or estimate is older than this",
-                                     low=1e-4, high=10.0, unit="s")
+                                     low=1e-4, high=10.0, unit="s",
+                                     on_change=lambda v: setattr(self, "stale_timeout", v))
         self.ramp_time = declare("ramp_time", 0.2, "ramp-in after a (re)start or a hold",
-                                 low=1e-3, high=100.0, unit="s")
+                                 low=1e-3, high=100.0, unit="s",
+                                 on_change=lambda v: setattr(self, "ramp_time", v))
         contact_time = declare("contact_time", -1.0, "scenario time of the first contact when "
                                "resuming a run, -1: not known", low=-1.0, high=1e6, unit="s")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
@@ -123,10 +129,9 @@ class ControllerNode(Node):
         self.pose_limit = POSE_KEEP if self.mode == "realtime" else topics.LOCKSTEP_DEPTH
         self.newest_pose = -math.inf
         self.newest_estimate = -math.inf
-        self.pending = None         # (stamp ns, estimate numbers, iterations)
+        self.pairing = TickPairing(self.scenario.tracker_latency, keep=self.pose_limit)
         self.last_answer = -math.inf
-        self.last_inputs = None     # (tick, pose stamp ns) of the last step
-        self.last_setpoint = None   # its answer, as sent
+        self.last_setpoint = None   # the last answer, as sent
         self.started = False
         self.holding = False
         self.counts = {"steps": 0, "holds": 0, "missed": 0, "bad_input": 0,
@@ -142,8 +147,8 @@ class ControllerNode(Node):
         self.status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS,
                                                 stream)
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
-        self.create_subscription(WrenchEstimate, topics.WRENCH_ESTIMATE, self.on_estimate, stream,
-                                 raw=True)
+        self.estimate_sub = self.create_subscription(WrenchEstimate, topics.WRENCH_ESTIMATE,
+                                                     self.on_estimate, stream, raw=True)
         self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
                                  raw=True)
@@ -158,6 +163,15 @@ class ControllerNode(Node):
         self.create_service(SetArchitecture, topics.SET_ARCHITECTURE, self.on_set_architecture)
         self.status_msg = ControllerStatus(working_mode=self.controller.working_mode)
         self.status_msg.header.frame_id = topics.WORLD_FRAME
+        self._declare_live_parameters(declare)
+        status = self.status_msg
+        self.diagnostics = diagnostics.NodeDiagnostics(self, lambda: diagnostics.Snapshot(
+            "running" if self.counts["steps"] else "waiting for the loop's inputs",
+            self.counts["steps"] + self.counts["holds"],
+            self.rate if self.mode == "realtime" else None,
+            {k: self.counts[k] for k in ("missed", "holds")} |
+            {"dropped_inputs": self.counts["bad_input"]}, None, tuple(status.active_limits),
+            {"phase": status.phase or "-", "architecture": self.controller.architecture}))
         self.cpu_at_start = time.process_time()
         self.get_logger().info(
             f"{self.scenario.name}: {self.controller.architecture}, "
@@ -173,13 +187,14 @@ class ControllerNode(Node):
         sec, nanosec, values = decoded
         seconds = wire.stamp_seconds(sec, nanosec)
         self.joints = (seconds, values, time.perf_counter())
+        self.pairing.add_joints(wire.stamp_ns(sec, nanosec), self.joints)
         if not self.started:
             self.controller.reset(values)   # the first setpoint is where the joints are
             self.controller.contact_time = self.resume_contact_time
             self.started = True
-        elif self.counts["steps"] and seconds > self.last_answer and \
-                max(seconds - self.newest_pose, seconds - self.newest_estimate) > \
-                self.stale_timeout:
+        elif seconds > self.last_answer and (self._estimator_gone() or (
+                self.counts["steps"] and max(seconds - self.newest_pose,
+                                             seconds - self.newest_estimate) > self.stale_timeout)):
             self._hold(seconds)
             return
         self._try_step()
@@ -212,26 +227,29 @@ class ControllerNode(Node):
             return
         sec, nanosec = values[0], values[1]
         self.newest_estimate = max(self.newest_estimate, wire.stamp_seconds(sec, nanosec))
-        self.pending = (wire.stamp_ns(sec, nanosec), numbers, values[-1])
+        self.pairing.add_estimate(wire.stamp_ns(sec, nanosec), (numbers, values[-1]))
         self._try_step()
 
     # -- the step -------------------------------------------------------------------------------
+    def _estimator_gone(self):
+        """In lockstep, a tick whose estimate cannot come (no estimator) is held at once rather
+        than after the simulator's lockstep timeout."""
+        return self.mode == "lockstep" and self.started and \
+            self.estimate_sub.get_publisher_count() == 0
+
     def _try_step(self):
-        """Step when the pending estimate, its pose and the joints of its tick are all here."""
-        if self.pending is None or self.joints is None or not self.started:
+        """Answer the newest tick once its estimate and that estimate's pose are here."""
+        if not self.started:
             return
-        key, numbers, iterations = self.pending
-        pose = self.poses.get(key)
-        tick, joints, arrival = self.joints
-        if pose is None or tick < pose[0] - 1e-9:
-            return
-        if self.mode == "lockstep" and tick <= self.last_answer:
-            return      # wait for the next tick's joints
-        self.pending = None
-        if (tick, key) == self.last_inputs:   # a repeat (start-up, replayed history): same answer
+        if self.pairing.take_repeat(usable=self._has_pose):   # a start-up repeat: same answer
             self.setpoint_pub.publish(self.last_setpoint)
             return
-        for old in [k for k in self.poses if k <= key]:
+        match = self.pairing.match(usable=self._has_pose)
+        if match is None:
+            return
+        tick_ns, (tick, joints, arrival), key, (numbers, iterations) = match
+        pose = self.poses[key]
+        for old in [k for k in self.poses if k < key]:
             del self.poses[old]
         estimate = Estimate(numbers[0:3], numbers[3:12].reshape(3, 3), numbers[12:15], True, "",
                             self.scenario.estimator_method, iterations)
@@ -240,12 +258,14 @@ class ControllerNode(Node):
         had_contact = self.controller.contact_time is not None
         step = self.controller.step(tick, joints, pose[1], estimate=estimate,
                                     tracked_time=pose[0])
-        self.last_inputs = (tick, key)
         self.counts["steps"] += 1
         if not had_contact and self.controller.contact_time is not None:
             sec, nanosec = wire.split_time(self.controller.contact_time)
             self.contact_pub.publish(Time(sec=sec, nanosec=nanosec))
         self._publish(step, tick, arrival, stale=False)
+
+    def _has_pose(self, stamp_ns):
+        return stamp_ns in self.poses
 
     def _ramp_in(self, tick, joints, tip, estimate):
         """Start a ramp from the present force and position (after a (re)start or a hold)."""
@@ -269,6 +289,7 @@ class ControllerNode(Node):
                 f"estimate {1e3 * (tick - self.newest_estimate):.1f} ms old (timeout "
                 f"{self.stale_timeout * 1e3:g} ms): holding the last setpoint")
         self.counts["holds"] += 1
+        self.pairing.mark_answered(wire.stamp_ns(*wire.split_time(tick)))
         self._publish(self.controller.hold("stale_input", tick), tick, self.joints[2],
                       stale=True)
 
@@ -352,6 +373,34 @@ class ControllerNode(Node):
     def on_set_reference(self, request, response):
         response.accepted, response.message = self._apply_reference(request.reference)
         return response
+
+    def _declare_live_parameters(self, declare):
+        """The gains (bumpless: ctr_controller.retune) and the force reference, changeable while
+        running (``ros2 param set``); they start from the scenario's."""
+        law = self.controller.law
+        for name in TUNABLE:
+            retune(law, **{name: declare(
+                f"gains.{name}", float(getattr(law.gains, name)), f"gain {name} of Eq. (4.7)-"
+                "(4.8), the scenario's unless given", low=0.0, high=1e9,
+                on_change=lambda value, name=name: retune(law, **{name: value}))})
+        self._set_reference_force(declare(
+            "reference_force", -1.0, "desired normal force instead of the scenario's, ramped in "
+            "over ramp_time; < 0: the scenario's", low=-1.0, high=1.0, unit="N",
+            on_change=self._set_reference_force))
+
+    def _set_reference_force(self, value):
+        """Track ``value`` N (< 0: the scenario's), ramping from the reference of the last step."""
+        ceiling = self.controller.limits.force_ceiling
+        if value > ceiling:
+            raise InputError(f"parameter reference_force: expected <= the force ceiling "
+                             f"({ceiling!r} N), got {value!r}")
+        contact_time, status = self.controller.contact_time, self.status_msg
+        if contact_time is not None and self.counts["steps"]:
+            tau = wire.stamp_seconds(status.header.stamp.sec, status.header.stamp.nanosec) - \
+                contact_time
+            self.reference.ramp = (tau, self.ramp_time, status.desired_force,
+                                   status.desired_position)
+        self.reference.force = (value, 0.0) if value >= 0.0 else None
 
     def on_set_architecture(self, request, response):
         try:

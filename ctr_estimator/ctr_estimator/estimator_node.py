@@ -25,7 +25,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ctr_graph import runtime, topics, wire
+from ctr_graph import diagnostics, runtime, topics, wire
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 from ctr_sim.robot import world_to_base
 from ctr_sim.validate import InputError
@@ -79,6 +79,11 @@ class EstimatorNode(Node):
         self.estimate_wire = wire.wrench_estimate_layout(self.method)
         self.wrench_wire = wire.planar_wrench_layout(topics.TUBE_BASE_FRAME)
         self.deflection_wire = wire.tip_deflection_layout()
+        self.diagnostics = diagnostics.NodeDiagnostics(self, lambda: diagnostics.Snapshot(
+            "running" if self.counts["poses"] else "waiting for tip poses",
+            self.counts["estimates"], None, {"dropped_inputs": self.counts["bad_input"],
+                                             "invalid_estimates": self.counts["invalid"]},
+            diagnostics.force_std(self.last_estimate)))
         self.cpu_at_start = time.process_time()
         self.get_logger().info(f"{self.method} estimator (eta = {eta:g}) on {prb_file}, "
                                f"{self.mode}")

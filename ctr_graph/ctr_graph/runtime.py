@@ -54,21 +54,22 @@ def realtime_priority_allowed(priority: int) -> bool:
     return result[0]
 
 
-def declare(node, name, default, description, *, low=None, high=None, unit="", choices=None,
-            length=None):
-    """Declare a read-only parameter with a descriptor and range; return its checked value.
+#: Why a parameter without an ``on_change`` is refused at run time, for the common names; others
+#: get :data:`FIXED_DEFAULT`.
+FIXED_BECAUSE = {
+    "mode": "the time base and every stream's QoS are chosen at start",
+    "rate": "the tick period, the stamps and the plant's time step follow it",
+    "tube_file": "the plant is built from the tube at start",
+    "prb_file": "the estimator's model is built at start",
+    "method": "the estimator (and its message layout) is built at start",
+    "scenario": "the controller, its limits and its time base are built from it at start",
+    "duration": "the run's end is fixed at start",
+    "seed": "the noise stream is seeded at start",
+}
+FIXED_DEFAULT = "the node is built from it at start"
 
-    ``default`` may be an ``rclpy.Parameter.Type`` for an array that is empty unless given.
-    ``low``/``high`` bound a number (and each element of a number array, checked here since rclpy
-    checks scalars only); ``choices`` lists the allowed strings; ``length`` fixes an array's
-    length (``None``: any, ``(0, 3)``: empty or 3). Raises GraphInputError naming the parameter.
-    """
-    import math
 
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-    from rclpy.exceptions import ParameterException
-
-
+def _expected(description, low, high, unit, choices):
     expected = description
     if low is not None or high is not None:
         expected += (f" [{low if low is not None else '-inf'}, "
@@ -77,7 +78,99 @@ def declare(node, name, default, description, *, low=None, high=None, unit="", c
         expected += f" {unit}"
     if choices:
         expected += f" ({' | '.join(choices)})"
-    descriptor = ParameterDescriptor(description=expected, read_only=True)
+    return expected
+
+
+def _checked(name, value, expected, low, high, choices, length):
+    """``value`` (a list for an array) if it fits; else GraphInputError naming ``name``."""
+    import math
+
+    if value is None:  # an array declared by type (rclpy.Parameter.Type), not given
+        return []
+    is_array = not isinstance(value, (str, bool, int, float))
+    values = list(value) if is_array else [value]
+    if length is not None and len(values) not in (length if isinstance(length, tuple)
+                                                  else (length,)):
+        raise GraphInputError(f"parameter {name}: expected {length} values ({expected}), got "
+                              f"{len(values)}")
+    if choices is not None and value not in choices:
+        raise GraphInputError(f"parameter {name}: expected one of {' | '.join(choices)}, "
+                              f"got {value!r}")
+    if low is not None or high is not None:
+        for item in values:
+            if not (math.isfinite(item) and (low is None or item >= low) and
+                    (high is None or item <= high)):
+                raise GraphInputError(f"parameter {name}: expected {expected}, got {value!r}")
+    return values if is_array else value
+
+
+class LiveParameters:
+    """A node's run-time parameter changes: applied where the node said how, else refused.
+
+    Installed by the first :func:`declare` (``node.add_on_set_parameters_callback``). A change
+    is checked like the start value; then the parameter's ``on_change(value)`` applies it (it
+    may refuse by raising ``ValueError`` with the reason). A parameter without ``on_change`` is
+    refused with the reason it is fixed (:data:`FIXED_BECAUSE`). Callbacks run on the node's
+    executor thread, between its other callbacks.
+    """
+
+    def __init__(self, node):
+        self.node = node
+        self.entries = {}       # name -> (check(value) -> value, on_change or None)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters):
+        from rcl_interfaces.msg import SetParametersResult
+
+        changes = []
+        for parameter in parameters:
+            entry = self.entries.get(parameter.name)
+            if entry is None:   # being declared now
+                continue
+            check, on_change = entry
+            if on_change is None:
+                reason = FIXED_BECAUSE.get(parameter.name, FIXED_DEFAULT)
+                return SetParametersResult(
+                    successful=False, reason=f"parameter {parameter.name}: fixed while the node "
+                    f"runs ({reason}); restart the node with the new value")
+            try:
+                changes.append((on_change, check(parameter.value)))
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        for on_change, value in changes:
+            try:
+                on_change(value)
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        if changes:
+            self.node.get_logger().info("set " + ", ".join(
+                f"{p.name} = {p.value!r}" for p in parameters if p.name in self.entries))
+        return SetParametersResult(successful=True)
+
+
+def declare(node, name, default, description, *, low=None, high=None, unit="", choices=None,
+            length=None, on_change=None):
+    """Declare a parameter with a descriptor and range; return its checked value.
+
+    ``default`` may be an ``rclpy.Parameter.Type`` for an array that is empty unless given.
+    ``low``/``high`` bound a number (and each element of a number array, checked here since rclpy
+    checks scalars only); ``choices`` lists the allowed strings; ``length`` fixes an array's
+    length (``None``: any, ``(0, 3)``: empty or 3). Raises GraphInputError naming the parameter.
+    ``on_change(value)``: the parameter may change while the node runs, and this applies it
+    (:class:`LiveParameters`); without it the parameter is fixed, and a change is refused with
+    the reason.
+    """
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    from rclpy.exceptions import ParameterException
+
+    expected = _expected(description, low, high, unit, choices)
+    live = getattr(node, "_ctr_live_parameters", None)
+    if live is None:
+        live = node._ctr_live_parameters = LiveParameters(node)
+    descriptor = ParameterDescriptor(description=expected)
+    if on_change is None:
+        descriptor.additional_constraints = (
+            f"fixed while the node runs: {FIXED_BECAUSE.get(name, FIXED_DEFAULT)}")
     if isinstance(default, float) and low is not None and high is not None:
         descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
                                                               to_value=float(high), step=0.0)]
@@ -88,23 +181,13 @@ def declare(node, name, default, description, *, low=None, high=None, unit="", c
         value = node.declare_parameter(name, default, descriptor).value
     except ParameterException as err:
         raise GraphInputError(f"parameter {name}: expected {expected} ({err})") from None
-    if value is None:  # an array declared by type (rclpy.Parameter.Type), not given
-        return []
-    is_array = not isinstance(value, (str, bool, int, float))
-    values = list(value) if is_array else [value]
-    if length is not None and len(values) not in (length if isinstance(length, tuple)
-                                                  else (length,)):
-        raise GraphInputError(f"parameter {name}: expected {length} values ({expected}), got "
-                         f"{len(values)}")
-    if choices is not None and value not in choices:
-        raise GraphInputError(f"parameter {name}: expected one of {' | '.join(choices)}, "
-                              f"got {value!r}")
-    if low is not None or high is not None:
-        for item in values:
-            if not (math.isfinite(item) and (low is None or item >= low) and
-                    (high is None or item <= high)):
-                raise GraphInputError(f"parameter {name}: expected {expected}, got {value!r}")
-    return values if is_array else value
+
+    def check(candidate):
+        return _checked(name, candidate, expected, low, high, choices, length)
+
+    value = check(value)
+    live.entries[name] = (check, on_change)
+    return value
 
 
 def spin(node):

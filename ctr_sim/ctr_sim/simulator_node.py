@@ -34,7 +34,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ctr_graph import rowlog, runtime, topics, wire
+from ctr_graph import diagnostics, rowlog, runtime, topics, wire
 from ctr_graph.startgate import StartGate
 from ctr_interfaces.msg import LoopTiming
 
@@ -112,6 +112,12 @@ class SimulatorNode(Node):
                             topics.TRUE_WRENCH: self.wrench_pub,
                             topics.TRUE_TIP_POSE: self.true_pose_pub, topics.CLOCK: self.clock_pub},
             own_subscriptions={topics.JOINT_SETPOINT: self.setpoint_sub})
+        self.diagnostics = diagnostics.NodeDiagnostics(self, lambda: diagnostics.Snapshot(
+            "running" if self.start_timer is None and not self.awaiting_first_answer else
+            "waiting for the graph", self.tick + 1, self.rate if self.mode == "realtime" else None,
+            {"missed": self._missed(), "late": self.counts["late"],
+             "dropped_inputs": self.counts["dropped_setpoints"]},
+            values={"latency_p99_ms": 1e3 * (self.latencies.percentile(99) or math.nan)}))
         self.cpu_at_start = time.process_time()
         self.get_logger().info(
             f"{self.mode} at {self.rate:g} Hz, wall_x = {self.wall_x:.6g} m, "
