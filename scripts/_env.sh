@@ -9,6 +9,8 @@ CTR_WS="$CTR_ROOT/ros2_ws"
 CTR_STATE="$CTR_VENV/.ctr-setup"
 # The Python packages installed editable into the venv (ament_python).
 CTR_PY_PACKAGES=(ctr_sim ctr_estimator ctr_controller ctr_graph ctr_bringup ctr_tools)
+# The interface packages built with colcon (ament_cmake, rosidl) and registered with the venv.
+CTR_INTERFACE_PACKAGES=(ctr_interfaces tf2_msgs)
 
 ctr_say() { printf '[%s] %s\n' "${CTR_TAG:-ctr}" "$*"; }
 ctr_die() { printf '[%s] ERROR: %s\n' "${CTR_TAG:-ctr}" "$*" >&2; exit 1; }
