@@ -15,10 +15,12 @@ from scipy.optimize import least_squares
 from ctr_sim.rod import solve_rod
 
 from .loads import as_wrenches
-from .prb import PRBModel, error_metrics, estimate_wrenches, rest_configuration, wrap_angle
+from .prb_fit import error_metrics, estimate_wrenches
+from .prb_model import PRBModel, rest_configuration, wrap_angle
 
 
-def fit_algorithm1(tube, loads, dof=3, force_weight=1.0, max_nfev=100):
+def fit_algorithm1(tube, loads, dof: int = 3, force_weight: float = 1.0,
+                   max_nfev: int = 100) -> tuple:
     """Fit l, k and every phi^q by Algorithm 1; returns (PRBModel, errors, seconds, info)."""
     started = time.perf_counter()
     wrenches = as_wrenches(loads)
