@@ -251,3 +251,34 @@ def test_a_repeated_tick_gets_the_same_answer(setup, spin_until):
     state = feed.plant.step(np.array(feed.setpoints[0].position))
     feed.publish_measurement(state)                 # the next tick is a new step
     assert spin_until(executor, lambda: node.counts["steps"] == 2, timeout=10)
+
+
+@pytest.mark.parametrize("setup", ["realtime"], indirect=True)
+def test_a_delayed_joint_reading_is_never_paired_with_another_ticks_estimate(setup, spin_until):
+    """The race of a busy machine: tick T+1's joints arrive before tick T's pose and estimate.
+    Tick T's estimate must not answer tick T+1; T+1 is answered once, with its own inputs."""
+    node, feed, executor = setup
+    reference = SCENARIO.make_controller(SCENARIO.make_estimator())
+    state = feed.plant.state
+    for k in range(3):                               # a few ordinary ticks first
+        estimate = feed.publish_measurement(state)
+        assert spin_until(executor, lambda: len(feed.setpoints) > k, timeout=10)
+        reference.step(state.time, state.joints, state.tracked_tip, estimate=estimate,
+                       tracked_time=state.tracked_time)
+        state = feed.plant.step(np.array(feed.setpoints[-1].position))
+    late, state_next = state, feed.plant.step(np.array(feed.setpoints[-1].position))
+    feed.publish_joints(state_next.time, state_next.joints)          # T+1's joints first
+    spin_until(executor, lambda: False, timeout=0.2)
+    feed.publish_measurement(late, with_pose=True, with_estimate=True)   # then T's, late
+    spin_until(executor, lambda: False, timeout=0.3)
+    assert len(feed.setpoints) == 3, "tick T's estimate answered another tick"
+    estimate = feed.publish_measurement(state_next)                  # T+1's own estimate
+    assert spin_until(executor, lambda: len(feed.setpoints) == 4, timeout=10)
+    spin_until(executor, lambda: False, timeout=0.2)
+    stamps = [wire.from_stamp(s.header.stamp) for s in feed.setpoints]
+    assert stamps[-1] == pytest.approx(state_next.time, abs=1e-9)
+    assert len(set(stamps)) == len(stamps) == 4                      # each tick answered once
+    expected = reference.step(state_next.time, state_next.joints, state_next.tracked_tip,
+                              estimate=estimate, tracked_time=state_next.tracked_time)
+    assert list(feed.setpoints[-1].position) == pytest.approx(expected.setpoint.tolist(),
+                                                              rel=1e-9, abs=1e-15)

@@ -1,0 +1,96 @@
+"""Pairing of the loop's inputs by the tick they belong to, never by "latest".
+
+The simulator publishes, at tick T, the joint reading of T and the tip pose tracked at T, which
+was true ``latency`` earlier (its stamp s = T - latency; at the start, before the tracker's delay
+line is full, s stays at 0). The estimate of that pose carries s. A tick T may therefore be
+answered with an estimate of stamp s only when s <= T <= s + latency: :class:`TickPairing` holds
+the joint readings and estimates that arrived and gives, for the newest joint reading not
+answered yet, the newest estimate inside that window. Each tick is answered at most once, each
+estimate used at most once; estimates too old for any tick still to come are dropped and counted.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+#: Slack on stamp comparisons, ns (stamps are whole nanoseconds of float times).
+STAMP_SLACK_NS = 1_000
+
+
+class TickPairing:
+    """Joint readings and estimates of the loop, paired by tick.
+
+    Parameters
+    ----------
+    latency : float
+        The tracker's latency, s: how much older than its tick a pose may be.
+    keep : int
+        Joint readings and estimates held at most (the oldest go first).
+    """
+
+    def __init__(self, latency: float, keep: int = 64):
+        self.latency_ns = int(round(latency * 1e9))
+        self.joints = deque(maxlen=keep)      # (tick ns, payload), in arrival order
+        self.estimates = deque(maxlen=keep)   # (stamp ns, payload), in arrival order
+        self.answered = None                  # tick ns answered last
+        self.dropped = 0                      # estimates too old for any tick to come
+
+    def add_joints(self, tick_ns: int, payload) -> None:
+        self.joints.append((tick_ns, payload))
+
+    def add_estimate(self, stamp_ns: int, payload) -> None:
+        self.estimates.append((stamp_ns, payload))
+
+    def newest_tick(self):
+        """(tick ns, payload) of the newest joint reading, or None."""
+        return max(self.joints, key=lambda entry: entry[0]) if self.joints else None
+
+    def fits(self, stamp_ns: int, tick_ns: int) -> bool:
+        """True when an estimate stamped ``stamp_ns`` may answer tick ``tick_ns``."""
+        return stamp_ns - STAMP_SLACK_NS <= tick_ns <= stamp_ns + self.latency_ns + STAMP_SLACK_NS
+
+    def match(self, usable=lambda stamp_ns: True):
+        """``(tick ns, joint payload, estimate stamp ns, estimate payload)`` for the newest
+        unanswered tick, or None while its estimate (one ``usable`` says may be used) has not
+        arrived. Marks the tick answered and the estimate used.
+        """
+        newest = self.newest_tick()
+        if newest is None or self.is_answered(newest[0]):
+            return None
+        tick, joints = newest
+        chosen = self._candidate(tick, usable)
+        if chosen is None:
+            return None
+        self.estimates.remove(chosen)
+        self.answered = tick
+        return tick, joints, chosen[0], chosen[1]
+
+    def take_repeat(self, usable=lambda stamp_ns: True) -> bool:
+        """True (and the estimate used) when an estimate answers the tick answered last again:
+        a start-up repeat of tick 0, to be answered with the same setpoint."""
+        newest = self.newest_tick()
+        if newest is None or self.answered is None or newest[0] != self.answered:
+            return False
+        chosen = self._candidate(newest[0], usable)
+        if chosen is not None:
+            self.estimates.remove(chosen)
+        return chosen is not None
+
+    def is_answered(self, tick_ns: int) -> bool:
+        return self.answered is not None and tick_ns <= self.answered
+
+    def mark_answered(self, tick_ns: int) -> None:
+        """``tick_ns`` was answered otherwise (a hold)."""
+        self.answered = tick_ns if self.answered is None else max(self.answered, tick_ns)
+
+    def _candidate(self, tick_ns, usable):
+        self._drop_older_than(tick_ns)
+        candidates = [entry for entry in self.estimates
+                      if self.fits(entry[0], tick_ns) and usable(entry[0])]
+        return max(candidates, key=lambda entry: entry[0]) if candidates else None
+
+    def _drop_older_than(self, tick_ns: int) -> None:
+        """Estimates that cannot answer ``tick_ns`` nor any later tick."""
+        keep = [entry for entry in self.estimates
+                if entry[0] + self.latency_ns + STAMP_SLACK_NS >= tick_ns]
+        self.dropped += len(self.estimates) - len(keep)
+        self.estimates = deque(keep, maxlen=self.estimates.maxlen)
