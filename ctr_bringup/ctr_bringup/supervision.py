@@ -113,6 +113,13 @@ class Launch:
                 argv += ["--rt-priority", str(max(1, priority - 10))]
             recorder_env = dict(self.env, CTR_RT_PRIORITY="0")
             self.recorder = Process("recorder", argv, recorder_env, output)
+        self.viewer = None
+        if getattr(args, "foxglove", None) is not None:   # off the loop: normal priority, niced
+            from .viewer_foxglove import viewer_command
+
+            argv = viewer_command(args.foxglove, scenario.wall_x, args.mode,
+                                  args.record is not None, self.run_dir / "viewer.json")
+            self.viewer = Process("viewer", argv, dict(self.env, CTR_RT_PRIORITY="0"), output)
         self.monitor = None
         self.deaths = []
         self.interrupted = False
@@ -130,6 +137,8 @@ class Launch:
         try:
             if self.recorder is not None:
                 self.recorder.start()
+            if self.viewer is not None:
+                self.viewer.start()
             for process in self.nodes.values():
                 process.start()
             self._write_pids()
@@ -147,7 +156,7 @@ class Launch:
 
     def _write_pids(self):
         """run_dir/pids.json: {process name: pid} of what runs now (for tools and tests)."""
-        processes = [*self.nodes.values(), self.recorder]
+        processes = [*self.nodes.values(), self.recorder, self.viewer]
         pids = {p.name: p.popen.pid for p in processes if p is not None and p.popen is not None}
         (self.run_dir / "pids.json").write_text(json.dumps(pids))
 
@@ -205,6 +214,8 @@ class Launch:
         if self.recorder is not None:
             time.sleep(0.1)
             self.recorder.stop(RECORDER_STOP_TIMEOUT)
+        if self.viewer is not None:
+            self.viewer.stop()
 
     # -- the report -----------------------------------------------------------------------------
     def node_stats(self):

@@ -30,7 +30,8 @@ def _initial_guess(tube, nodes):
                          np.zeros_like(s)))
 
 
-def rod_bvp(tube, fx, fy, mt, tol=1e-10, nodes=50, max_nodes=100000):
+def rod_bvp(tube, fx: float, fy: float, mt: float, tol: float = 1e-10, nodes: int = 50,
+            max_nodes: int = 100000):
     """Tip pose (x, y, theta) and base moment of the rod by ``solve_bvp``; raises if it fails."""
     def bc(start, end):
         return np.array([start[0], start[1], start[2], end[3] - mt])
@@ -41,6 +42,32 @@ def rod_bvp(tube, fx, fy, mt, tol=1e-10, nodes=50, max_nodes=100000):
         raise RuntimeError(f"solve_bvp failed: {result.message}")
     end = result.sol(tube.length)
     return np.array([end[1], end[2], end[0]]), float(result.sol(0.0)[3]), result
+
+
+def rod_bvp_continuation(tube, fx: float, fy: float, mt: float, steps: int = 60,
+                         tol: float = 1e-8, nodes: int = 200, max_nodes: int = 400000):
+    """``rod_bvp`` followed from zero load in ``steps`` equal load fractions.
+
+    Each step starts solve_bvp from the previous solution, so the answer is the equilibrium
+    connected to the unloaded shape (unless a step jumps a fold). Returns tip pose (x, y,
+    theta) and base moment; raises if a step fails.
+    """
+    s, guess = _initial_guess(tube, nodes)
+    result = None
+    for k in range(1, steps + 1):
+        frac = k / steps
+
+        def bc(start, end, frac=frac):
+            return np.array([start[0], start[1], start[2], end[3] - frac * mt])
+
+        result = solve_bvp(_rhs(tube, frac * fx, frac * fy), bc, s, guess, tol=tol,
+                           max_nodes=max_nodes)
+        if not result.success:
+            raise RuntimeError(f"solve_bvp failed at load fraction {frac:.3g}: "
+                               f"{result.message}")
+        s, guess = result.x, result.y
+    end = result.sol(tube.length)
+    return np.array([end[1], end[2], end[0]]), float(result.sol(0.0)[3])
 
 
 def contact_bvp(tube_exposed, q1, q2, wall_x, ke, tol=1e-10, nodes=50, force_guess=1e-3,
