@@ -14,6 +14,7 @@ from ctr_graph import runtime, topics, wire
 from ctr_sim.validate import InputError
 
 from . import evaluation
+from .launcher_split import local_nodes, run_identity
 from .parameters import fresh_domain_id, node_command, node_parameters, write_parameter_files
 from .processes import Process
 
@@ -83,6 +84,11 @@ class Launch:
     def __init__(self, args, scenario, run_dir, output):
         self.args, self.scenario, self.run_dir, self.output = args, scenario, Path(run_dir), output
         self.duration = scenario.duration if args.duration is None else float(args.duration)
+        self.local = local_nodes(getattr(args, "nodes", None))
+        split = len(self.local) < len(topics.NODE_NAMES)
+        if split and args.domain_id is None:
+            raise InputError("--domain-id: required with --nodes (the same on every computer)")
+        self.run_id = run_identity(getattr(args, "run_id", None), split)
         self.domain_id = args.domain_id if args.domain_id is not None else fresh_domain_id()
         priority = args.rt_priority
         if priority is None:
@@ -96,15 +102,17 @@ class Launch:
                         RCUTILS_COLORIZED_OUTPUT="0",
                         RCUTILS_CONSOLE_OUTPUT_FORMAT="[{severity}] [{time}] {message}",
                         CTR_RT_PRIORITY=str(priority))
-        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET" if split else "LOCALHOST")
         parameters = node_parameters(scenario, args.mode, self.duration, run_dir,
                                      args.record is not None)
+        for values in parameters.values():
+            values["run_id"] = self.run_id
         self.stats_files = {name: [Path(p["stats_file"])] for name, p in parameters.items()}
         self.truth_file = Path(parameters["simulator"]["truth_log"])
         self.status_files = [Path(parameters["controller"]["status_log"])]
         files = write_parameter_files(parameters, run_dir)
         self.nodes = {name: Process(name, node_command(name, files[name]), self.env, output)
-                      for name in topics.NODE_NAMES}
+                      for name in self.local}
         self.recorder = None
         if args.record is not None:
             argv = [str(Path(sys.executable).parent / "ctr"), "bag", "record", args.record,
@@ -142,7 +150,8 @@ class Launch:
             for process in self.nodes.values():
                 process.start()
             self._write_pids()
-            self.say(f"ROS_DOMAIN_ID={self.domain_id}: {self.scenario.name}, {self.args.mode}, "
+            self.say(f"ROS_DOMAIN_ID={self.domain_id}, run {self.run_id}, nodes "
+                     f"{','.join(self.local)}: {self.scenario.name}, {self.args.mode}, "
                      f"{self.duration:g} s; SCHED_FIFO priority {self.rt_priority or 'off'}; "
                      f"inspect with: ctr topic list --domain-id {self.domain_id}")
             code = self._supervise(started)
@@ -164,7 +173,7 @@ class Launch:
         self.interrupted = True
 
     def _supervise(self, started):
-        simulator = self.nodes["simulator"]
+        simulator = self.nodes.get("simulator")
         while True:
             if self.interrupted:
                 self.say("stopping (signal)")
@@ -173,7 +182,8 @@ class Launch:
                 self.say(f"no tick from the simulator within {STARTUP_TIMEOUT:g} s: the graph "
                          "did not connect")
                 return 1
-            code = simulator.poll()
+            code = simulator.poll() if simulator is not None else \
+                (0 if self._remote_simulator_left() else None)
             if code == 0:
                 time.sleep(IN_FLIGHT)     # the last status and truth are still on their way
                 self.say(f"run complete: {self.duration:g} s simulated")
@@ -191,6 +201,11 @@ class Launch:
                     continue
                 return 1
             time.sleep(0.05)
+
+    def _remote_simulator_left(self):
+        """True once the simulator of a split graph (on another computer) ticked and left."""
+        return self.monitor.last_tick is not None and \
+            self.monitor.node.count_publishers(topics.JOINT_STATES) == 0
 
     def _respawn(self, process):
         process.restarts += 1
@@ -210,7 +225,8 @@ class Launch:
 
     def _stop_all(self):
         for name in ("simulator", "controller", "estimator"):
-            self.nodes[name].stop()
+            if name in self.nodes:
+                self.nodes[name].stop()
         if self.recorder is not None:
             time.sleep(0.1)
             self.recorder.stop(RECORDER_STOP_TIMEOUT)
@@ -257,7 +273,8 @@ class Launch:
         simulator = stats["simulator"][0] if stats["simulator"] else {}
         timing = simulator.get("timing")
         summary.update({
-            "domain_id": self.domain_id, "rt_priority": self.rt_priority,
+            "domain_id": self.domain_id, "run_id": self.run_id, "local_nodes": list(self.local),
+            "rt_priority": self.rt_priority,
             "wall_time_s": self.wall_time, "timing": timing,
             "completed": bool(simulator.get("completed")),
             "topics": topic_table, "bag": self.args.record,

@@ -17,7 +17,15 @@ import sys
 
 from ctr_bringup.launcher import launch as run_launch
 from ctr_bringup.supervision import DEFAULT_RT_PRIORITY, MAX_RESTARTS
+from ctr_bringup.viewer_foxglove import DEFAULT_ADDRESS, parse_address
 from ctr_tools.cli_util import add_json_flag, emit
+
+
+def _foxglove_address(text):
+    try:
+        return parse_address(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,6 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="shipped scenario name (ctr sim list) or YAML path")
     parser.add_argument("--record", metavar="DIR", default=None,
                         help="record every graph topic into this new rosbag2 (MCAP) directory")
+    parser.add_argument("--foxglove", nargs="?", const="%s:%d" % DEFAULT_ADDRESS, default=None,
+                        type=_foxglove_address, metavar="[HOST:]PORT",
+                        help="watch the run live: serve it to Foxglove on this address (default "
+                             "%s:%d; layout: ctr_bringup/config/foxglove_layout.json) and publish "
+                             "/ctr/markers, /tf, /tf_static" % DEFAULT_ADDRESS)
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="simulated time to run in s (default: the scenario's)")
     mode = parser.add_mutually_exclusive_group()
@@ -35,6 +48,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(mode="realtime")
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
                         help="ROS domain (0-232; default: a fresh one, printed at start)")
+    parser.add_argument("--nodes", default=None, metavar="LIST",
+                        help="run only these nodes here (comma list of simulator, estimator, "
+                             "controller; default: all), the others on another computer with "
+                             "the same --domain-id and --run-id (README 'Across machines')")
+    parser.add_argument("--run-id", default=None, metavar="ID",
+                        help="identity of the run, given to every node (default: a fresh one; "
+                             "required with --nodes)")
     parser.add_argument("--respawn", action="store_true",
                         help="restart a dead estimator or controller instead of stopping "
                              f"(at most {MAX_RESTARTS} times each)")
