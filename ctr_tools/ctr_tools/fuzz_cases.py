@@ -1,0 +1,335 @@
+"""Random scenarios for ``ctr fuzz``: valid ones inside the documented ranges, invalid ones outside.
+
+A case is a pure function of its seed (:func:`make_case`), so every failure the fuzzer reports
+is reproduced by ``scripts/fuzz --replay SEED``. The fields generated are those
+:mod:`ctr_controller.scenario_sections` reads (``SECTIONS``); a field the reader does not know
+is never generated for a valid case.
+
+Valid cases draw every field from the range the scenario reader documents, narrowed where a
+short fuzz run needs it: the wall starts a few ticks of approach ahead of the tip so that most
+runs touch it, the run lasts 0.05-0.3 s of simulated time, and a PRB model fitted on load has
+few degrees of freedom. Invalid cases take a valid case and break one thing: a field out of its
+range or of the wrong type, a section missing or unknown, or the file itself (not UTF-8, cut
+short, empty, a directory).
+"""
+import copy
+import math
+import random
+from dataclasses import dataclass
+
+import yaml
+
+from ctr_controller.controller import WORKING_MODES
+from ctr_controller.laws import ARCHITECTURES
+from ctr_controller.safety import FORCE_CEILING, TIP_SPEED
+from ctr_controller.scenario_sections import ESTIMATOR_METHODS, SECTIONS
+
+#: Shipped tubes (ctr_sim/data/tubes) and their lengths in m, so joints can be drawn without
+#: loading them.
+SHIPPED_TUBES = {"ctr_inner": 0.027, "ctr_outer": 0.0265, "variable_curvature": 0.027,
+                 "catheter": 0.050, "catheter_variable_stiffness": 0.050}
+#: The shipped PRB model (ctr_estimator/data/prb) of ``ctr_inner``: dof and q3 range in m.
+SHIPPED_PRB = ("ctr_inner_30dof", 30, (0.010, 0.027))
+KE_LIMITS = (1.0, 1e7)              # N/m, the fuzzed wall stiffness (log-uniform)
+DURATION_LIMITS = (0.05, 0.3)       # s of simulated time per run
+MAX_TICKS = 400                     # ticks per run at most (duration x rate)
+RATE_LIMITS = (250.0, 2000.0)       # Hz
+INVALID_FRACTION = 0.3
+DELETE = object()                   # a mutation that removes the field
+
+
+@dataclass
+class Case:
+    """One fuzz case.
+
+    seed : int
+        Everything below follows from it.
+    valid : bool
+        Whether the scenario is meant to load.
+    label : str
+        What was drawn (valid) or broken (invalid), e.g. ``environment.ke=-1.0``.
+    data : object
+        The scenario mapping (or whatever an invalid case puts in its place).
+    file : str or None
+        ``None``: the mapping is written as YAML and read back with ``load_scenario``;
+        ``"direct"``: passed to ``Scenario(data)``; ``"binary"``, ``"truncated"``, ``"empty"``,
+        ``"directory"``: the scenario file is broken that way.
+    ticks : int
+        Ticks the run is expected to take (for its time budget).
+    """
+
+    seed: int
+    valid: bool
+    label: str
+    data: object
+    file: str | None = None
+    ticks: int = 0
+
+    def to_dict(self):
+        return {"seed": self.seed, "valid": self.valid, "label": self.label,
+                "file": self.file, "ticks": self.ticks, "scenario": self.data}
+
+
+def _log_uniform(rng, low, high):
+    return math.exp(rng.uniform(math.log(low), math.log(high)))
+
+
+def _random_tube(rng):
+    """A random valid tube mapping (the format of ctr_sim.tube)."""
+    length = rng.uniform(0.012, 0.05)
+    tube = {"name": "fuzz tube", "length": length}
+    if rng.random() < 0.5:
+        outer = rng.uniform(0.2e-3, 0.9e-3)
+        tube.update({"youngs_modulus": rng.uniform(20e9, 80e9), "outer_diameter": outer,
+                     "inner_diameter": outer * rng.uniform(0.0, 0.8)})
+    else:
+        base = _log_uniform(rng, 2e-6, 5e-4)
+        tube["flexural_rigidity"] = base if rng.random() < 0.6 else \
+            {"base": base, "tip": base * rng.uniform(0.3, 1.0)}
+    shape = rng.random()
+    if shape < 0.2:
+        tube["radius_of_curvature"] = None
+    elif shape < 0.7:
+        tube["radius_of_curvature"] = rng.uniform(0.6, 5.0) * length
+    else:
+        tube["radius_of_curvature"] = {"base": rng.uniform(0.6, 5.0) * length,
+                                       "tip": rng.uniform(0.3, 5.0) * length}
+    return tube, length
+
+
+def _trajectory(rng, scale, positive):
+    """A random trajectory mapping (ctr_controller.trajectory) of values about ``scale``."""
+    def value():
+        return rng.uniform(0.0 if positive else -scale, scale)
+
+    kind = rng.choice(("constant", "ramp", "exponential", "cosine"))
+    if kind == "constant":
+        return {"type": kind, "value": value()}
+    if kind == "ramp":
+        return {"type": kind, "start": value() * 0.1, "final": value(),
+                "duration": rng.uniform(0.02, 2.0)}
+    if kind == "exponential":
+        return {"type": kind, "start": value() * 0.1, "final": value(),
+                "time_constant": rng.uniform(0.02, 3.0)}
+    return {"type": kind, "start": value() * 0.1, "amplitude": value() * 0.5,
+            "period": rng.uniform(0.1, 5.0)}
+
+
+def _gains(rng):
+    def loop(kd):
+        kp = rng.uniform(20.0, 300.0)
+        gains = {"kp": kp, "ki": kp**2 / 4.0 * rng.uniform(0.5, 2.0)}
+        if kd and rng.random() < 0.3:
+            gains["kd"] = rng.uniform(0.0, 0.01)
+        return gains
+
+    return {"force": loop(True), "position": loop(False), "normal_kp": rng.uniform(0.0, 30.0)}
+
+
+def _joints_and_prb(rng, tube_name, length, mode):
+    """Initial joints, limits and a PRB section that covers the exposed lengths the run uses."""
+    use_shipped_prb = tube_name == "ctr_inner" and rng.random() < 0.7
+    q3_low, q3_high = SHIPPED_PRB[2] if use_shipped_prb else (0.35 * length, length)
+    q3 = rng.uniform(q3_low, q3_high)
+    initial = [rng.uniform(0.0, 0.02), rng.uniform(-1.0, 0.5), q3]
+    limits = [[initial[0] - rng.uniform(0.0, 0.01), initial[0] + rng.uniform(0.001, 0.02)],
+              [initial[1] - rng.uniform(0.05, 0.5), initial[1] + rng.uniform(0.05, 0.5)],
+              [rng.uniform(q3_low, q3), rng.uniform(q3, q3_high)]]
+    if use_shipped_prb:
+        prb = {"dof": SHIPPED_PRB[1], "file": SHIPPED_PRB[0]}
+    elif mode == "case1":
+        prb = {"dof": rng.randint(3, 8)}
+    else:   # q3 moves: a variable-length fit over the q3 limits
+        low, high = limits[2]
+        if high - low < 1e-4:
+            limits[2] = [low, min(low + 1e-3, length)]
+            high = limits[2][1]
+        prb = {"dof": rng.randint(3, 6), "lengths": [low, high, rng.randint(2, 3)]}
+    joints = {"initial": initial, "limits": limits,
+              "servo_time_constant": rng.uniform(0.0, 0.003)}
+    return joints, prb
+
+
+def valid_scenario(rng, seed):
+    """A random scenario every field of which lies in its documented range; (data, ticks)."""
+    if rng.random() < 0.6:
+        tube_name = rng.choice(sorted(SHIPPED_TUBES))
+        tube, length = tube_name, SHIPPED_TUBES[tube_name]
+    else:
+        tube_name = None
+        tube, length = _random_tube(rng)
+    mode = rng.choice(sorted(WORKING_MODES))
+    joints, prb = _joints_and_prb(rng, tube_name, length, mode)
+    ceiling = rng.uniform(1e-3, FORCE_CEILING)
+    tip_speed = rng.uniform(1e-4, TIP_SPEED)
+    approach = rng.uniform(0.3, 1.0) * tip_speed
+    rate = rng.uniform(*RATE_LIMITS)
+    duration = min(rng.uniform(*DURATION_LIMITS), MAX_TICKS / rate)
+    ke = _log_uniform(rng, *KE_LIMITS)
+    controller = {"working_mode": mode, "architecture": rng.choice(sorted(ARCHITECTURES)),
+                  "rate": rate, "contact_threshold": rng.uniform(5e-6, 0.2 * ceiling),
+                  "approach_speed": approach,
+                  "ke_guess": None if rng.random() < 0.6 else
+                  min(max(ke * 10 ** rng.uniform(-1.0, 1.0), KE_LIMITS[0]), KE_LIMITS[1])}
+    if mode == "redundant" and rng.random() < 0.5:
+        controller["joint_weights"] = [rng.uniform(0.1, 10.0) for _ in range(3)]
+    noisy = rng.random() < 0.5
+    data = {
+        "name": f"fuzz-{seed}", "description": "ctr fuzz case", "duration": duration,
+        "prb": prb,
+        "estimator": {"method": rng.choice(ESTIMATOR_METHODS), "eta": rng.uniform(0.0, 1.0),
+                      "point_contact": rng.random() < 0.2},
+        # the wall a fraction of the run's approach travel ahead: most runs touch it
+        "environment": {"wall_gap": approach * duration * rng.uniform(0.0, 0.6), "ke": ke},
+        "controller": controller,
+        "gains": _gains(rng),
+        "reference": {"force": _trajectory(rng, 1.5 * ceiling, positive=True),
+                      "position": _trajectory(rng, 2e-4, positive=False)},
+        "safety": {"force_ceiling": ceiling, "tip_speed": tip_speed},
+        "joints": joints,
+        "tracker": {"noise": _log_uniform(rng, 1e-9, 2e-6) if noisy else 0.0,
+                    "angle_noise": rng.uniform(0.0, 1e-4) if noisy else 0.0,
+                    "latency": rng.randint(0, 3) / rate, "seed": rng.randint(0, 2**31)},
+        "evaluation": {"settle_time": rng.uniform(0.0, 0.1)},
+        "tube": tube,   # last, so that a file cut short always loses a required section
+    }
+    _check_fields(data)
+    return data, int(round(duration * rate))
+
+
+def _check_fields(data):
+    """Refuse to generate a field the scenario reader does not have (it was renamed)."""
+    unknown = [key for key in data if key not in SECTIONS]
+    unknown += [f"{key}.{name}" for key, value in data.items()
+                if isinstance(value, dict) and SECTIONS.get(key) is not None
+                for name in set(value) - SECTIONS[key]]
+    if unknown:
+        raise RuntimeError(f"fuzz_cases generates fields the scenario reader lacks: "
+                           f"{sorted(unknown)} (see ctr_controller.scenario_sections)")
+
+
+# -- invalid cases ------------------------------------------------------------------------------
+def _bad_numbers(low=None, high=None):
+    """Values a number field in [low, high] must refuse."""
+    values = [math.nan, math.inf, -math.inf, "abc", None, True, [1.0], {"a": 1}]
+    if low is not None:
+        values += [low - abs(low) - 1.0, low - 1e-3 * max(abs(low), 1e-9)]
+    if high is not None:
+        values += [high * 10.0 + 1.0, 1e300]
+    return values
+
+
+#: (field path, values it must refuse). A path of one key is a top-level field.
+MUTATIONS = (
+    (("environment", "ke"), _bad_numbers(1e-3, 1e9) + [0.0]),
+    (("environment", "wall_gap"), _bad_numbers(None, 0.01) + [-1e-3, -1e-5, 0.02]),
+    (("environment", "wall_x"), [math.nan, "far", None]),
+    (("safety", "force_ceiling"), _bad_numbers(0.0, FORCE_CEILING) + [7.5e3, 0.1, 0.0]),
+    (("safety", "tip_speed"), _bad_numbers(0.0) + [0.0, -1e-4]),
+    (("controller", "rate"), _bad_numbers(1.0, 1e5) + [0.0]),
+    (("controller", "working_mode"), ["case3", 1, None]),
+    (("controller", "architecture"), ["serial", [], None]),
+    (("controller", "contact_threshold"), _bad_numbers(0.0, FORCE_CEILING) + [0.0]),
+    (("controller", "approach_speed"), _bad_numbers(0.0, TIP_SPEED) + [0.0]),
+    (("controller", "ke_guess"), [math.nan, math.inf, "abc", True, [1.0], 0.0, -5.0, 1e10]),
+    (("controller", "joint_weights"), [[1.0, 1.0], [1.0, -1.0, 1.0], [0.0, 1.0, 1.0], "1"]),
+    (("controller", "speed"), [1.0]),
+    (("gains", "force", "kp"), _bad_numbers(0.0) + [DELETE]),
+    (("gains", "position", "ki"), _bad_numbers(0.0) + [DELETE]),
+    (("gains", "force", "kx"), [1.0]),
+    (("gains", "normal_kp"), _bad_numbers(0.0)),
+    (("gains", "force"), [None, 5.0, [1, 2]]),
+    (("reference", "force", "type"), ["sine", None, 3]),
+    (("reference", "position"), [None, 1.0, {"type": "cosine", "start": 0.0}, DELETE]),
+    (("reference", "force", "start"), [math.nan, "x", None]),
+    (("reference", "position", "start"), [1.0, -1.0, 0.1]),   # outside the workspace
+    (("joints", "initial"), [[0.0, 0.0], [0.01, -0.3, 1.0], [0.01, math.nan, 0.02], DELETE,
+                             "0.01 0 0.02"]),
+    (("joints", "limits"), [[[0.0, 0.03]], [[0.03, 0.0], [-1.0, 1.0], [0.01, 0.027]],
+                            [[0.0, 0.03], [-7.0, 7.0], [0.01, 0.027]],
+                            [[0.0, 0.03], [-1.0, 1.0], [0.0, 0.027]],
+                            [[0.0, 0.03], [-1.0, 1.0], [0.01, 10.0]], "wide"]),
+    (("joints", "servo_time_constant"), _bad_numbers(0.0, 1.0)),
+    (("prb", "dof"), [0, 201, 2.5, True, "30", -3, DELETE]),
+    (("prb", "file"), ["no_such_model", "/", "ctr_inner"]),
+    (("prb", "lengths"), [[0.02, 0.01, 3], [0.01, 0.02, 1], [0.01, 0.02, 2.5], [0.0, 0.02, 3],
+                          [0.01, 10.0, 3], [0.01, 0.02]]),
+    (("estimator", "method"), ["kalman", None, 0]),
+    (("estimator", "eta"), _bad_numbers(-10.0, 10.0)),
+    (("estimator", "point_contact"), ["yes", 1, None]),
+    (("tracker", "noise"), _bad_numbers(0.0, 0.01)),
+    (("tracker", "angle_noise"), _bad_numbers(0.0, 1.0)),
+    (("tracker", "latency"), _bad_numbers(0.0, 1.0)),
+    (("tracker", "seed"), [-1, 1.5, "0", True, None]),
+    (("evaluation", "settle_time"), _bad_numbers(0.0, 60.0)),
+    (("duration",), _bad_numbers(0.0, 3600.0) + [0.0, DELETE]),
+    (("tube",), [None, 5, [], "no_such_tube", "/", {"length": 0.02},
+                 {"length": -0.02, "flexural_rigidity": 1e-5},
+                 {"length": 0.02, "flexural_rigidity": 1e-5, "colour": "red"},
+                 {"length": 0.02, "youngs_modulus": 7e10, "outer_diameter": 4e-4,
+                  "inner_diameter": 5e-4},
+                 {"length": 0.02, "flexural_rigidity": 1e-5, "radius_of_curvature": 0.0},
+                 {"length": 0.02, "flexural_rigidity": {"base": 1e-5}},
+                 {"length": 0.02, "flexural_rigidity": 1e-5, "youngs_modulus": 7e10}]),
+    (("environment",), [DELETE, None, [1.0]]),
+    (("controller",), [DELETE, "fast"]),
+    (("joints",), [DELETE]),
+    (("colour",), ["red"]),
+)
+FILE_BREAKS = ("binary", "truncated", "empty", "directory", "not_a_mapping")
+
+
+def _mutate(data, path, value):
+    target = data
+    for key in path[:-1]:
+        if not isinstance(target.get(key), dict):
+            target[key] = {}
+        target = target[key]
+    if value is DELETE:
+        target.pop(path[-1], None)
+    else:
+        target[path[-1]] = value
+
+
+def invalid_case(rng, seed):
+    """A valid scenario with one thing broken (a field, a section or the file)."""
+    data, ticks = valid_scenario(rng, seed)
+    if rng.random() < 0.1:
+        kind = rng.choice(FILE_BREAKS)
+        if kind == "not_a_mapping":
+            return Case(seed, False, f"file:{kind}", rng.choice([[1, 2], "scenario", 3.0]))
+        return Case(seed, False, f"file:{kind}", data, file=kind)
+    path, values = rng.choice(MUTATIONS)
+    value = rng.choice(values)
+    _mutate(data, path, value)
+    shown = "<deleted>" if value is DELETE else repr(value)
+    # most through a YAML file as `ctr sim run` reads it; some straight to Scenario (YAML
+    # cannot carry every Python value, e.g. a NaN read back is still NaN but a dict key order is)
+    return Case(seed, False, f"{'.'.join(path)}={shown}", data,
+                file="direct" if rng.random() < 0.3 else None, ticks=ticks)
+
+
+def make_case(seed: int) -> Case:
+    """The fuzz case of ``seed`` (valid with probability 1 - INVALID_FRACTION)."""
+    rng = random.Random(seed)
+    if rng.random() < INVALID_FRACTION:
+        return invalid_case(rng, seed)
+    data, ticks = valid_scenario(rng, seed)
+    label = (f"{data['controller']['working_mode']}/{data['controller']['architecture']}/"
+             f"{data['estimator']['method']} k_e={data['environment']['ke']:.3g}")
+    return Case(seed, True, label, data, file="direct" if rng.random() < 0.5 else None,
+                ticks=ticks)
+
+
+def scenario_bytes(case: Case) -> bytes:
+    """The scenario file of ``case`` (YAML, or broken as ``case.file`` says)."""
+    text = yaml.safe_dump(copy.deepcopy(case.data), sort_keys=False)
+    if case.file == "binary":
+        return b"\xff\xfe\x00name: \x80\x81" + text.encode()[:40]
+    if case.file == "truncated":
+        # everything before the last section (tube) at most: a required section is lost
+        cut = text.rindex("\ntube:")
+        return text.encode()[:random.Random(case.seed).randint(0, cut)]
+    if case.file == "empty":
+        return b""
+    return text.encode()
