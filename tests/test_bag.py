@@ -49,7 +49,7 @@ def test_record_is_complete_at_1khz_with_custom_types(tmp_path):
     from ctr_interfaces.msg import ControllerStatus
 
     domain, bag, count = fresh_domain(), tmp_path / "run", 1000
-    recorder = ctr_process(domain, "bag", "record", bag, "-a", "--json")
+    recorder = ctr_process(domain, "bag", "record", "-o", bag, "-a", "--json")
     with RosNode(domain, "ctr_test_graph") as ros:
         # Created after the recorder started: it has to discover them while recording.
         pose_pub = ros.node.create_publisher(PoseStamped, "/ctr_test/tip_pose", 10)
@@ -151,10 +151,12 @@ def test_record_selected_topics_until_duration_and_sigterm(tmp_path):
 
     domain = fresh_domain()
     timed = ctr_process(
-        domain, "bag", "record", tmp_path / "timed", "/ctr_test/wanted", "--duration", "4", "--json"
+        domain, "bag", "record", "/ctr_test/wanted", "-o", tmp_path / "timed", "--duration", "4",
+        "--json",
     )
+    # ros2 bag record's names: -e includes by regex, -x excludes
     terminated = ctr_process(
-        domain, "bag", "record", tmp_path / "terminated", "-a", "--exclude", "other"
+        domain, "bag", "record", "-o", tmp_path / "terminated", "-e", "^/ctr_test/", "-x", "other"
     )
     with RosNode(domain, "ctr_test_graph") as ros:
         wanted = ros.node.create_publisher(Float64, "/ctr_test/wanted", 10)
@@ -181,16 +183,20 @@ def test_record_selected_topics_until_duration_and_sigterm(tmp_path):
     ]
     assert term[0] == 0, term[2]
     recorded = _read_back(tmp_path / "terminated")
-    assert "/ctr_test/wanted" in recorded and "/ctr_test/other" not in recorded
+    assert set(recorded) == {"/ctr_test/wanted"}  # not /rosout, /parameter_events, other
 
 
 def test_record_and_info_refuse_bad_input(tmp_path):
     existing = tmp_path / "exists"
     existing.mkdir()
-    done = ctr(fresh_domain(), "bag", "record", existing, "-a", timeout=30)
+    done = ctr(fresh_domain(), "bag", "record", "-o", existing, "-a", timeout=30)
     assert done.returncode == 2 and "exists already" in done.stderr
-    done = ctr(fresh_domain(), "bag", "record", tmp_path / "new", timeout=30)
+    done = ctr(fresh_domain(), "bag", "record", "-o", tmp_path / "new", timeout=30)
     assert done.returncode == 2 and "-a" in done.stderr
+    done = ctr(fresh_domain(), "bag", "record", "-o", tmp_path / "new", "-e", "(", timeout=30)
+    assert done.returncode == 2 and "-e/--regex: '(' is not a regular expression" in done.stderr
+    done = ctr(fresh_domain(), "bag", "record", "/a", "-x", "b", timeout=30)
+    assert done.returncode == 2 and "leave topics out of -a or -e" in done.stderr
     done = ctr(fresh_domain(), "bag", "info", existing, "--json", timeout=30)
     assert done.returncode == 2 and "no metadata.yaml" in json.loads(done.stdout)["error"]
 
@@ -420,7 +426,8 @@ def _sched_fifo_allowed() -> bool:
 
 def test_record_at_realtime_priority(tmp_path):
     done = ctr(
-        fresh_domain(), "bag", "record", tmp_path / "bad", "-a", "--rt-priority", "100", timeout=30
+        fresh_domain(), "bag", "record", "-o", tmp_path / "bad", "-a", "--rt-priority", "100",
+        timeout=30,
     )
     assert done.returncode == 2
     assert "--rt-priority: expected 0 (normal scheduling) or 1-99, got 100" in done.stderr
@@ -432,6 +439,7 @@ def test_record_at_realtime_priority(tmp_path):
         fresh_domain(),
         "bag",
         "record",
+        "-o",
         tmp_path / "rt",
         "-a",
         "--rt-priority",

@@ -9,7 +9,7 @@ give their everyday commands (one module per verb: :mod:`ctr_tools.topic`, :mod:
 import importlib
 
 from ctr_graph import topics
-from ctr_tools.cli_util import add_json_flag
+from ctr_tools.cli_util import add_json_flag, finite_float
 
 # Fast DDS (Jazzy wheels) here: a new participant sees an existing one's topics after 0-2.5 s
 # (measured; it often waits for the periodic announcement). There is no ros2 daemon to ask instead.
@@ -35,7 +35,7 @@ def _add_domain(parser):
 def _add_timeout(parser, what):
     parser.add_argument(
         "--timeout",
-        type=float,
+        type=finite_float,
         default=10.0,
         metavar="S",
         help=f"give up with exit code 1 when {what} within S s (0: wait for ever; "
@@ -57,7 +57,11 @@ def _register_topic(subparsers):
         description="ros2 topic, for this project: list, info, echo, pub, hz.",
     )
     commands = topic.add_subparsers(dest="topic_command", required=True, metavar="COMMAND")
+    for register_verb in (_topic_list, _topic_info, _topic_echo, _topic_pub, _topic_hz):
+        register_verb(commands)
 
+
+def _topic_list(commands):
     p = commands.add_parser("list", help="topics on the graph")
     p.add_argument("-t", "--show-types", action="store_true", help="show each topic's type")
     p.add_argument(
@@ -68,7 +72,7 @@ def _register_topic(subparsers):
     )
     p.add_argument(
         "--spin-time",
-        type=float,
+        type=finite_float,
         default=DISCOVERY_TIME,
         metavar="S",
         help="discovery time before listing (default %(default)g s)",
@@ -77,12 +81,14 @@ def _register_topic(subparsers):
     add_json_flag(p)
     p.set_defaults(func=_handler("topic", "topic_list"))
 
+
+def _topic_info(commands):
     p = commands.add_parser("info", help="type, publishers and subscriptions of a topic")
     p.add_argument("topic")
     p.add_argument("-v", "--verbose", action="store_true", help="list the endpoints and their QoS")
     p.add_argument(
         "--spin-time",
-        type=float,
+        type=finite_float,
         default=DISCOVERY_TIME,
         metavar="S",
         help="time to wait for the topic to be discovered (default %(default)g s)",
@@ -91,6 +97,8 @@ def _register_topic(subparsers):
     add_json_flag(p)
     p.set_defaults(func=_handler("topic", "topic_info"))
 
+
+def _topic_echo(commands):
     p = commands.add_parser(
         "echo",
         help="print the messages on a topic",
@@ -118,17 +126,21 @@ def _register_topic(subparsers):
         metavar="N",
         help="cut strings and arrays after N items (0: never; default %(default)s)",
     )
-    _add_timeout(p, "the topic has no publisher")
+    _add_timeout(p, "the topic has no publisher and no message came")
     _add_domain(p)
     p.set_defaults(func=_handler("topic", "topic_echo"))
 
+
+def _topic_pub(commands):
     p = commands.add_parser(
         "pub",
         help="publish a message given as YAML",
         description="Publish TYPE on TOPIC with fields from a YAML mapping, e.g. "
         "ctr topic pub /ctr/reference ctr_interfaces/msg/TaskReference "
         "'{desired_force: 0.01, header: auto}'. Unset fields keep "
-        "their defaults; 'auto' stamps a Header and 'now' a Time.",
+        "their defaults; 'auto' stamps a Header and 'now' a Time. On a topic of the graph it "
+        "waits for the nodes that consume it (ctr_graph.topics), and it says when a message "
+        "reached no subscription (exit code 1).",
     )
     p.add_argument("topic")
     p.add_argument("type", help="message type pkg/msg/Name")
@@ -143,7 +155,7 @@ def _register_topic(subparsers):
     p.add_argument(
         "-r",
         "--rate",
-        type=float,
+        type=finite_float,
         default=1.0,
         metavar="HZ",
         help="publishing rate (default %(default)g Hz)",
@@ -162,14 +174,15 @@ def _register_topic(subparsers):
         type=int,
         default=None,
         metavar="N",
-        help="wait for N matching subscriptions first (default 1 with --once/--times, else 0)",
+        help="wait for N matching subscriptions first (default: on a graph topic, the nodes "
+        "that consume it; else 1 with --once/--times, 0 otherwise)",
     )
     p.add_argument(
         "--keep-alive",
-        type=float,
+        type=finite_float,
         default=0.1,
         metavar="S",
-        help="stay up S s after the last message so reliable delivery completes "
+        help="stay up at least S s after the last message so reliable delivery completes "
         "(default %(default)g)",
     )
     p.add_argument("--qos-reliability", choices=("reliable", "best_effort"), default="reliable")
@@ -187,6 +200,8 @@ def _register_topic(subparsers):
     add_json_flag(p)
     p.set_defaults(func=_handler("topic", "topic_pub"))
 
+
+def _topic_hz(commands):
     p = commands.add_parser(
         "hz",
         help="rate of a topic",
@@ -205,7 +220,7 @@ def _register_topic(subparsers):
     p.add_argument(
         "-n",
         "--duration",
-        type=float,
+        type=finite_float,
         default=None,
         metavar="S",
         help="measure for S seconds, then exit (default: until Ctrl-C)",
@@ -220,35 +235,57 @@ def _register_topic(subparsers):
 def _register_bag(subparsers):
     bag = subparsers.add_parser(
         "bag",
-        help="record, inspect and plot rosbag2 (MCAP) bags",
-        description="ros2 bag, for this project: record, info, plot.",
+        help="record, inspect, reindex and plot rosbag2 (MCAP) bags",
+        description="ros2 bag, for this project: record, info, reindex, plot.",
     )
     commands = bag.add_subparsers(dest="bag_command", required=True, metavar="COMMAND")
+    for register_verb in (_bag_record, _bag_info, _bag_reindex, _bag_plot):
+        register_verb(commands)
 
+
+def _bag_record(commands):
     p = commands.add_parser(
         "record",
         help="record topics into a rosbag2 directory",
-        description="Record the raw CDR messages of TOPICS (or all with -a) into "
-        "a new rosbag2 directory (MCAP storage), with receive time "
-        "stamps. New topics are picked up while recording. Stops on "
-        "Ctrl-C, SIGTERM or --duration, taking every queued message "
-        "before it closes the bag.",
+        description="Record the raw CDR messages of TOPICS (or those matching -e, or all with "
+        "-a) into a new rosbag2 directory (MCAP storage), with receive time stamps. Options "
+        "are named as in ros2 bag record (Jazzy). New topics are picked up while recording. "
+        "Stops on Ctrl-C, SIGTERM or --duration, taking every queued message before it closes "
+        "the bag.",
     )
-    p.add_argument("output", metavar="DIR", help="bag directory to create (must not exist)")
     p.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record")
+    p.add_argument(
+        "-o",
+        "--output",
+        default=None,
+        metavar="DIR",
+        help="bag directory to create, must not exist (default rosbag2_YYYY_MM_DD-HH_MM_SS)",
+    )
     p.add_argument("-a", "--all", action="store_true", help="record every topic with a publisher")
     p.add_argument(
-        "-e",
-        "--exclude",
-        default=None,
-        metavar="REGEX",
-        help="with -a: leave out topics matching this regular expression",
+        "-e", "--regex", default=None, metavar="REGEX", help="also record topics matching REGEX"
     )
     p.add_argument(
-        "--include-hidden-topics", action="store_true", help="with -a: hidden topics too"
+        "-x",
+        "--exclude-regex",
+        default=None,
+        metavar="REGEX",
+        help="leave out topics matching REGEX (with -a or -e)",
+    )
+    p.add_argument(
+        "--exclude-topics",
+        nargs="+",
+        default=(),
+        metavar="TOPIC",
+        help="leave out these topics (with -a or -e)",
+    )
+    p.add_argument(
+        "--include-hidden-topics", action="store_true", help="with -a or -e: hidden topics too"
     )
     # No -d: in ros2 bag record it splits the bag; here the recording stops.
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s")
+    p.add_argument(
+        "--duration", type=finite_float, default=None, metavar="S", help="stop after S s"
+    )
     p.add_argument(
         "-s",
         "--storage",
@@ -275,16 +312,39 @@ def _register_bag(subparsers):
     add_json_flag(p)
     p.set_defaults(func=_handler("record", "bag_record"))
 
-    p = commands.add_parser("info", help="duration, time span and message counts of a bag")
+
+def _bag_info(commands):
+    p = commands.add_parser(
+        "info",
+        help="duration, time span and message counts of a bag",
+        description="What ros2 bag info shows; every message is read and decoded, so a damaged "
+        "bag is reported as such.",
+    )
     p.add_argument("bag", metavar="DIR")
     add_json_flag(p)
     p.set_defaults(func=_handler("bag", "bag_info"))
 
+
+def _bag_reindex(commands):
+    p = commands.add_parser(
+        "reindex",
+        help="rebuild a bag whose recorder was killed (no metadata.yaml)",
+        description="Read the messages the MCAP file holds whole, write them into a complete "
+        "MCAP file with a new metadata.yaml (rosbag2 version 8), keep the original as "
+        "NAME.mcap.orig.",
+    )
+    p.add_argument("bag", metavar="DIR")
+    add_json_flag(p)
+    p.set_defaults(func=_handler("reindex", "bag_reindex"))
+
+
+def _bag_plot(commands):
     p = commands.add_parser(
         "plot",
         help="the Fig. 4.12 tracking plot and tracking-error summary of a bag",
         description="Desired vs actual normal force and tangential tip position, "
-        "and their errors, vs time, from a recorded run.",
+        "and their errors, vs time, from a recorded run. Only control cycles with a status "
+        "and the truth of the same tick count; a gap in the recording is not bridged.",
     )
     p.add_argument("bag", metavar="DIR")
     p.add_argument(
@@ -313,7 +373,7 @@ def _register_bag(subparsers):
     )
     settle.add_argument(
         "--settle-time",
-        type=float,
+        type=finite_float,
         default=None,
         metavar="S",
         help="errors count from S s after the first contact (default 0.1)",

@@ -41,11 +41,16 @@ class Recorder:
     path : str or Path
         Bag directory to create; must not exist.
     topics : iterable of str, optional
-        Full topic names to record as they appear; None records every topic with a publisher.
+        Full topic names to record as they appear. With neither ``topics`` nor ``regex``, every
+        topic with a publisher is recorded (``ros2 bag record -a``).
+    regex : str, optional
+        Also record the topics that match this regular expression (``-e``).
     exclude : str, optional
-        Regular expression of topics to leave out (with ``topics=None``).
+        Regular expression of topics to leave out of the ``regex`` / all selection (``-x``).
+    exclude_topics : iterable of str
+        Topics to leave out of the ``regex`` / all selection (``--exclude-topics``).
     include_hidden : bool
-        With ``topics=None``, also record hidden topics (a name token starting with ``_``).
+        In the ``regex`` / all selection, also hidden topics (a name token starting with ``_``).
     storage : {"mcap", "sqlite3"}
     queue_depth : int
         Reader queue per topic (messages): what may pile up between two wake-ups of the loop.
@@ -59,7 +64,9 @@ class Recorder:
         path,
         *,
         topics: Iterable[str] | None = None,
+        regex: str | None = None,
         exclude: str | None = None,
+        exclude_topics: Iterable[str] = (),
         include_hidden: bool = False,
         storage: str = "mcap",
         queue_depth: int = 10000,
@@ -69,10 +76,9 @@ class Recorder:
 
         if queue_depth < 1:
             raise InputError(f"queue_depth: {queue_depth} must be >= 1")
-        try:
-            self._exclude = re.compile(exclude) if exclude else None
-        except re.error as err:
-            raise InputError(f"exclude: not a regular expression ({err})") from None
+        self._include = _regex(regex, "-e/--regex")
+        self._exclude = _regex(exclude, "-x/--exclude-regex")
+        self._excluded = set(exclude_topics)
         self.path = Path(path)
         if self.path.exists():
             raise InputError(f"bag directory {str(self.path)!r} exists already; give a new one")
@@ -99,9 +105,13 @@ class Recorder:
 
     # ------------------------------------------------------------------ graph
     def _wanted(self, topic: str) -> bool:
-        if self.topics is not None:
-            return topic in self.topics
-        if is_hidden(topic) and not self.include_hidden:
+        if self.topics is not None and topic in self.topics:
+            return True
+        if self.topics is not None and self._include is None:
+            return False  # the listed topics only
+        if self._include is not None and not self._include.search(topic):
+            return False
+        if topic in self._excluded or (is_hidden(topic) and not self.include_hidden):
             return False
         return not (self._exclude and self._exclude.search(topic))
 
@@ -214,6 +224,13 @@ class Recorder:
         }
 
 
+def _regex(pattern: str | None, field: str):
+    try:
+        return re.compile(pattern) if pattern else None
+    except re.error as err:
+        raise InputError(f"{field}: {pattern!r} is not a regular expression ({err})") from None
+
+
 def _bag_qos(profile):
     """rclpy QoSProfile -> rosbags Qos (the enums share rmw's numbering)."""
     from rosbags.interfaces import (
@@ -242,30 +259,45 @@ def _bag_qos(profile):
     )
 
 
-def bag_record(args) -> int:
-    if not args.topics and not args.all:
-        raise InputError("topics: give the TOPICs to record, or -a to record all")
-    if args.topics and args.all:
-        raise InputError("topics: give either TOPICs or -a, not both")
+def default_bag_name(now=None) -> str:
+    """``rosbag2_YYYY_MM_DD-HH_MM_SS``, the directory ``ros2 bag record`` makes without ``-o``."""
+    import datetime
+
+    return f"rosbag2_{(now or datetime.datetime.now()):%Y_%m_%d-%H_%M_%S}"
+
+
+def _check_selection(args) -> None:
+    if not (args.topics or args.all or args.regex):
+        raise InputError("topics: give the TOPICs to record, -e REGEX, or -a to record all")
+    if args.all and (args.topics or args.regex):
+        raise InputError("-a/--all: records every topic; give it without TOPICs or -e")
+    if (args.exclude_regex or args.exclude_topics) and not (args.all or args.regex):
+        raise InputError("-x/--exclude-regex, --exclude-topics: leave topics out of -a or -e")
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration: {args.duration} must be > 0 s")
+
+
+def bag_record(args) -> int:
+    _check_selection(args)
+    output = args.output or default_bag_name()
     runtime.set_realtime_priority(
         args.rt_priority
     )  # before the participant: its threads inherit it
     with stop_signals() as stop, CliSession("bag_record", args.domain_id) as session:
-        topics = [session.full_name(t) for t in args.topics] if args.topics else None
         recorder = Recorder(
             session.node,
-            args.output,
-            topics=topics,
-            exclude=args.exclude,
+            output,
+            topics=[session.full_name(t) for t in args.topics] if args.topics else None,
+            regex=args.regex,
+            exclude=args.exclude_regex,
+            exclude_topics=[session.full_name(t) for t in args.exclude_topics],
             include_hidden=args.include_hidden_topics,
             storage=args.storage,
             queue_depth=args.queue_depth,
         )
         log(
             "bag record",
-            f"recording into {args.output} (ROS_DOMAIN_ID={session.effective_domain_id()}); "
+            f"recording into {output} (ROS_DOMAIN_ID={session.effective_domain_id()}); "
             "Ctrl-C stops",
         )
         try:

@@ -153,9 +153,19 @@ def topic_echo(args) -> int:
 
         tap = Tap(session.node)
         tap.add(topic, msg_type, subscriber_qos(session.node, topic, depth=100), show)
+        # With the type given the subscription starts at once; the timeout still ends a wait
+        # for a topic that nobody publishes.
+        deadline = None if not args.timeout else time.monotonic() + args.timeout
         while not stop.is_set():
             if tap.spin_once(0.1):
                 flush()
+            if deadline is not None and time.monotonic() > deadline:
+                if not shown and session.node.count_publishers(topic) == 0:
+                    tap.destroy()
+                    return _not_found(TopicNotFound(
+                        f"topic {topic!r} has no publisher after {args.timeout:g} s "
+                        f"(ROS_DOMAIN_ID={session.effective_domain_id()})"), args)
+                deadline = None
         tap.destroy()
     flush()
     return 0
@@ -182,73 +192,140 @@ def topic_pub(args) -> int:
     set_message_fields(
         msg_type(), values, now=_zero_time
     )  # bad input fails here, before ROS starts
-    if args.rate <= 0 or not math.isfinite(args.rate):
+    if args.rate <= 0:
         raise InputError(f"-r/--rate: {args.rate} must be a positive number of Hz")
     times = 1 if args.once else args.times
     if times is not None and times < 1:
         raise InputError(f"-t/--times: {times} must be >= 1")
-    wanted = args.wait_matching_subscriptions
-    if wanted is None:
-        wanted = (
-            1 if times is not None else 0
-        )  # ros2 topic pub: wait for one reader when the count is bounded
-    restamp = _mentions_now(values)
+    if args.wait_matching_subscriptions is not None and args.wait_matching_subscriptions < 0:
+        raise InputError(f"-w/--wait-matching-subscriptions: {args.wait_matching_subscriptions} "
+                         "must be >= 0")
 
+    with stop_signals() as stop, CliSession("topic_pub", args.domain_id) as session:
+        topic = session.full_name(args.topic)
+        publisher = session.node.create_publisher(msg_type, topic, _pub_qos(args))
+        waited = _wait_for_readers(session, publisher, topic, args, times, stop)
+        if waited is not None:
+            return waited
+        sent, heard = _publish_loop(session.node, publisher, msg_type, values, args, times, stop)
+        # Reliable delivery needs the writer alive until the readers have acknowledged.
+        stop.wait(args.keep_alive)
+        acknowledged = publisher.wait_for_all_acked(_duration(args.timeout or ACK_WAIT))
+        session.node.destroy_publisher(publisher)
+    if args.json:
+        out(json.dumps({"topic": topic, "type": args.type, "published": sent, "heard": heard,
+                        "acknowledged": bool(acknowledged)}))
+    flush()
+    return _delivery_verdict(topic, sent, heard, acknowledged)
+
+
+#: s to wait for reliable readers to acknowledge when --timeout is 0 (wait for ever otherwise)
+ACK_WAIT = 10.0
+
+
+def _pub_qos(args):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    qos = QoSProfile(
+    return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=args.qos_depth,
         reliability=ReliabilityPolicy[args.qos_reliability.upper()],
         durability=DurabilityPolicy[args.qos_durability.upper()],
     )
-    with stop_signals() as stop, CliSession("topic_pub", args.domain_id) as session:
-        topic = session.full_name(args.topic)
-        node = session.node
-        publisher = node.create_publisher(msg_type, topic, qos)
 
-        def now():
-            return node.get_clock().now().to_msg()
 
-        deadline = None if not args.timeout else time.monotonic() + args.timeout
-        if wanted:
-            log("topic pub", f"waiting for {wanted} matching subscription(s) on {topic}")
-        while publisher.get_subscription_count() < wanted and not stop.is_set():
-            if deadline is not None and time.monotonic() > deadline:
-                return _not_found(
-                    TopicNotFound(
-                        f"topic {topic!r}: {publisher.get_subscription_count()} of {wanted} "
-                        "matching "
-                        f"subscription(s) after {args.timeout:g} s "
-                        f"(ROS_DOMAIN_ID={session.effective_domain_id()})"
-                    ),
-                    args,
-                )
-            stop.wait(0.05)
-        if not args.json:
-            out("publisher: beginning loop")
-        msg = set_message_fields(msg_type(), values, now=now)
-        period = 1.0 / args.rate
-        next_time = time.monotonic()
-        count = 0
-        while not stop.is_set():
-            if restamp and count:
-                msg = set_message_fields(msg_type(), values, now=now)
-            publisher.publish(msg)
-            count += 1
-            if args.print and count % args.print == 0 and not args.json:
-                out(f"publishing #{count}: {msg!r}\n")
-                flush()
-            if times is not None and count >= times:
-                break
-            next_time += period
-            stop.wait(max(0.0, next_time - time.monotonic()))
-        # Reliable delivery needs the writer alive until the reader has acknowledged.
-        stop.wait(args.keep_alive)
-        node.destroy_publisher(publisher)
-    if args.json:
-        out(json.dumps({"topic": topic, "type": args.type, "published": count}))
-    flush()
+def _duration(seconds):
+    from rclpy.duration import Duration
+
+    return Duration(nanoseconds=int(seconds * 1e9))
+
+
+def consumers(topic: str) -> list[str]:
+    """Full names of the graph's nodes that subscribe to ``topic`` (ctr_graph.topics wiring)."""
+    from ctr_graph import topics
+
+    return [f"{topics.NAMESPACE}/{node}" for node, subscribed in topics.SUBSCRIBES.items()
+            if topic in subscribed]
+
+
+def _readers_ready(node, publisher, topic, wanted, nodes) -> tuple[bool, str]:
+    """Whether the readers to wait for are matched, and what is still missing."""
+    matched = publisher.get_subscription_count()
+    if wanted is not None:
+        return matched >= wanted, f"{matched} of {wanted} matching subscription(s)"
+    readers = node.get_subscriptions_info_by_topic(topic)
+    present = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in readers}
+    missing = [name for name in nodes if name not in present]
+    discovered = len(readers)
+    ready = not missing and matched >= discovered
+    state = (f"no subscription of {', '.join(missing)} (the node(s) that consume it)" if missing
+             else f"{matched} of {discovered} subscription(s) matched")
+    return ready, state
+
+
+def _wait_for_readers(session, publisher, topic, args, times, stop):
+    """Wait as ``-w`` says, else for the consumers the wiring names; an exit code on timeout."""
+    wanted, nodes = args.wait_matching_subscriptions, consumers(topic)
+    if wanted is None and not nodes:
+        wanted = 1 if times is not None else 0  # ros2 topic pub: one reader for a bounded count
+    if wanted == 0:
+        return None
+    what = ", ".join(nodes) if wanted is None else f"{wanted} matching subscription(s)"
+    log("topic pub", f"waiting for {what} on {topic}")
+    deadline = None if not args.timeout else time.monotonic() + args.timeout
+    while not stop.is_set():
+        ready, state = _readers_ready(session.node, publisher, topic, wanted, nodes)
+        if ready:
+            return None
+        if deadline is not None and time.monotonic() > deadline:
+            return _not_found(TopicNotFound(
+                f"topic {topic!r}: {state} after {args.timeout:g} s "
+                f"(ROS_DOMAIN_ID={session.effective_domain_id()}; -w N waits for N instead)"),
+                args)
+        stop.wait(0.05)
+    return 0
+
+
+def _publish_loop(node, publisher, msg_type, values, args, times, stop) -> tuple[int, int]:
+    """Publish at ``args.rate``; returns (messages sent, messages sent with a reader matched)."""
+    if not args.json:
+        out("publisher: beginning loop")
+
+    def now():
+        return node.get_clock().now().to_msg()
+
+    restamp = _mentions_now(values)
+    msg = set_message_fields(msg_type(), values, now=now)
+    period = 1.0 / args.rate
+    next_time = time.monotonic()
+    sent = heard = 0
+    while not stop.is_set():
+        if restamp and sent:
+            msg = set_message_fields(msg_type(), values, now=now)
+        publisher.publish(msg)
+        sent += 1
+        heard += publisher.get_subscription_count() > 0
+        if args.print and sent % args.print == 0 and not args.json:
+            out(f"publishing #{sent}: {msg!r}\n")
+            flush()
+        if times is not None and sent >= times:
+            break
+        next_time += period
+        stop.wait(max(0.0, next_time - time.monotonic()))
+    return sent, heard
+
+
+def _delivery_verdict(topic, sent, heard, acknowledged) -> int:
+    """Say when messages reached nobody; exit code 1 when none reached anyone."""
+    if sent and not heard:
+        print(f"ctr: error: nobody received the {sent} message(s) on {topic}: no subscription "
+              "matched", file=sys.stderr)
+        return 1
+    if heard < sent:
+        log("topic pub", f"{sent - heard} of {sent} message(s) on {topic} went out with no "
+            "subscription matched: nobody received them")
+    if not acknowledged:
+        log("topic pub", f"not every reader of {topic} acknowledged the messages in time")
     return 0
 
 
