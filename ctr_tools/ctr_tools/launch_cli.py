@@ -18,7 +18,7 @@ import sys
 from ctr_bringup.launcher import launch as run_launch
 from ctr_bringup.supervision import DEFAULT_RT_PRIORITY, MAX_RESTARTS
 from ctr_bringup.viewer_foxglove import DEFAULT_ADDRESS, parse_address
-from ctr_tools.cli_util import add_json_flag, emit
+from ctr_tools.cli_util import InputError, Parser, add_json_flag, emit, finite_float, output_dir
 
 
 def _foxglove_address(text):
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="watch the run live: serve it to Foxglove on this address (default "
                              "%s:%d; layout: ctr_bringup/config/foxglove_layout.json) and publish "
                              "/ctr/markers, /tf, /tf_static" % DEFAULT_ADDRESS)
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=finite_float, default=None, metavar="S",
                         help="simulated time to run in s (default: the scenario's)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--realtime", dest="mode", action="store_const", const="realtime",
@@ -120,9 +120,81 @@ def recorded_counts(bag) -> dict:
     return {t["name"]: t["count"] for t in bag_summary(bag)["topics"]}
 
 
+#: Command-line options that set a node parameter: a range error names the option.
+OPTION_OF_PARAMETER = {"duration": "--duration"}
+
+
+class _DryDeclarations:
+    """Stands in for a node while its ``_declare_parameters`` runs, before any node starts: each
+    parameter takes the value the launch would give it, and :func:`ctr_graph.runtime.declare`
+    checks it against the node's own declared range, as it will when the node starts."""
+
+    def __init__(self, values: dict):
+        self._values = values
+
+    def add_on_set_parameters_callback(self, callback) -> None:
+        """Nothing changes while checking."""
+
+    def declare_parameter(self, name, default, descriptor):
+        from types import SimpleNamespace
+
+        from rclpy.parameter import Parameter
+
+        unset = None if isinstance(default, Parameter.Type) else default
+        return SimpleNamespace(value=self._values.get(name, unset))
+
+
+def _node_classes() -> dict:
+    """{node name: node class} of the nodes whose parameters can be checked without ROS."""
+    from ctr_sim.simulator_node import SimulatorNode
+
+    return {"simulator": SimulatorNode}
+
+
+def _check_paths(args) -> None:
+    from pathlib import Path
+
+    if args.run_dir is not None:
+        output_dir(args.run_dir, "--run-dir")
+    if args.record is not None and Path(args.record).exists():
+        raise InputError(f"--record: {args.record!r} exists; give a new directory")
+    if args.record is not None:
+        output_dir(args.record, "--record")
+
+
+def check_launch(args) -> argparse.Namespace:
+    """Check everything the launch is given before any node starts: the options, the paths, the
+    scenario and the parameters every node would get (against the ranges the nodes declare).
+
+    Returns ``args`` with the scenario loaded (so the run uses what was checked)."""
+    import tempfile
+
+    from ctr_bringup.parameters import node_parameters
+    from ctr_controller.scenario import load_scenario
+    from ctr_graph.errors import GraphInputError
+
+    _check_paths(args)
+    if args.duration is not None and not args.duration > 0:
+        raise InputError(f"--duration: expected a time > 0 in s, got {args.duration:g}")
+    scenario = load_scenario(args.scenario)
+    duration = scenario.duration if args.duration is None else args.duration
+    with tempfile.TemporaryDirectory(prefix="ctr-launch-check-") as scratch:
+        parameters = node_parameters(scenario, args.mode, duration, scratch,
+                                     args.record is not None)
+        for node, cls in _node_classes().items():
+            try:
+                cls._declare_parameters(_DryDeclarations(parameters[node]))
+            except GraphInputError as err:
+                name = str(err).split(":", 1)[0].removeprefix("parameter ")
+                option = OPTION_OF_PARAMETER.get(name)
+                prefix = f"{option}: " if option else ""
+                raise InputError(f"{prefix}{node} {err}") from None
+    return argparse.Namespace(**{**vars(args), "scenario": scenario})
+
+
 def launch(args) -> int:
-    """The ``ctr launch`` handler: run, print the report (``--json``: one object)."""
-    code, report = run_launch(args, recorded_counts)
+    """The ``ctr launch`` handler: check, run, print the report (``--json``: one object)."""
+    code, report = run_launch(check_launch(args), recorded_counts)
     if report is not None:
         emit(args, report, _human(report))
     return code
@@ -132,8 +204,8 @@ def main(argv=None):
     """``scripts/launch.py``."""
     from ctr_tools.cli_util import run
 
-    parser = argparse.ArgumentParser(prog="launch.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="launch.py", description=__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     return run(launch, parser.parse_args(argv))
 
