@@ -43,36 +43,40 @@ def state_size(n_tubes):
 
 
 @njit(cache=True)
-def _tube_terms(s, mid, y, tubes, kap, cs, sn):
-    """Precurvature, cos/sin of psi of each tube (kappa = 0 where the tube is absent)."""
+def _tube_terms(s, mid, y, tubes, bend, gain, cs, sn):
+    """EI kappa, EI kappa / GJ and cos/sin of psi of each tube (kappa = 0 where it is absent);
+    returns 1 / sum EI of the tubes present."""
     nt = tubes.shape[0]
     total_ei = 0.0
     for i in range(nt):
         cs[i] = math.cos(y[BASE + i])
         sn[i] = math.sin(y[BASE + i])
-        kap[i] = 0.0
+        bend[i] = 0.0
+        gain[i] = 0.0
         if mid < tubes[i, END]:
             total_ei += tubes[i, EI]
             if tubes[i, CURVED] > 0.0 and mid > tubes[i, CURVE_START]:
-                kap[i] = 1.0 / (tubes[i, RADIUS]
-                                + tubes[i, RADIUS_SLOPE] * (s - tubes[i, CURVE_START]))
-    return total_ei
+                kappa = 1.0 / (tubes[i, RADIUS]
+                               + tubes[i, RADIUS_SLOPE] * (s - tubes[i, CURVE_START]))
+                bend[i] = tubes[i, EI] * kappa
+                gain[i] = bend[i] / tubes[i, GJ]
+    return 1.0 / total_ei
 
 
 @njit(cache=True)
-def _derivatives(s, mid, y, tubes, n, col_dn, ncol, out, kap, cs, sn):
+def _derivatives(s, mid, y, tubes, n, col_dn, ncol, out, bend, gain, cs, sn):
     nt = tubes.shape[0]
     size = BASE + 2 * nt
-    total_ei = _tube_terms(s, mid, y, tubes, kap, cs, sn)
+    inv_ei = _tube_terms(s, mid, y, tubes, bend, gain, cs, sn)
     mrx = y[3] * y[12] + y[6] * y[13] + y[9] * y[14]
     mry = y[4] * y[12] + y[7] * y[13] + y[10] * y[14]
     sum_x = 0.0
     sum_y = 0.0
     for i in range(nt):
-        sum_x -= tubes[i, EI] * kap[i] * sn[i]
-        sum_y += tubes[i, EI] * kap[i] * cs[i]
-    ux = (mrx + sum_x) / total_ei
-    uy = (mry + sum_y) / total_ei
+        sum_x -= bend[i] * sn[i]
+        sum_y += bend[i] * cs[i]
+    ux = (mrx + sum_x) * inv_ei
+    uy = (mry + sum_y) * inv_ei
     for a in range(3):
         r0 = y[3 + 3 * a]
         r1 = y[4 + 3 * a]
@@ -87,8 +91,7 @@ def _derivatives(s, mid, y, tubes, n, col_dn, ncol, out, kap, cs, sn):
     for i in range(nt):
         present = mid < tubes[i, END]
         out[BASE + i] = y[BASE + nt + i] if present else 0.0
-        ratio = tubes[i, EI] / tubes[i, GJ] * kap[i]
-        out[BASE + nt + i] = ratio * (cs[i] * ux + sn[i] * uy)
+        out[BASE + nt + i] = gain[i] * (cs[i] * ux + sn[i] * uy)
     for j in range(ncol):
         b = size * (j + 1)
         dmrx = 0.0
@@ -99,11 +102,11 @@ def _derivatives(s, mid, y, tubes, n, col_dn, ncol, out, kap, cs, sn):
         dsum_x = 0.0
         dsum_y = 0.0
         for i in range(nt):
-            weight = tubes[i, EI] * kap[i] * y[b + BASE + i]
+            weight = bend[i] * y[b + BASE + i]
             dsum_x -= weight * cs[i]
             dsum_y -= weight * sn[i]
-        dux = (dmrx + dsum_x) / total_ei
-        duy = (dmry + dsum_y) / total_ei
+        dux = (dmrx + dsum_x) * inv_ei
+        duy = (dmry + dsum_y) * inv_ei
         for a in range(3):
             r0 = y[3 + 3 * a]
             r1 = y[4 + 3 * a]
@@ -122,9 +125,8 @@ def _derivatives(s, mid, y, tubes, n, col_dn, ncol, out, kap, cs, sn):
         for i in range(nt):
             present = mid < tubes[i, END]
             out[b + BASE + i] = y[b + BASE + nt + i] if present else 0.0
-            ratio = tubes[i, EI] / tubes[i, GJ] * kap[i]
-            out[b + BASE + nt + i] = ratio * ((cs[i] * uy - sn[i] * ux) * y[b + BASE + i]
-                                              + cs[i] * dux + sn[i] * duy)
+            out[b + BASE + nt + i] = gain[i] * ((cs[i] * uy - sn[i] * ux) * y[b + BASE + i]
+                                                + cs[i] * dux + sn[i] * duy)
 
 
 @njit(cache=True)
@@ -154,7 +156,8 @@ def shoot(grid, tubes, y0, tip_force, point_s, point_f, col_dn, path):
     k4 = np.empty(total)
     trial = np.empty(total)
     nt = tubes.shape[0]
-    kap = np.empty(nt)
+    bend = np.empty(nt)
+    gain = np.empty(nt)
     cs = np.empty(nt)
     sn = np.empty(nt)
     n = np.empty(3)
@@ -167,16 +170,16 @@ def shoot(grid, tubes, y0, tip_force, point_s, point_f, col_dn, path):
         h = grid[i + 1] - s
         mid = s + 0.5 * h
         _internal_force(mid, tip_force, point_s, point_f, n)
-        _derivatives(s, mid, y, tubes, n, col_dn, ncol, k1, kap, cs, sn)
+        _derivatives(s, mid, y, tubes, n, col_dn, ncol, k1, bend, gain, cs, sn)
         for q in range(total):
             trial[q] = y[q] + 0.5 * h * k1[q]
-        _derivatives(mid, mid, trial, tubes, n, col_dn, ncol, k2, kap, cs, sn)
+        _derivatives(mid, mid, trial, tubes, n, col_dn, ncol, k2, bend, gain, cs, sn)
         for q in range(total):
             trial[q] = y[q] + 0.5 * h * k2[q]
-        _derivatives(mid, mid, trial, tubes, n, col_dn, ncol, k3, kap, cs, sn)
+        _derivatives(mid, mid, trial, tubes, n, col_dn, ncol, k3, bend, gain, cs, sn)
         for q in range(total):
             trial[q] = y[q] + h * k3[q]
-        _derivatives(s + h, mid, trial, tubes, n, col_dn, ncol, k4, kap, cs, sn)
+        _derivatives(s + h, mid, trial, tubes, n, col_dn, ncol, k4, bend, gain, cs, sn)
         for q in range(total):
             y[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         if record:

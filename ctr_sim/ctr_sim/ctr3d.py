@@ -34,6 +34,8 @@ DEFAULT_STEPS = 16
 MAX_STEP_ANGLE = 0.05
 DEFAULT_XTOL = 1e-12
 MAX_ITERATIONS = 30
+#: RK4 steps of the unloaded shot that gives Newton's first guess (a lever arm, not an answer).
+GUESS_STEPS = 8
 #: Smallest continuation step is 1 / MAX_CONTINUATION of the way.
 MAX_CONTINUATION = 64
 
@@ -49,6 +51,7 @@ class Problem:
     tip_tube: int
     grid: np.ndarray
     index: np.ndarray
+    coarse_grid: np.ndarray
     force: np.ndarray
     moment: np.ndarray
     point_s: np.ndarray
@@ -188,7 +191,9 @@ def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None
     grid, index = integration_grid(length, np.concatenate((knots, requested, [length])), steps)
     index = index[knots.size:-1] if s_eval is not None else index[-1:]
     scale = length / min(t.flexural_rigidity for t in robot.tubes)
+    coarse, _ = integration_grid(length, np.concatenate((knots, [length])), GUESS_STEPS)
     return Problem(robot, table, alpha, beta, tip_tube, np.array(grid), np.array(index),
+                   np.array(coarse),
                    np.ascontiguousarray(wrench[:3]), np.ascontiguousarray(wrench[3:]), point_s,
                    point_f, scale)
 
@@ -260,7 +265,7 @@ def _initial_guess(problem):
     nt = problem.alpha.size
     size = kernels.state_size(nt)
     y0 = kernels.initial_state(problem.table, problem.alpha, np.zeros(2 + nt), 0)[:size]
-    free = kernels.shoot(problem.grid, problem.table, y0, _NO_FORCE, _NO_POINTS,
+    free = kernels.shoot(problem.coarse_grid, problem.table, y0, _NO_FORCE, _NO_POINTS,
                          _NO_POINT_FORCES, _NO_COLUMNS, np.empty((0, size)))
     force = problem.force + problem.point_f.sum(axis=0)  # point forces: lever of the tip too
     lever = free[:3]
