@@ -5,7 +5,6 @@ The lockstep run equals ctr sim run, the data crossed the link (UDP only: no sha
 between the halves), and nothing left the namespaces (no route out; every packet one end sent
 the other end received)."""
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +13,7 @@ import pytest
 
 from ctr_bringup import evaluation
 from ctr_bringup.netns import VethNamespaces, unavailable_reason
+from ctr_bringup.split_bench import DOMAIN, HALVES, run_split
 from ctr_controller.closed_loop import run_scenario
 from ctr_controller.scenario import load_scenario
 
@@ -23,48 +23,15 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "case1-soft-a"
 DURATION = 0.25
 TICKS = 250
-DOMAIN = 42             # any: the namespaces see no other participant
 COMPARED = ("max_force_error", "rms_force_error", "max_position_error", "contact_time",
             "max_true_force", "max_estimated_force_error", "steps")
 
 
-def split_env(tmp_path):
-    """Each half's environment: discovery over the subnet, UDP only (Fast DDS would otherwise
-    use shared memory between processes of one kernel and bypass the link)."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_DOMAIN_ID=str(DOMAIN),
-               FASTDDS_BUILTIN_TRANSPORTS="UDPv4", TMPDIR=str(tmp_path))
-    env.pop("ROS_STATIC_PEERS", None)
-    return env
-
-
-def run_split(namespaces, tmp_path, mode, duration, run_id):
-    """Both halves at once; returns (simulator side's report, run dirs)."""
-    env = split_env(tmp_path)
-    halves = {0: "simulator", 1: "estimator,controller"}
-    processes, dirs = {}, {}
-    for side, nodes in halves.items():
-        dirs[side] = tmp_path / f"{mode}-{side}"
-        argv = [sys.executable, str(ROOT / "scripts" / "launch.py"), SCENARIO, f"--{mode}",
-                "--duration", str(duration), "--json", "--nodes", nodes, "--domain-id",
-                str(DOMAIN), "--run-id", run_id, "--run-dir", str(dirs[side])]
-        processes[side] = subprocess.Popen(namespaces.command(side, argv), env=env,
-                                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                           text=True)
-    outputs = {}
-    try:
-        for side, process in processes.items():
-            outputs[side] = process.communicate(timeout=240)
-    finally:
-        for process in processes.values():
-            if process.poll() is None:
-                process.kill()
-                process.wait(10)
-    for side, process in processes.items():
-        assert process.returncode == 0, (halves[side], outputs[side][1][-3000:])
-    reports = {side: json.loads(out) for side, (out, _err) in outputs.items()}
+def run_lockstep(namespaces, tmp_path, run_id):
+    reports, dirs = run_split(namespaces, tmp_path, "lockstep", DURATION, run_id)
     for side, report in reports.items():
         assert report["run_id"] == run_id and report["domain_id"] == DOMAIN
-        assert report["local_nodes"] == halves[side].split(",")
+        assert report["local_nodes"] == HALVES[side].split(",")
     return reports[0], dirs
 
 
@@ -79,7 +46,7 @@ def namespaces():
 
 def test_split_graph_over_a_veth_link_equals_ctr_sim_run(namespaces, tmp_path):
     before = [namespaces.counters(side) for side in (0, 1)]
-    report, dirs = run_split(namespaces, tmp_path, "lockstep", DURATION, "split-test")
+    report, dirs = run_lockstep(namespaces, tmp_path, "split_test")
     assert report["completed"]
     timing = report["timing"]
     assert timing["ticks"] == TICKS and timing["missed_cycles"] == 0

@@ -2,9 +2,10 @@
 
 ``scripts/launch.py SCENARIO --nodes simulator --domain-id N --run-id ID`` on the robot's
 computer and ``--nodes estimator,controller --domain-id N --run-id ID`` on the workstation form
-one graph: the same domain, the same run identity (passed to every node as parameter
-``run_id``), discovery across the subnet (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, the default
-of a split launch) or to named peers (``ROS_STATIC_PEERS``). The half without the simulator ends
+one graph: the same domain, the same run identity (every node runs in the run's namespace,
+``ctr_graph.topics.run_namespace``), discovery across the subnet
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, the default of a split launch) or to named peers
+(``ROS_STATIC_PEERS``). The half without the simulator ends
 when the simulator has ticked and left the graph. README "Across machines" lists the firewall
 ports (:func:`rtps_ports`).
 """
@@ -18,7 +19,7 @@ from ctr_sim.validate import InputError
 
 from .parameters import DISCOVERY_PORT_BASE, DOMAIN_PORT_GAIN
 
-RUN_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+RUN_ID = re.compile(r"[A-Za-z0-9_]{1,64}")   # a token of a ROS namespace
 #: RTPS port offsets (DDS-RTPS 2.x, sec. 9.6.1.1): d0 multicast discovery, d1 unicast discovery
 #: (+ PARTICIPANT_GAIN per participant), d2 multicast user data, d3 unicast user data.
 DISCOVERY_MULTICAST_OFFSET, DISCOVERY_UNICAST_OFFSET = 0, 10
@@ -39,14 +40,14 @@ def local_nodes(text: str | None) -> tuple:
 
 
 def run_identity(run_id: str | None, split: bool) -> str:
-    """``--run-id`` checked (letters, digits, '_', '-'; at most 64); a fresh one when not given,
+    """``--run-id`` checked (letters, digits, '_'; at most 64); a fresh one when not given,
     except for a split graph, whose halves must be given the same."""
     if run_id is None:
         if split:
             raise InputError("--run-id: required with --nodes (the same on every computer)")
         return secrets.token_hex(6)
     if not RUN_ID.fullmatch(run_id):
-        raise InputError(f"--run-id: expected 1-64 letters, digits, '_' or '-', got {run_id!r}")
+        raise InputError(f"--run-id: expected 1-64 letters, digits or '_', got {run_id!r}")
     return run_id
 
 
