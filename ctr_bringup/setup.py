@@ -17,5 +17,5 @@ setup(
     zip_safe=True,
     description="Bring-up of the ctr graph: parameter files, launcher, in-process graph, bench.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["ctr_viewer = ctr_bringup.viewer_node:main"]},
 )

@@ -33,6 +33,10 @@ CLOCK = "/clock"                          # rosgraph_msgs/Clock
 TUBE_SHAPE = "/ctr/tube_shape"            # nav_msgs/Path, world
 LOOP_TIMING = "/ctr/loop_timing"          # ctr_interfaces/LoopTiming, 10 Hz
 CONTACT_TIME = "/ctr/contact_time"        # builtin_interfaces/Time, latched: first contact
+# The viewer's (ctr_bringup.viewer_node): ROS conventions for RViz and any tf listener.
+TF = "/tf"                                # tf2_msgs/TFMessage: world->shaft->tube_base->tip
+TF_STATIC = "/tf_static"                  # tf2_msgs/TFMessage, latched: world->wall
+MARKERS = "/ctr/markers"                  # visualization_msgs/MarkerArray, world
 # Commands.
 REFERENCE = "/ctr/reference"              # ctr_interfaces/TaskReference
 SET_REFERENCE = "/ctr/set_reference"      # ctr_interfaces/SetReference
@@ -45,6 +49,8 @@ EVALUATION_ONLY = (TRUE_WRENCH, TRUE_TIP_POSE)
 WORLD_FRAME = "world"          # origin at the entry port (the remote centre of motion)
 SHAFT_FRAME = "shaft"          # at the entry port, x along the shaft (rotated by q2)
 TUBE_BASE_FRAME = "tube_base"  # at the shaft end (q1 along the shaft), x along the shaft
+TIP_FRAME = "tip"              # at the tracked tip, x along the tip tangent
+WALL_FRAME = "wall"            # on the wall's free surface (world X = wall_x), axes as world
 
 JOINT_NAMES = ("q1", "q2", "q3")  # m, rad, m
 MODES = ("realtime", "lockstep")
@@ -64,6 +70,13 @@ SUBSCRIBES = {
     "estimator": (TIP_POSE, JOINT_STATES),
     "controller": (WRENCH_ESTIMATE, TIP_POSE, JOINT_STATES, REFERENCE),
 }
+#: The viewer (Foxglove stream, markers, frames) is no loop node: it reads the streams best-effort,
+#: keep-last 1, and only once the loop's own subscriptions are there, so the start gate
+#: (:func:`required_subscriptions`) never counts it and nothing waits for it.
+VIEWER_NODE = "viewer"
+VIEWER_SUBSCRIBES = (TUBE_SHAPE, TIP_POSE, TRUE_TIP_POSE, TRUE_WRENCH, WRENCH_ESTIMATE,
+                     CONTROLLER_STATUS, JOINT_STATES)
+VIEWER_PUBLISHES = (TF, TF_STATIC, MARKERS)
 #: Nodes on simulation time in lockstep mode (they subscribe to /clock there).
 SIM_TIME_NODES = ("estimator", "controller")
 #: The per-tick answers the simulator waits for before it starts the clock.
