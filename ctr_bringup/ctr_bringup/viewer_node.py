@@ -42,7 +42,7 @@ from tf2_msgs.msg import TFMessage
 from . import viewer_ros, viewer_scene
 from .viewer_foxglove import FoxgloveStream
 
-NODE_NAME = "ctr_viewer"
+NODE_NAME = topics.VIEWER_NODE
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 #: Added to the process's nice value: below the loop nodes and the recorder.

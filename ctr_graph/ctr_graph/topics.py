@@ -73,7 +73,7 @@ SUBSCRIBES = {
 #: The viewer (Foxglove stream, markers, frames) is no loop node: it reads the streams best-effort,
 #: keep-last 1, and only once the loop's own subscriptions are there, so the start gate
 #: (:func:`required_subscriptions`) never counts it and nothing waits for it.
-VIEWER_NODE = "viewer"
+VIEWER_NODE = "ctr_viewer"
 VIEWER_SUBSCRIBES = (TUBE_SHAPE, TIP_POSE, TRUE_TIP_POSE, TRUE_WRENCH, WRENCH_ESTIMATE,
                      CONTROLLER_STATUS, JOINT_STATES)
 VIEWER_PUBLISHES = (TF, TF_STATIC, MARKERS)
