@@ -1,0 +1,142 @@
+"""The planar assumptions of the studies, tested with the spatial model (issue item 7, offline).
+
+The robot of Fig. 4.1 (rigid shaft through the entry port at angle q2 in the world X-Y plane,
+tube exposed by q3) is put into 3-D with one tube (:mod:`ctr_sim.ctr3d`): its rotation joint off
+by ``joint_error`` (the tube turned about its own axis, so its precurvature leaves the plane), and
+the spring wall's normal tilted out of the plane by ``wall_tilt`` (about the world Y axis). The
+planar plant and estimator assume both are zero. :func:`planar_assumption_report` says what the
+errors do to the quantities the planar estimator and controller work with: the in-plane tip
+position (tracked), the contact force (estimated and controlled) and the out-of-plane tip
+position the planar model cannot see.
+
+Frames: the spatial base frame sits at the shaft end with z_s along the shaft, x_s the planar
+tube frame's y (the side the tube curves to) and y_s = +Z (world, out of the plane).
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ctr3d import solve_ctr3d
+from .ctr3d_robot import SpatialRobot, SpatialTube
+from .robot import Robot, world_to_base
+from .rod import solve_rod
+from .validate import InputError
+
+MAX_ITERATIONS = 30
+FORCE_TOLERANCE = 1e-12  # N
+POISSONS_RATIO = 0.33
+ANGLES_DEG = (1.0, 2.0, 5.0)
+
+
+@dataclass
+class SpatialContact:
+    """The robot on the (tilted) wall in 3-D: converged, force (N), tip (X, Y, Z) in m."""
+
+    converged: bool
+    force: float
+    tip: np.ndarray
+    message: str = ""
+
+
+def _spatial_tube(tube, q3):
+    exposed = tube.exposed(q3)
+    if exposed.flexural_rigidity_base != exposed.flexural_rigidity_tip:
+        raise InputError("tube: the spatial check takes a tube of constant EI")
+    ei = exposed.flexural_rigidity_base
+    return SpatialRobot((SpatialTube(exposed.length, 0.0, ei, ei / (1.0 + POISSONS_RATIO),
+                                     exposed.radius_base, exposed.radius_tip),), "exposed tube")
+
+
+def _base_rotation(q2):
+    """Columns: x_s, y_s, z_s of the spatial base frame in the world frame."""
+    c, s = math.cos(q2), math.sin(q2)
+    return np.array([[-s, 0.0, c], [c, 0.0, s], [0.0, 1.0, 0.0]])
+
+
+def solve_spatial_contact(tube, q1: float, q2: float, q3: float, wall_x: float, ke: float,
+                          joint_error: float = 0.0, wall_tilt: float = 0.0) -> SpatialContact:
+    """Frictionless contact of the spatial robot with the spring wall n . P = wall_x cos(tilt).
+
+    n = (cos tilt, 0, sin tilt): the wall is turned about its own line X = wall_x in the plane,
+    so its trace in the robot's plane stays where the planar model has it. The force on the tip
+    is -f n with f = ke (n . P - wall_x cos tilt) >= 0 (Eq. 4.1 with the wall's own normal).
+    Newton on f with the 6 x 6 compliance of the rod.
+    """
+    robot = _spatial_tube(tube, q3)
+    rotation = _base_rotation(q2)
+    origin = q1 * np.array([math.cos(q2), math.sin(q2), 0.0])
+    normal = np.array([math.cos(wall_tilt), 0.0, math.sin(wall_tilt)])
+    surface = wall_x * math.cos(wall_tilt)
+    local_normal = rotation.T @ normal
+    force, guess = 0.0, None
+    for _ in range(MAX_ITERATIONS):
+        wrench = np.concatenate((-force * local_normal, np.zeros(3)))
+        solution = solve_ctr3d(robot, [joint_error], [0.0], wrench, compliance=True,
+                               stability=False, guess=guess)
+        if not solution.converged:
+            return SpatialContact(False, math.nan, np.full(3, math.nan), solution.message)
+        guess = solution.unknowns
+        tip = origin + rotation @ solution.tip_position
+        residual = ke * (normal @ tip - surface) - force
+        if force == 0.0 and residual <= 0.0:
+            return SpatialContact(True, 0.0, tip, "not in contact")
+        slope = -ke * local_normal @ solution.compliance[:3, :3] @ local_normal - 1.0
+        step = -residual / slope
+        force = max(0.0, force + step)
+        if abs(step) <= FORCE_TOLERANCE:
+            return SpatialContact(True, force, tip, "in contact")
+    return SpatialContact(False, math.nan, np.full(3, math.nan), "contact Newton did not converge")
+
+
+def planar_force_estimate(tube, q1: float, q2: float, q3: float, tip_xy) -> float:
+    """Magnitude of the tip force (N) the planar model needs to put its tip at ``tip_xy``.
+
+    What a planar continuum estimator reads from a tracked in-plane tip position with the joint
+    encoders: Newton on the base-frame tip force (fx, fy), no tip moment (point contact).
+    """
+    exposed = tube.exposed(q3)
+    target = world_to_base((q1, q2), (tip_xy[0], tip_xy[1], 0.0))[:2]
+    force = np.zeros(2)
+    for _ in range(MAX_ITERATIONS):
+        solution = solve_rod(exposed, force[0], force[1], 0.0, compliance=True)
+        if not solution.success:
+            raise RuntimeError(f"planar estimate did not converge: {solution.message}")
+        step = np.linalg.solve(solution.compliance[:2, :2], target - solution.tip[:2])
+        force += step
+        if np.abs(step).max() <= FORCE_TOLERANCE:
+            return float(np.hypot(*force))
+    raise RuntimeError("planar estimate did not converge")
+
+
+def planar_assumption_report(tube, q1: float, q2: float, q3: float, wall_x: float, ke: float,
+                             angles_deg=ANGLES_DEG) -> dict:
+    """What a rotation-joint error and a tilted wall do, against the planar model.
+
+    Returns ``{"planar": {...}, "joint_error": [...], "wall_tilt": [...]}``; each row gives the
+    angle (deg), the true force and its error against the planar plant's force (N and
+    relative), the force a planar estimator reads from the in-plane tip (N) and its error against
+    the true force, the in-plane tip shift (m) and the out-of-plane tip position Z (m).
+    """
+    planar = Robot(tube).solve_contact(q1, q2, q3, wall_x, ke)
+    if not planar.converged:
+        raise RuntimeError(f"planar contact did not converge: {planar.message}")
+    reference = np.array(planar.tip[:2])
+
+    def row(angle, contact):
+        shift = float(np.hypot(*(contact.tip[:2] - reference)))
+        return {"angle_deg": angle, "converged": contact.converged, "force": contact.force,
+                "force_error": contact.force - planar.force,
+                "force_error_relative": (contact.force - planar.force) / planar.force
+                if planar.force else math.nan,
+                "estimated_force": (estimate := planar_force_estimate(tube, q1, q2, q3,
+                                                                      contact.tip[:2])),
+                "estimate_error_relative": (estimate - contact.force) / contact.force,
+                "in_plane_tip_shift": shift, "out_of_plane_tip": float(contact.tip[2])}
+
+    args = (tube, q1, q2, q3, wall_x, ke)
+    return {"planar": {"force": planar.force, "tip": list(planar.tip[:2])},
+            "joint_error": [row(a, solve_spatial_contact(*args, joint_error=math.radians(a)))
+                            for a in angles_deg],
+            "wall_tilt": [row(a, solve_spatial_contact(*args, wall_tilt=math.radians(a)))
+                          for a in angles_deg]}
