@@ -66,7 +66,7 @@ def _fit(args):
     from ctr_estimator.prb_io import save_prb
     from ctr_sim.tube import load_tube
 
-    output_file(args.output, "-o/--output", (".yaml", ".yml"))  # before the fit, not after
+    output = output_file(args.output, "-o/--output", (".yaml", ".yml"))  # before the fit
     tube = load_tube(args.tube)
     loads = LoadGrid.from_spec(args.forces, args.angles, args.moments)
     info = {"loads": loads.describe(), "forces": args.forces, "angles": int(args.angles),
@@ -112,7 +112,8 @@ def _fit(args):
                 + " N m/rad\n  errors (Eq. 2.17, %): "
                 + ", ".join(f"{k} {v:.4f}" for k, v in errors.items())
                 + f"\n  {fit.message}\n  wrote {args.output}")
-    save_prb(args.output, model, info)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    save_prb(output, model, info)
     emit(args, payload, text)
 
 
