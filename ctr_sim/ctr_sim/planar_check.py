@@ -140,3 +140,26 @@ def planar_assumption_report(tube, q1: float, q2: float, q3: float, wall_x: floa
                             for a in angles_deg],
             "wall_tilt": [row(a, solve_spatial_contact(*args, wall_tilt=math.radians(a)))
                           for a in angles_deg]}
+
+
+#: The studies' contact geometry (the mechanics bench): q1, q2, q3, the wall 0.3 mm inside the
+#: free tip, and the soft, medium and hard walls of ``ctr demo``.
+STUDY_JOINTS = (0.010, 0.05, 0.027)
+STUDY_PENETRATION = 3e-4  # m
+STUDY_STIFFNESSES = (5.0, 500.0, 5e6)  # N/m
+
+
+def study_report(tube=None) -> dict:
+    """:func:`planar_assumption_report` for the studies' geometry, one entry per wall."""
+    from .tube import inner_tube
+
+    tube = tube or inner_tube()
+    wall_x = Robot(tube).free_tip(*STUDY_JOINTS)[0] - STUDY_PENETRATION
+    return {f"{ke:g}": planar_assumption_report(tube, *STUDY_JOINTS, wall_x, ke)
+            for ke in STUDY_STIFFNESSES}
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(study_report(), indent=1, default=float))
