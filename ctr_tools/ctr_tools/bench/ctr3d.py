@@ -169,8 +169,8 @@ def compare_pyctr(checkout, quick=False) -> dict:
             "ctr3d_pyctr_tip_difference_m": pyctr_error,
             "ctr3d_pyctr_tip_difference_tight_m": max(
                 difference(name, 1) for name in ("planar", "single_nu0", "rigid")),
-            "ctr3d_pyctr_tip_difference_tight_by_case_m": {
-                name: difference(name, 1) for name in ("planar", "single_nu0", "rigid")},
+            **{f"ctr3d_pyctr_tip_difference_tight_{name}_m": difference(name, 1)
+               for name in ("planar", "single_nu0", "rigid")},
             "ctr3d_pyctr_torsion_difference_m": difference("torsion", 0)}
 
 
