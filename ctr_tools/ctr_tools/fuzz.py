@@ -9,7 +9,8 @@ budget, so a solve that never returns is killed and counted rather than hanging 
 What is counted (a case may count in several classes):
 
 crashes
-    An exception other than ``InputError`` from any case, or a worker process that died.
+    An exception other than ``InputError`` from any case, an ``InputError`` raised during the
+    run of a scenario that loaded, or a worker process that died.
 nan
     A non-finite number in the summary or in a series of a converged run (one whose plant
     contact solve converged at every tick). ``None`` (e.g. no error before contact) is not a
@@ -19,12 +20,14 @@ over_ceiling
     what the wall stiffness gives for one tick of travel at the tip-speed limit (issue 9,
     item 2).
 unbounded
-    A case that did not answer within its budget (``load_s + ticks * tick_s``; killed), or
-    whose load (scenario + PRB model) took over ``load_s``, or whose run took over ``tick_s``
-    of wall time per tick on average.
+    A case whose load (scenario + PRB model) took over ``load_s`` of CPU time, or whose run
+    took over ``tick_s`` of CPU time per tick on average (CPU time of the worker, so that a
+    busy machine does not count), or that did not answer at all within its wall-time deadline
+    ``HANG_FACTOR * (load_s + ticks * tick_s) + HANG_SLACK_S`` (then it is killed).
 invalid_accepted
-    An invalid case whose scenario loads (``Scenario`` / ``load_scenario``, its PRB model and
-    the plant at the initial joints) without ``InputError``.
+    An invalid case whose scenario loads without ``InputError``: ``Scenario`` /
+    ``load_scenario``, then what ``run_scenario`` builds before its first tick (PRB model,
+    estimator, controller, the plant at the initial joints).
 
 Not failures, but reported: ``valid_rejected`` (a valid case refused with ``InputError``, with
 the reason: either the generator strayed or the reader is stricter than its documented
@@ -51,6 +54,10 @@ from .fuzz_cases import make_case, scenario_bytes
 COUNTERS = ("crashes", "nan", "over_ceiling", "unbounded", "invalid_accepted")
 #: Case seeds of one fuzz run are ``seed * SEED_STRIDE + i``, so runs of other seeds differ.
 SEED_STRIDE = 1_000_000
+#: A case that has not answered after HANG_FACTOR times its CPU budget plus HANG_SLACK_S of
+#: wall time is taken as hung (a busy machine slows a run by a factor, not forever).
+HANG_FACTOR = 4.0
+HANG_SLACK_S = 30.0
 MAX_LISTED = 50                     # failures and rejections listed in the report at most
 WARM_UP_SCENARIO = "case1-soft-a"
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,20 +72,20 @@ class Budget:
     """Wall-time budgets of a case, in s.
 
     load_s : float
-        Scenario reading plus the PRB model (loaded or fitted).
+        CPU time of scenario reading plus the PRB model (loaded or fitted).
     tick_s : float
-        Mean wall time per tick of the run.
+        Mean CPU time per tick of the run.
     warm_up_s : float
         A worker's start: imports and one short run (JIT-compiled kernels).
     """
 
-    load_s: float = 30.0
-    tick_s: float = 0.02
+    load_s: float = 20.0
+    tick_s: float = 0.01
     warm_up_s: float = 300.0
 
     def deadline(self, case):
-        """Seconds after which a case that has not answered is killed and counted."""
-        return self.load_s + case.ticks * self.tick_s
+        """Wall seconds after which a case that has not answered is killed and counted."""
+        return HANG_FACTOR * (self.load_s + case.ticks * self.tick_s) + HANG_SLACK_S
 
 
 # -- one case (runs in a worker, or in-process) -------------------------------------------------
@@ -134,7 +141,7 @@ def force_bound(scenario):
         scenario.ke * scenario.safety.tip_speed / scenario.rate
 
 
-def _check_run(result, load_time, case, budget, outcome):
+def _check_run(result, load_time, run_time, case, budget, outcome):
     from ctr_controller.closed_loop import RunResult
 
     if not isinstance(result, RunResult):
@@ -146,7 +153,7 @@ def _check_run(result, load_time, case, budget, outcome):
         "ceiling_active": "force_ceiling" in summary.get("saturation_ticks", {}),
         "solver_failures": int(summary.get("solver_failures", 0)),
         "max_true_force": summary.get("max_true_force"), "force_bound": bound,
-        "load_s": load_time, "run_s": summary.get("wall_time_s"),
+        "load_s": load_time, "run_s": run_time,
         "ticks": int(summary.get("steps", case.ticks))})
     problems = []
     if outcome["solver_failures"] == 0:
@@ -160,12 +167,12 @@ def _check_run(result, load_time, case, budget, outcome):
                          f"{scenario.ke:.4g} N/m x tip_speed {scenario.safety.tip_speed:.4g} "
                          f"m/s / rate {scenario.rate:.5g} Hz)"))
     ticks = max(outcome["ticks"], 1)
-    run_time = summary.get("wall_time_s") or 0.0
     if load_time > budget.load_s:
-        problems.append(("unbounded", f"load took {load_time:.2f} s > {budget.load_s:g} s"))
+        problems.append(("unbounded", f"load took {load_time:.2f} s of CPU > "
+                         f"{budget.load_s:g} s"))
     if run_time > ticks * budget.tick_s:
-        problems.append(("unbounded", f"run took {run_time / ticks * 1e3:.2f} ms per tick > "
-                         f"{budget.tick_s * 1e3:g} ms"))
+        problems.append(("unbounded", f"run took {run_time / ticks * 1e3:.2f} ms of CPU per "
+                         f"tick > {budget.tick_s * 1e3:g} ms"))
     return problems
 
 
@@ -176,20 +183,26 @@ def run_case(case, budget=Budget()):
 
     outcome = {"seed": case.seed, "valid": case.valid, "label": case.label, "rejected": None}
     problems = []
+    loaded = False
     with tempfile.TemporaryDirectory(prefix="ctr-fuzz-") as folder:
-        started = time.perf_counter()
+        started = time.process_time()
         try:
             scenario = _load(case, Path(folder))
-            scenario.prb_model()
+            # what run_scenario builds before its first tick is part of loading
+            scenario.make_controller(scenario.make_estimator())
+            scenario.make_plant()
+            loaded = True
             if not case.valid:
-                scenario.make_plant()   # the plant's own checks are part of loading
                 problems.append(("invalid_accepted", "loaded without InputError"))
             else:
-                load_time = time.perf_counter() - started
+                load_time = time.process_time() - started
                 result = run_scenario(scenario)
-                problems += _check_run(result, load_time, case, budget, outcome)
+                run_time = time.process_time() - started - load_time
+                problems += _check_run(result, load_time, run_time, case, budget, outcome)
         except InputError as err:
-            if case.valid:
+            if loaded:   # accepted, then refused mid-run: the run broke, not the input
+                problems.append(("crashes", f"during the run: {_one_line(err)}"))
+            elif case.valid:
                 outcome["rejected"] = _one_line(err)
         except Exception as err:   # noqa: BLE001 - counting every other exception is the point
             problems.append(("crashes", _one_line(err)))
@@ -248,9 +261,8 @@ class _Worker:
 def _lost(case, how, exit_code, budget):
     """The outcome of a case whose worker hung (killed) or died."""
     if how == "hung":
-        name, reason = "unbounded", (f"no answer within {budget.deadline(case):.1f} s "
-                                     f"({budget.load_s:g} s load + {case.ticks} ticks x "
-                                     f"{budget.tick_s:g} s); killed")
+        name, reason = "unbounded", (f"no answer within {budget.deadline(case):.1f} s of "
+                                     f"wall time ({case.ticks} ticks); killed")
     else:
         name, reason = "crashes", f"the worker died (exit code {exit_code})"
     return {"seed": case.seed, "valid": case.valid, "label": case.label, "rejected": None,

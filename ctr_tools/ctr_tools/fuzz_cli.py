@@ -18,10 +18,10 @@ def register(subparsers):
                       help="run the one case of this case seed (as listed in failures)")
     fuzz.add_argument("--save", default=None, metavar="FILE",
                       help="with --replay: write the case's scenario file (YAML) here")
-    fuzz.add_argument("--load-budget", type=finite_float, default=30.0, metavar="S",
-                      help="wall time for reading a scenario and its PRB model (default 30 s)")
-    fuzz.add_argument("--tick-budget", type=finite_float, default=0.02, metavar="S",
-                      help="mean wall time per tick of a run (default 0.02 s)")
+    fuzz.add_argument("--load-budget", type=finite_float, default=20.0, metavar="S",
+                      help="CPU time for reading a scenario and its PRB model (default 20 s)")
+    fuzz.add_argument("--tick-budget", type=finite_float, default=0.01, metavar="S",
+                      help="mean CPU time per tick of a run (default 0.01 s)")
     fuzz.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(fuzz)
     fuzz.set_defaults(func=_fuzz)

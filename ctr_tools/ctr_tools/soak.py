@@ -116,7 +116,8 @@ def _launcher_summary(path):
 
 
 def _sample_until_done(launcher, run_dir, seconds, interval, progress):
-    """Sample RSS of every process in pids.json (and the launcher) until the launcher ends."""
+    """Sample RSS of every process in pids.json (and the launcher while the simulator runs)
+    until the launcher ends."""
     series = {}
     started = time.monotonic()
     deadline = started + seconds + START_GRACE_S
@@ -127,7 +128,10 @@ def _sample_until_done(launcher, run_dir, seconds, interval, progress):
     try:
         while launcher.poll() is None:
             now = time.monotonic() - started
-            pids = {"launcher": launcher.pid, **read_pids(run_dir)}
+            pids = read_pids(run_dir)
+            if "simulator" in pids and rss_bytes(pids["simulator"]) is not None:
+                # while the graph runs: the launcher's own evaluation afterwards is no leak
+                pids["launcher"] = launcher.pid
             for name, pid in pids.items():
                 rss = rss_bytes(pid)
                 if rss is not None:
