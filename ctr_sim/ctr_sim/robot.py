@@ -149,6 +149,7 @@ class Robot:
         self.xtol = xtol
         self._cached_q3 = None
         self._cache = None
+        self._max_force = math.inf  # the load limit of the cached exposed tube (N)
         self._last_force = 0.0  # picks the first grid of a solve without a warm start
 
     def grid(self, exposed, force: float) -> np.ndarray:
@@ -169,6 +170,7 @@ class Robot:
                                   np.empty((0, 4)))
             self._cached_q3 = q3
             self._cache = (exposed, grid, params, free)
+            self._max_force = load_limits(exposed)[0]
         return self._cache
 
     def free_tip(self, q1: float, q2: float, q3: float) -> tuple:
@@ -197,7 +199,7 @@ class Robot:
         if warm_start is not None and warm_start.in_contact and warm_start.converged:
             m0, force = warm_start.base_moment, warm_start.force
             grid_force = force
-        max_force = load_limits(exposed)[0]
+        max_force = self._max_force
         grid = self.grid(exposed, min(grid_force, max_force))
         shots, budget, message = 0, MAX_RK4_STEPS_PER_LOAD, "contact BVP did not converge"
         for _ in range(3):

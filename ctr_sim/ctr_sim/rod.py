@@ -118,12 +118,29 @@ def _cached_grid(length, s_eval, steps):
 
 
 @lru_cache(maxsize=256)
-def _unloaded_tip(tube, steps):
-    """(x, y) of the unloaded tip and the packed kernel parameters of ``tube``."""
+def _tube_constants(tube, steps):
+    """Per tube: unloaded tip (x, y), packed kernel parameters, S^2 / EI_min, load limits."""
     grid, _ = integration_grid(tube.length, None, steps)
     params = tube.kernel_parameters()
     free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0, np.empty((0, 4)))
-    return float(free[1]), float(free[2]), params
+    ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
+    return (float(free[1]), float(free[2]), params, tube.length**2 / ei_min,
+            load_limits(tube))
+
+
+@lru_cache(maxsize=1024)
+def _controls(rk4_steps, first_step, budget):
+    """Continuation controls of the kernel (read-only), for a grid of ``rk4_steps``."""
+    controls = np.array([CONTINUATION_ITERATIONS, budget // rk4_steps, first_step,
+                         CONTINUATION_MAX_CHANGE, CONTINUATION_LEAST_STEP])
+    controls.flags.writeable = False
+    return controls
+
+
+#: "Newton first" flag of a single load (read-only, shared).
+_DIRECT = {flag: np.array([flag]) for flag in (False, True)}
+for _flag in _DIRECT.values():
+    _flag.flags.writeable = False
 
 
 def _loads(fx, fy, mt):
@@ -217,9 +234,9 @@ def load_limits(tube) -> tuple[float, float]:
     return MAX_FORCE_NUMBER * ei_min / tube.length**2, MAX_MOMENT_NUMBER * ei_min / tube.length
 
 
-def _check_load_size(tube, force, moment):
-    """Refuse a largest force (N) or moment (N m) beyond :func:`load_limits`."""
-    max_force, max_moment = load_limits(tube)
+def _check_load_size(limits, force, moment):
+    """Refuse a largest force (N) or moment (N m) beyond ``limits`` (:func:`load_limits`)."""
+    max_force, max_moment = limits
     if not force <= max_force:
         raise InputError(f"fx, fy: expected a tip force of at most {max_force:.6g} N for this "
                          f"tube (|f| S^2/EI <= {MAX_FORCE_NUMBER:g}), got {force:.6g} N")
@@ -291,10 +308,10 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance: bool = F
         force, largest_moment = math.hypot(fx[0], fy[0]), abs(float(mt[0]))
     else:
         force, largest_moment = float(np.hypot(fx, fy).max()), float(np.abs(mt).max())
-    _check_load_size(tube, force, largest_moment)
+    free_x, free_y, params, to_number, limits = _tube_constants(tube, DEFAULT_STEPS)
+    _check_load_size(limits, force, largest_moment)
     steps = max(steps, required_steps(tube, force, largest_moment + force * tube.length))
     grid, index = integration_grid(tube.length, s_eval, steps)
-    free_x, free_y, params = _unloaded_tip(tube, DEFAULT_STEPS)
     # the rigid-body moment of the load about the clamp: exact as the load goes to zero
     if shape == ():
         m0_rate = np.array([float(mt[0]) + float(fy[0]) * free_x - float(fx[0]) * free_y])
@@ -305,16 +322,15 @@ def solve_rod(tube, fx=0.0, fy=0.0, mt=0.0, s_eval=None, *, compliance: bool = F
     else:
         m0_guess = np.ascontiguousarray(np.broadcast_to(np.asarray(m0_guess, dtype=float),
                                                         shape)).ravel()
-    ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
-    to_number = tube.length**2 / ei_min
+    force_number = force * to_number
     if shape == ():
-        direct = np.array([force * to_number <= DIRECT_FORCE_NUMBER])
+        direct = _DIRECT[force_number <= DIRECT_FORCE_NUMBER]
     else:
         direct = np.hypot(fx, fy) * to_number <= DIRECT_FORCE_NUMBER
-    first_step = min(1.0, DIRECT_FORCE_NUMBER / max(force * to_number, 1e-300))
+    first_step = 1.0 if force_number <= DIRECT_FORCE_NUMBER else \
+        DIRECT_FORCE_NUMBER / force_number
     rk4_steps = grid.size - 1
-    controls = np.array([CONTINUATION_ITERATIONS, MAX_RK4_STEPS_PER_LOAD // rk4_steps,
-                         first_step, CONTINUATION_MAX_CHANGE, CONTINUATION_LEAST_STEP])
+    controls = _controls(rk4_steps, first_step, MAX_RK4_STEPS_PER_LOAD)
     m0, status, shots, shape_at, tip, tips, reached = _kernels.solve_rod_batch(
         grid, index, params, fx, fy, mt, m0_guess, m0_rate, direct, xtol, MAX_ITERATIONS,
         controls, MAX_RK4_STEPS_PER_SOLVE // rk4_steps, _COLUMNS[compliance])
