@@ -147,11 +147,17 @@ def _point_forces(point_forces, length):
     return np.minimum(rows[:, 0], length), np.ascontiguousarray(rows[:, 1:])
 
 
-def required_steps(robot, length, force, moment, step_angle=MAX_STEP_ANGLE) -> int:
-    """RK4 steps over ``length`` that resolve the precurvature and a load of this size."""
-    ei_min = min(t.flexural_rigidity for t in robot.tubes)
+@lru_cache(maxsize=64)
+def _robot_constants(robot):
+    """(smallest EI, largest precurvature) of the robot's tubes."""
     precurvature = max([0.0] + [1.0 / min(t.radius_base, t.radius_tip) for t in robot.tubes
                                 if not t.is_straight])
+    return min(t.flexural_rigidity for t in robot.tubes), precurvature
+
+
+def required_steps(robot, length, force, moment, step_angle=MAX_STEP_ANGLE) -> int:
+    """RK4 steps over ``length`` that resolve the precurvature and a load of this size."""
+    ei_min, precurvature = _robot_constants(robot)
     curvature = precurvature + moment / ei_min + math.sqrt(force / ei_min)
     return 4 * math.ceil(length * curvature / step_angle / 4)
 
@@ -161,6 +167,32 @@ def _kernel_table(robot, beta):
     table = robot.kernel_table(beta)
     table.flags.writeable = False
     return table
+
+
+@dataclass(frozen=True)
+class _Layout:
+    tip_tube: int
+    grid: np.ndarray
+    index: np.ndarray
+    coarse_grid: np.ndarray
+    scale_moment: float
+
+
+@lru_cache(maxsize=1024)
+def _layout(robot, beta, steps, point_s, s_eval):
+    """Grids of one robot at one beta (cached: a loop at fixed beta builds them once)."""
+    table = _kernel_table(robot, beta)
+    ends = table[:, kernels.END]
+    tip_tube = int(np.argmax(ends))  # ties: the innermost of them carries the tip
+    length = float(ends[tip_tube])
+    knots = np.concatenate((table[:, kernels.CURVE_START], ends, point_s))
+    knots = knots[(knots > 0.0) & (knots < length)]
+    requested = np.zeros(0) if s_eval is None else np.array(s_eval)
+    grid, index = integration_grid(length, np.concatenate((knots, requested, [length])), steps)
+    index = index[knots.size:-1] if s_eval is not None else index[-1:]
+    coarse, _ = integration_grid(length, np.concatenate((knots, [length])), GUESS_STEPS)
+    scale = length / _robot_constants(robot)[0]
+    return _Layout(tip_tube, grid, np.ascontiguousarray(index), coarse, scale)
 
 
 def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None,
@@ -175,27 +207,21 @@ def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None
     wrench = np.zeros(6) if wrench is None else _vector(wrench, 6, "wrench", "N and N m")
     if not isinstance(steps, (int, np.integer)) or steps < 4:
         raise InputError(f"steps: expected an integer >= 4, got {steps!r}")
-    table = _kernel_table(robot, tuple(beta))
-    ends = table[:, kernels.END]
-    tip_tube = int(np.argmax(ends))  # ties: the innermost of them carries the tip
-    length = float(ends[tip_tube])
-    point_s, point_f = _point_forces(point_forces, length)
-    load = np.abs(wrench[:3]).sum() + np.abs(point_f).sum()
     if not (isinstance(step_angle, (int, float)) and 0.0 < step_angle <= 1.0):
         raise InputError(f"step_angle: expected a number in (0, 1] rad, got {step_angle!r}")
-    steps = max(steps, required_steps(robot, length, load,
-                                      np.abs(wrench[3:]).sum() + load * length, step_angle))
-    knots = np.concatenate((table[:, kernels.CURVE_START], ends, point_s))
-    knots = knots[(knots > 0.0) & (knots < length)]
-    requested = np.zeros(0) if s_eval is None else np.asarray(s_eval, dtype=float).ravel()
-    grid, index = integration_grid(length, np.concatenate((knots, requested, [length])), steps)
-    index = index[knots.size:-1] if s_eval is not None else index[-1:]
-    scale = length / min(t.flexural_rigidity for t in robot.tubes)
-    coarse, _ = integration_grid(length, np.concatenate((knots, [length])), GUESS_STEPS)
-    return Problem(robot, table, alpha, beta, tip_tube, np.array(grid), np.array(index),
-                   np.array(coarse),
-                   np.ascontiguousarray(wrench[:3]), np.ascontiguousarray(wrench[3:]), point_s,
-                   point_f, scale)
+    beta_key = tuple(beta.tolist())
+    table = _kernel_table(robot, beta_key)
+    length = float(table[:, kernels.END].max())
+    point_s, point_f = _point_forces(point_forces, length)
+    if s_eval is not None:
+        s_eval = tuple(np.asarray(s_eval, dtype=float).ravel().tolist())
+    load = np.abs(wrench[:3]).sum() + np.abs(point_f).sum()
+    steps = max(int(steps), required_steps(robot, length, load,
+                                           np.abs(wrench[3:]).sum() + load * length, step_angle))
+    layout = _layout(robot, beta_key, steps, tuple(point_s.tolist()), s_eval)
+    return Problem(robot, table, alpha, beta, layout.tip_tube, layout.grid, layout.index,
+                   layout.coarse_grid, wrench[:3].copy(), wrench[3:].copy(), point_s, point_f,
+                   layout.scale_moment)
 
 
 def _newton(problem, alpha, load_fraction, x0, xtol):

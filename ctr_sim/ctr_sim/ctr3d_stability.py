@@ -23,7 +23,9 @@ import numpy as np
 from . import _ctr3d_kernels as kernels
 
 CRITICAL_LAMBDA = math.pi / 2.0
-_REFERENCE_SIGN: dict = {}
+CACHE_SIZE = 1024
+_REFERENCE_SIGN: dict = {}  # per robot, beta and grid
+_LAMBDA: dict = {}  # per robot and beta
 
 
 @dataclass(frozen=True)
@@ -81,15 +83,25 @@ def _determinant_sign(y, problem, moment, nx):
     return int(np.sign(np.linalg.det(out[1:nx + 1].T)))
 
 
+def _remember(cache, key, compute):
+    """``cache[key]``, computed once; the cache is emptied when full (a sweep over beta)."""
+    if key not in cache:
+        if len(cache) >= CACHE_SIZE:
+            cache.clear()
+        cache[key] = compute()
+    return cache[key]
+
+
 def _reference_sign(problem, nx):
-    key = (problem.table.tobytes(), problem.grid.tobytes(), problem.tip_tube)
-    if key not in _REFERENCE_SIGN:
+    def compute():
         y0 = kernels.initial_state(problem.table, np.zeros(nx - 2), np.zeros(nx), 0)
         y = kernels.shoot(problem.grid, problem.table, y0, np.zeros(3), problem.point_s,
                           np.zeros_like(problem.point_f), np.zeros((nx, 3)),
                           np.empty((0, kernels.state_size(nx - 2))))
-        _REFERENCE_SIGN[key] = _determinant_sign(y, problem, np.zeros(3), nx)
-    return _REFERENCE_SIGN[key]
+        return _determinant_sign(y, problem, np.zeros(3), nx)
+
+    key = (problem.table.tobytes(), problem.grid.tobytes(), problem.point_s.tobytes())
+    return _remember(_REFERENCE_SIGN, key, compute)
 
 
 def stability_report(problem, y) -> StabilityReport:
@@ -97,7 +109,7 @@ def stability_report(problem, y) -> StabilityReport:
     nx = 2 + problem.alpha.size
     sign = _determinant_sign(y, problem, problem.moment, nx)
     reference = _reference_sign(problem, nx)
-    lam = dupont_lambda(problem.table)
+    lam = _remember(_LAMBDA, problem.table.tobytes(), lambda: dupont_lambda(problem.table))
     stable = sign == reference
-    return StabilityReport(stable, "stable" if stable else "unstable", sign, reference, lam,
-                           lam >= CRITICAL_LAMBDA)
+    return StabilityReport(stable, "stable" if stable else "unstable", sign, reference,
+                           float(lam), bool(lam >= CRITICAL_LAMBDA))
