@@ -239,7 +239,11 @@ STATUS_WITH_DESIRED = (
 )
 
 
-def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contact_at=0.1):
+GAP_OFFSET = 40e-6  # m: what the statuses in a gap ask for beyond the others
+
+
+def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contact_at=0.1,
+                   gap=None):
     """A bag as the graph records it, with known errors: force 5 uN sin(7t), position 2 um cos(3t).
 
     Stamps are simulation time from 0, receive times jitter. Variants:
@@ -247,6 +251,9 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
     position_error); ``desired_fields``: the status type carries desired_force/desired_position
     and its error fields are wrong on purpose; ``true_pose``: the tracked tip is 30 um off the true
     one (/ctr/true_tip_pose), and the actual position must be the true one.
+    ``gap=(start, stop)``: the truth topics miss the ticks in [start, stop) (a recording that
+    started late or lost them), while the statuses there ask for a position 40 um away: a builder
+    that bridges the gap with the last truth reports ~40 um.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg
@@ -292,6 +299,9 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
         estimated = true_force + 1e-6
         desired_y = 1e-4 * math.cos(2 * math.pi * t / 4)
         y = desired_y - 2e-6 * math.cos(3 * t)
+        in_gap = gap is not None and gap[0] <= t < gap[1]
+        if in_gap:
+            desired_y += GAP_OFFSET
         tracked_y = y + 3e-5 if variant == "true_pose" else y
         common = dict(
             header=header,
@@ -330,12 +340,15 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
         }
         received = 1_800_000_000 * 10**9 + int(t * 1e9) + 300_000 + (k % 7) * 10_000
         for topic, conn in conns.items():
+            if in_gap and topic != "/ctr/controller_status":
+                continue
             writer.write(conn, received, ts.serialize_cdr(messages[topic], conn.msgtype))
     writer.close()
 
     time_s = np.arange(int(duration * rate)) / rate
-    counted = time_s >= contact_at + settle_time - 1e-9
-    touchdown = (time_s >= contact_at - 1e-9) & ~counted
+    paired = np.ones(time_s.size, bool) if gap is None else (time_s < gap[0]) | (time_s >= gap[1])
+    counted = (time_s >= contact_at + settle_time - 1e-9) & paired
+    touchdown = (time_s >= contact_at - 1e-9) & ~counted & paired
     force_error = 5e-6 * np.sin(7 * time_s)
     position_error = 2e-6 * np.cos(3 * time_s)
     expected = {
@@ -346,7 +359,7 @@ def _synthetic_run(path, variant, settle_time, rate=1000.0, duration=2.0, contac
         "max_estimation_error": 1e-6,
         "contact_time": contact_at,
         "errors_from": contact_at + settle_time,
-        "max_true_force": np.max(3e-3 * (1 - np.exp(-time_s / 0.5)) - force_error),
+        "max_true_force": np.max((3e-3 * (1 - np.exp(-time_s / 0.5)) - force_error)[paired]),
         "contact_lost_ticks": 0,
     }
     if touchdown.any():
@@ -463,3 +476,141 @@ def test_record_at_realtime_priority(tmp_path):
         json.loads(out)["path"] == str(tmp_path / "rt")
         and (tmp_path / "rt" / "metadata.yaml").is_file()
     )
+
+
+# ============================================================================ gaps, damage, reindex
+def test_plot_does_not_bridge_a_gap(tmp_path):
+    """A recording without the truth for 0.35 s: only the ticks with both count, and the error is
+    the one of those ticks (a builder holding the last truth over the gap reports ~40 um)."""
+    from ctr_tools.plot import tracking_series
+
+    bag, gap = tmp_path / "gappy", (0.8, 1.15)
+    expected = _synthetic_run(bag, "desired_fields", 0.1, gap=gap)
+    done = ctr(fresh_domain(), "bag", "plot", bag, "--json", timeout=120)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    for key in ("max_position_error", "rms_position_error", "max_force_error", "max_true_force"):
+        assert result[key] == pytest.approx(expected[key], rel=1e-6, abs=1e-12), key
+    assert result["max_position_error"] < GAP_OFFSET / 10
+    assert result["samples"] == 2000 - 350
+    evaluation, _ = tracking_series(bag)
+    t = evaluation.series["time_s"]
+    assert not np.any((t >= gap[0]) & (t < gap[1]))
+    assert np.max(np.diff(t)) == pytest.approx(gap[1] - gap[0] + 1e-3)  # the gap stays a gap
+
+
+def _first_message_length_at(data: bytes) -> int:
+    """Offset of the length field of the first message record inside the first chunk."""
+    import struct
+
+    at = 8  # magic
+    while data[at] != 0x06:
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    body = at + 9
+    compression = struct.unpack_from("<I", data, body + 28)[0]
+    inner = body + 32 + compression + 8
+    while data[inner] != 0x05:
+        inner += 9 + struct.unpack_from("<Q", data, inner + 1)[0]
+    return inner + 1
+
+
+def _damage(bag: Path, how: str) -> None:
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    metadata = bag / "metadata.yaml"
+    if how == "truncated":
+        mcap.write_bytes(data[: len(data) * 6 // 10])
+    elif how == "empty":
+        mcap.write_bytes(b"")
+    elif how == "bit_flipped":
+        data[_first_message_length_at(bytes(data)) + 5] ^= 0x10  # one bit of a record length
+        mcap.write_bytes(bytes(data))
+    elif how == "flipped_strings":
+        for at in range(1000, len(data) - 100, 4096):  # a bit in every 4 KiB of data
+            data[at] ^= 0x80
+        mcap.write_bytes(bytes(data))
+    elif how == "binary_metadata":
+        metadata.write_bytes(b"\x00\xff\xfe" * 10)
+    elif how == "list_metadata":
+        metadata.write_text("- rosbag2_bagfile_information\n")
+    elif how == "missing_file":
+        metadata.write_text(metadata.read_text().replace(mcap.name, "gone.mcap"))
+    elif how == "no_metadata":
+        metadata.unlink()
+
+
+@pytest.mark.parametrize("how, fragment", [
+    ("truncated", "truncated or corrupt"),
+    ("empty", "truncated or corrupt"),
+    ("bit_flipped", "truncated or corrupt"),
+    ("flipped_strings", "damaged"),
+    ("binary_metadata", "metadata.yaml is not rosbag2 metadata"),
+    ("list_metadata", "metadata.yaml is not rosbag2 metadata"),
+    ("missing_file", "names gone.mcap, which is missing"),
+    ("no_metadata", "ctr bag reindex"),
+])
+def test_damaged_bags_are_one_line_errors(tmp_path, how, fragment):
+    bag = tmp_path / "run"
+    _synthetic_run(bag, "desired_fields", 0.1, duration=0.5)
+    _damage(bag, how)
+    for command in ("info", "plot"):
+        done = ctr(fresh_domain(), "bag", command, bag, timeout=120)
+        assert done.returncode == 2, (command, done.stdout, done.stderr)
+        assert "Traceback" not in done.stderr
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and "bag " in lines[0] and fragment in lines[0], (command, lines)
+    assert not (bag / "tracking.png").exists()
+
+
+def test_reindex_rebuilds_a_bag_without_metadata(tmp_path):
+    bag = tmp_path / "run"
+    _synthetic_run(bag, "desired_fields", 0.1, duration=0.5)
+    before = ctr(fresh_domain(), "bag", "plot", bag, "-o", tmp_path / "a.png", "--json")
+    assert before.returncode == 0, before.stderr
+    (bag / "metadata.yaml").unlink()
+    done = ctr(fresh_domain(), "bag", "reindex", bag, "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["complete"] is True and summary["messages"] == 3 * 500
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 8 and meta["relative_file_paths"] == ["run.mcap"]
+    assert (bag / "run.mcap.orig").is_file()
+    after = ctr(fresh_domain(), "bag", "plot", bag, "-o", tmp_path / "b.png", "--json")
+    assert after.returncode == 0, after.stderr
+    drop = ("plot",)
+    assert {k: v for k, v in json.loads(after.stdout).items() if k not in drop} == {
+        k: v for k, v in json.loads(before.stdout).items() if k not in drop
+    }
+
+
+@pytest.mark.ros
+@pytest.mark.integration
+def test_reindex_recovers_a_killed_recording(tmp_path):
+    """SIGKILL the recorder mid-run (no index, no metadata): reindex recovers every message the
+    file holds whole, in order, and the bag reads again."""
+    from std_msgs.msg import String
+
+    domain, bag = fresh_domain(), tmp_path / "killed"
+    recorder = ctr_process(domain, "bag", "record", "-o", bag, "/ctr_test/bulk")
+    padding = "x" * 20_000  # 4 MB/s: rosbags writes a 1 MiB chunk every ~0.25 s
+    with RosNode(domain, "ctr_test_graph") as ros:
+        pub = ros.node.create_publisher(String, "/ctr_test/bulk", 100)
+        assert ros.wait_for_subscribers([pub])
+        for i in paced(600, rate=200.0):
+            pub.publish(String(data=f"{i}:{padding}"))
+        time.sleep(0.5)
+        recorder.send_signal(signal.SIGKILL)
+        finish(recorder, timeout=20)
+    info = ctr(domain, "bag", "info", bag)
+    assert info.returncode == 2 and "ctr bag reindex" in info.stderr
+    done = ctr(domain, "bag", "reindex", bag, "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["complete"] is False and 100 <= summary["messages"] <= 600
+    info = ctr(domain, "bag", "info", bag, "--json")
+    assert info.returncode == 0, info.stderr
+    assert json.loads(info.stdout)["messages"] == summary["messages"]
+    numbers = [int(m.data.split(":")[0]) for _, m in _read_back(bag)["/ctr_test/bulk"]]
+    assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))

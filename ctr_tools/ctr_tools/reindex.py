@@ -66,7 +66,8 @@ class _Body:
 
 
 def _scan(data, out: Recovered, nested=False) -> bool:
-    """Read the records of ``data`` into ``out``; True when they end as written."""
+    """Read the records of ``data`` into ``out``; True when they end as written (a file: in its
+    data-end record or footer)."""
     from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
 
     at = 0
@@ -96,7 +97,7 @@ def _scan(data, out: Recovered, nested=False) -> bool:
             if compression not in DECOMPRESSORS:
                 raise ValueError(f"chunk compression {compression!r} is not supported")
             _scan(memoryview(DECOMPRESSORS[compression](bytes(compressed), size)), out, True)
-    return nested or at == len(data)
+    return nested  # a chunk ends with its data; a file without its data-end record was cut off
 
 
 def scan_mcap(path) -> Recovered:
