@@ -8,7 +8,7 @@ import time
 
 BENCH_MODULES = ("ctr_tools.bench.mechanics", "ctr_tools.bench.estimation",
                  "ctr_tools.bench.control", "ctr_bringup.graph_bench",
-                 "ctr_bringup.split_bench")
+                 "ctr_bringup.split_bench", "ctr_bringup.viewer_bench")
 
 
 def main(argv=None):
