@@ -44,12 +44,16 @@ class _Watcher(threading.Thread):
                 time.sleep(0.2)
 
     def _watch(self, ws):
+        from websockets.exceptions import ConnectionClosed
+
         channels = {}
         while not self.stop.is_set():
             try:
                 frame = ws.recv(timeout=0.5)
             except TimeoutError:
                 continue
+            except ConnectionClosed:   # the run ended
+                return
             if isinstance(frame, str):
                 message = json.loads(frame)
                 if message["op"] == "advertise":
