@@ -298,3 +298,19 @@ def newton(grid, tubes, alpha, tip_tube, tip_force, tip_moment, point_s, point_f
         x = trial_x
         y = trial
     return x, False, shots, y
+
+
+@njit(cache=True)
+def first_guess(coarse_grid, tubes, alpha, tip_tube, total_force, tip_moment):
+    """Base unknowns of the tip wrench carried rigidly by the unloaded shape (exact as the load
+    goes to zero): m(0) = M + p_free(L) x F, its axial part in the tip tube's torsion."""
+    nt = tubes.shape[0]
+    size = BASE + 2 * nt
+    x = np.zeros(2 + nt)
+    free = shoot(coarse_grid, tubes, initial_state(tubes, alpha, x, 0)[:size], np.zeros(3),
+                 np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.empty((0, size)))
+    f = total_force
+    x[0] = tip_moment[0] + free[1] * f[2] - free[2] * f[1]
+    x[1] = tip_moment[1] + free[2] * f[0] - free[0] * f[2]
+    x[2 + tip_tube] = (tip_moment[2] + free[0] * f[1] - free[1] * f[0]) / tubes[tip_tube, GJ]
+    return x

@@ -282,26 +282,14 @@ def _solve_unknowns(problem, x0, xtol):
     return x, True, shots, "alpha and load", "", y
 
 
-_NO_FORCE, _NO_POINTS, _NO_POINT_FORCES, _NO_COLUMNS = (np.zeros(3), np.zeros(0), np.zeros((0, 3)),
-                                                       np.zeros((0, 3)))
-
-
 def _initial_guess(problem):
-    """Base moment of the tip wrench carried rigidly by the unloaded shape (exact as load -> 0)."""
-    nt = problem.alpha.size
-    size = kernels.state_size(nt)
-    y0 = kernels.initial_state(problem.table, problem.alpha, np.zeros(2 + nt), 0)[:size]
-    free = kernels.shoot(problem.coarse_grid, problem.table, y0, _NO_FORCE, _NO_POINTS,
-                         _NO_POINT_FORCES, _NO_COLUMNS, np.empty((0, size)))
-    force = problem.force + problem.point_f.sum(axis=0)  # point forces: lever of the tip too
-    lever = free[:3]
-    moment = problem.moment + np.array([lever[1] * force[2] - lever[2] * force[1],
-                                        lever[2] * force[0] - lever[0] * force[2],
-                                        lever[0] * force[1] - lever[1] * force[0]])
-    x = np.zeros(2 + nt)
-    x[:2] = moment[:2]
-    x[2 + problem.tip_tube] = moment[2] / problem.table[problem.tip_tube, kernels.GJ]
-    return x
+    """Base moment of the tip wrench carried rigidly by the unloaded shape (exact as load -> 0).
+
+    Point forces count as if at the tip: a guess, not an answer.
+    """
+    return kernels.first_guess(problem.coarse_grid, problem.table, problem.alpha,
+                               problem.tip_tube, problem.force + problem.point_f.sum(axis=0),
+                               problem.moment)
 
 
 def quaternion(rotation) -> np.ndarray:
