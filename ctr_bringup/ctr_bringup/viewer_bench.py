@@ -4,8 +4,9 @@ The same real-time launch (``ctr launch``, SCHED_FIFO when allowed) runs alterna
 with ``--foxglove``, a WebSocket client subscribed to every channel in the runs with the viewer
 (so the viewer really encodes and sends), ``PAIRS`` times each; the figures are the medians over
 the runs of each kind: loop rate, latency p99, missed cycles, and their on/off ratios (1.0: the
-viewer does not touch the loop), and the rates at which the client received the scene and the
-force plot.
+viewer does not touch the loop), the rates at which the client received the scene and the
+force plot, and the viewer's CPU time per wall-clock second. The viewer runs niced, below the
+loop: on a machine busy with other work the received rates fall, the loop's figures must not.
 """
 import json
 import socket
@@ -111,6 +112,7 @@ def run(quick=False):
     figures = {"graph_viewer_duration_s": duration, "graph_viewer_pairs": PAIRS}
     kinds = {"off": [], "on": []}
     received = {vf.SCENE: [], vf.FORCE_PLOT: []}
+    cpu = []
     with tempfile.TemporaryDirectory(prefix="ctr-viewer-bench-") as tmp:
         for k in range(PAIRS):
             for kind in ("off", "on"):
@@ -119,6 +121,8 @@ def run(quick=False):
                 if watcher is not None:
                     for topic in received:
                         received[topic].append(watcher.rate(topic))
+                    stats = json.loads((Path(tmp) / f"on{k}" / "viewer.json").read_text())
+                    cpu.append(stats["cpu_time_s"] / stats["wall_time_s"])
     for kind, timings in kinds.items():
         figures[f"graph_viewer_{kind}_rate_hz"] = float(np.median([t["rate"] for t in timings]))
         figures[f"graph_viewer_{kind}_latency_p99_ms"] = \
@@ -130,6 +134,7 @@ def run(quick=False):
             figures[f"graph_viewer_on_{name}"] / figures[f"graph_viewer_off_{name}"]
     figures["graph_viewer_scene_received_hz"] = float(np.median(received[vf.SCENE]))
     figures["graph_viewer_force_plot_received_hz"] = float(np.median(received[vf.FORCE_PLOT]))
+    figures["graph_viewer_cpu_share"] = float(np.median(cpu))   # of one core, while it ran
     return figures
 
 

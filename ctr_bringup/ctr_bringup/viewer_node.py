@@ -69,6 +69,7 @@ class Viewer(Node):
                                                    viewer_ros.tf_qos_static())
         self.tf_static_pub.publish(viewer_ros.tf_message(viewer_scene.static_frames(self.wall_x),
                                                          0.0))
+        self.started = time.perf_counter()
         self.tap = Tap(self)
         self.counts = {"bad_input": 0, "markers": 0}
         self.guard = runtime.BadInputGuard(self, self.counts)
@@ -223,7 +224,9 @@ class Viewer(Node):
         if self.stats_file:
             sent = dict(self.stream.sent) if self.stream is not None else {}
             with open(self.stats_file, "w", encoding="utf-8") as out:
-                json.dump({"sent": sent, "counts": self.counts}, out)
+                json.dump({"sent": sent, "counts": self.counts,
+                           "cpu_time_s": time.process_time(),
+                           "wall_time_s": time.perf_counter() - self.started}, out)
         if self.stream is not None:
             self.stream.close()
         self.destroy_node()
