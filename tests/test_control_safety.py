@@ -6,6 +6,7 @@ import pytest
 
 from ctr_controller.scenario import load_scenario
 from ctr_controller.trajectory import Reference
+from ctr_sim.plant import SimulatedRobot
 from ctr_sim.validate import InputError
 
 
@@ -186,9 +187,13 @@ def test_tracker_latency_pairs_the_pose_with_its_joints(soft):
 
 def test_above_the_ceiling_it_backs_off_at_the_speed_limit():
     """Starting pressed in past the ceiling (a disturbance): retract, never faster than allowed."""
-    hard = load_scenario("case1-hard")
-    scenario = hard.with_changes(environment={"wall_x": hard.wall_x - 12e-6})
-    steps, states, _ = loop(scenario, 0.1)
+    scenario = load_scenario("case1-hard")
+    # a scenario may not start inside the wall: the disturbance is the plant's alone
+    plant = SimulatedRobot(scenario.tube, scenario.wall_x - 12e-6, scenario.ke,
+                           scenario.initial_joints,
+                           servo_time_constant=scenario.servo_time_constant,
+                           joint_limits=scenario.joint_limits, dt=1.0 / scenario.rate)
+    steps, states, _ = loop(scenario, 0.1, plant=plant)
     assert steps[0].estimated_force > 10e-3 > scenario.safety.force_ceiling
     speeds = np.array([np.hypot(*s.task_velocity) for s in steps])
     assert speeds.max() <= scenario.safety.tip_speed * (1 + 1e-12)

@@ -68,11 +68,13 @@ def run_scenario(scenario, duration=None, progress=False, estimator_method=None)
     started = wall_clock.perf_counter()
     for k in iterator:
         step = controller.step(state.time, state.joints, state.tracked_tip,
-                               tracked_time=state.tracked_time)
+                               tracked_time=state.tracked_time,
+                               tracked_fresh=state.tracked_fresh)
         rows[k] = (state.time, step.desired_force, state.force, step.estimated_force,
                    step.commanded_force, step.desired_position, state.tip[1],
                    state.tracked_tip[1], state.tip[0], *state.joints, *step.setpoint,
-                   step.ke_estimate, state.in_contact, step.in_contact, step.saturated)
+                   step.ke_estimate, state.in_contact, step.in_contact, step.saturated,
+                   step.force_sigma, step.force_bound, step.mismatch)
         limits.append(step.active_limits)
         state = plant.step(step.setpoint)
         solver_failures += not state.solver_ok

@@ -20,15 +20,21 @@ a weighted pseudo-inverse.
 """
 import math
 from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from ctr_estimator.touchdown import Touchdown
 from ctr_sim.robot import world_to_base
-from ctr_sim.validate import InputError, choice
+from ctr_sim.validate import InputError, choice, number
 
 from .environment import EnvironmentEstimator
-from .kinematics import inverse_3x3, tip_jacobian, world_compliance, world_force
+from .kinematics import (
+    inverse_3x3,
+    reachable_y,
+    tip_jacobian,
+    world_compliance,
+    world_force,
+)
 from .laws import (
     Gains,
     IndirectHybridLaw,
@@ -38,97 +44,25 @@ from .laws import (
 )
 from .laws import architecture as architecture_named
 from .safety import SafetyLimits, clip_joints, limit_force, limit_tip_speed
+from .steps import ControlStep, Sensed, as_reference, or_nan
 from .trajectory import Reference
 
 WORKING_MODES = {"case1": (0, 1), "case2": (1, 2), "redundant": (0, 1, 2)}
 #: Largest condition number of J W^-1 J^T (the square of J's for W = I) before the controller
 #: holds rather than command a huge joint motion.
 MAX_CONDITION = 1e12
+#: z of the touch-down test: a false touch-down per sample at most ~1e-3.
+TOUCHDOWN_CONFIDENCE = 3.0
+#: The ceiling binds on estimate + 2 sigma: the true force is under it ~98 % of ticks even in
+#: the worst case of a force held at the ceiling.
+CEILING_CONFIDENCE = 2.0
+#: Beyond 1/3 of the retinal limit in sigma, 2 sigma alone would take most of the ceiling: hold.
+FORCE_SIGMA_LIMIT = 2.5e-3
 
 
 def working_mode_joints(name):
     """Indices of the joints a working mode moves."""
     return WORKING_MODES[choice(name, "working_mode", WORKING_MODES)]
-
-
-@dataclass
-class ControlStep:
-    """What one controller tick decided (SI units).
-
-    Attributes
-    ----------
-    time : float
-    setpoint : ndarray (3,)
-        Absolute joint setpoints (q1 m, q2 rad, q3 m).
-    estimated_force : float
-        Estimated normal force on the wall, N.
-    tangential_force : float
-        Estimated tangential (world Y) force on the wall, N (ideally 0: frictionless wall).
-    force_error : float
-        desired - estimated normal force, N.
-    position_error : float
-        desired - measured tangential position, m.
-    in_contact : bool
-    phase : str
-        ``approach`` | ``contact`` | ``hold``.
-    saturated : bool
-        True when any limit is active this tick.
-    active_limits : list of str
-        ``tip_speed``, ``force_ceiling``, ``joint_q1``.. ``joint_q3``, ``singular_jacobian``,
-        ``estimate_invalid``, ``bad_input``, ``hold``.
-    ke_estimate : float
-        Environment stiffness used in K_r, N/m.
-    desired_force, desired_position : float
-    commanded_force : float
-        Normal force the contact model predicts once the joints reach ``setpoint``: <= the
-        force ceiling, or, when the estimate is above the ceiling, below the estimate (backing
-        off at the tip speed limit).
-    task_velocity : ndarray (2,)
-        Commanded task velocity (X, Y) after the limits, m/s.
-    tip_base : ndarray (3,)
-        Tracked tip pose in the base frame that the estimate used.
-    estimate : WrenchEstimate or None
-    """
-
-    time: float
-    setpoint: np.ndarray
-    estimated_force: float
-    tangential_force: float
-    force_error: float
-    position_error: float
-    in_contact: bool
-    phase: str
-    saturated: bool
-    active_limits: list
-    ke_estimate: float
-    desired_force: float
-    desired_position: float
-    commanded_force: float
-    task_velocity: np.ndarray
-    tip_base: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    estimate: object = None
-
-
-_REFERENCE_FIELDS = ("desired_force", "desired_force_rate", "desired_position",
-                     "desired_velocity")
-
-
-def _as_reference(reference):
-    """A checked Reference from a Reference, a mapping or any object with its four fields."""
-    if reference is None:
-        return None
-    if isinstance(reference, dict):
-        unknown = set(reference) - set(_REFERENCE_FIELDS)
-        missing = set(_REFERENCE_FIELDS) - set(reference)
-        if unknown or missing:
-            raise InputError(f"reference: expected the fields {', '.join(_REFERENCE_FIELDS)}"
-                             f" (missing {sorted(missing)}, unknown {sorted(unknown)})")
-        return Reference.checked(*(reference[name] for name in _REFERENCE_FIELDS))
-    try:
-        values = [getattr(reference, name) for name in _REFERENCE_FIELDS]
-    except AttributeError as err:
-        raise InputError(f"reference: {err}") from None
-    return Reference.checked(*values)
 
 
 class HybridController:
@@ -162,12 +96,20 @@ class HybridController:
         Weights of the pseudo-inverse (redundant mode), default 1.
     tube : ctr_sim.tube.Tube, optional
         Default ``estimator.tube``.
+    touchdown_confidence : float
+        z of the touch-down test (:class:`ctr_estimator.touchdown.Touchdown`).
+    ceiling_confidence : float
+        The force ceiling applies to estimate + this many sigma (the upper confidence bound),
+        so that the true force stays under it when sensing is poor.
+    force_sigma_limit : float
+        Hold (no motion, reported as ``uncertain``) while the estimate's sigma exceeds this, N.
     """
 
     def __init__(self, estimator, reference, gains, *, architecture="hybrid",
                  working_mode="case1", rate=1000.0, joint_limits, limits=SafetyLimits(),
                  ke, ke_known=True, contact_threshold=2e-5, approach_speed=2e-4,
-                 joint_weights=None, tube=None):
+                 joint_weights=None, tube=None, touchdown_confidence=TOUCHDOWN_CONFIDENCE,
+                 ceiling_confidence=CEILING_CONFIDENCE, force_sigma_limit=FORCE_SIGMA_LIMIT):
         if not isinstance(gains, Gains):
             raise InputError("gains: expected a ctr_controller.laws.Gains")
         if not (math.isfinite(rate) and rate > 0.0):
@@ -196,12 +138,17 @@ class HybridController:
         self.limits = limits
         self.environment = EnvironmentEstimator(ke, known=ke_known)
         self.contact_threshold = contact_threshold
+        self.touchdown = Touchdown(contact_threshold, touchdown_confidence)
+        self.ceiling_confidence = number(ceiling_confidence, "ceiling_confidence", 0.0, 10.0)
+        self.force_sigma_limit = number(force_sigma_limit, "force_sigma_limit", 0.0,
+                                        low_open=True, unit="N")
         self.approach_speed = approach_speed
         self.joint_weights = np.ones(3) if joint_weights is None else \
             np.asarray(joint_weights, dtype=float)
         if self.joint_weights.shape != (3,) or np.any(self.joint_weights <= 0.0):
             raise InputError("joint_weights: expected three numbers > 0")
         self.override = None
+        self._reachable = None
         self.reset(np.clip(np.zeros(3), self.joint_limits[:, 0], self.joint_limits[:, 1]))
 
     # -- state ----------------------------------------------------------------------------------
@@ -223,6 +170,9 @@ class HybridController:
         self._last_tip_world = None
         self.law.reset()
         self.environment.reset()
+        self.touchdown.reset()
+        if hasattr(self.estimator, "reset"):
+            self.estimator.reset()
         self._joint_history = deque(maxlen=256)
 
     def set_architecture(self, name):
@@ -233,11 +183,24 @@ class HybridController:
 
     def set_reference_override(self, reference):
         """Track ``reference`` (a Reference, a mapping of its fields, or None = the scenario's)."""
-        reference = _as_reference(reference)
+        reference = as_reference(reference)
         if reference is not None and reference.desired_force > self.limits.force_ceiling:
             raise InputError(f"desired_force: expected <= the force ceiling "
                              f"({self.limits.force_ceiling!r} N), got {reference.desired_force!r}")
+        if reference is not None:
+            low, high = self.reachable_y()
+            if not low <= reference.desired_position <= high:
+                raise InputError(f"desired_position: expected inside the reachable workspace "
+                                 f"[{low:.6g}, {high:.6g}] m (world Y), got "
+                                 f"{reference.desired_position!r}")
         self.override = reference
+
+    def reachable_y(self):
+        """World-Y range of the unloaded tip over the moving joints' limits (cached), m."""
+        if self._reachable is None:
+            self._reachable = reachable_y(self.tube, self.joint_limits, self.active,
+                                          self.setpoint)
+        return self._reachable
 
     def hold(self, reason="hold", time=None):
         """Freeze: the last setpoint again, integrators untouched (stale or bad data).
@@ -290,7 +253,7 @@ class HybridController:
 
     # -- the tick -------------------------------------------------------------------------------
     def step(self, time, joints, tracked_tip_world, estimate=None, reference=None,
-             tracked_time=None):
+             tracked_time=None, tracked_fresh=True):
         """One control tick; returns a :class:`ControlStep` whose ``setpoint`` goes to the servos.
 
         Parameters
@@ -300,7 +263,7 @@ class HybridController:
         joints : array_like (3,)
             Joint readings.
         tracked_tip_world : array_like (3,)
-            Tracked tip pose (X, Y, theta) in the world frame.
+            Tracked tip pose (X, Y, theta) in the world frame (theta NaN: position-only).
         estimate : WrenchEstimate, optional
             Precomputed by an estimator node from the same inputs; computed here when None.
         reference : Reference or mapping, optional
@@ -308,107 +271,138 @@ class HybridController:
         tracked_time : float, optional
             Time at which the tracked pose was true; the joints of that tick are then paired
             with it for the estimate (tracker latency).
+        tracked_fresh : bool
+            The tracker delivered this pose at this tick (False between its samples).
         """
+        sensed = self._sense(time, joints, tracked_tip_world, estimate, tracked_time,
+                             tracked_fresh)
+        if isinstance(sensed, ControlStep):
+            return sensed
+        self._update_phase(time, sensed.tip_world[0], sensed.normal_force, sensed.sigma,
+                           tracked_fresh or estimate is not None)
+        in_contact = self.phase == "contact"
+        self._update_environment(sensed, in_contact)
+        active_limits = []
+        override = self.override if reference is None else as_reference(reference)
+        value, rate = self._reference(time, sensed.dt, override)
+        desired_force, desired_force_rate = value.desired_force, rate.desired_force_rate
+        if desired_force > self.limits.force_ceiling:
+            desired_force, desired_force_rate = self.limits.force_ceiling, 0.0
+            active_limits.append("force_ceiling")
+        compliance = resultant_compliance(world_compliance(sensed.paired[1],
+                                                           sensed.compliance_base),
+                                          self.environment.compliance)
+        normal_reference = self.environment.surface_position(desired_force) \
+            if self.environment.started else sensed.tip_world[0]
+        command = self.law.command(TaskInputs(
+            force=sensed.on_wall, position=sensed.tip_world[:2], desired_force=desired_force,
+            desired_force_rate=desired_force_rate, desired_position=value.desired_position,
+            desired_velocity=rate.desired_velocity, normal_reference=normal_reference,
+            compliance=compliance, dt=sensed.dt), force_active=in_contact)
+        velocity = command.velocity
+        if not in_contact:
+            velocity = velocity + np.array([self.approach_speed, 0.0])
+        return self._joint_command(time, sensed, velocity, compliance, active_limits, command,
+                                   value, desired_force)
+
+    def _sense(self, time, joints, tracked_tip_world, estimate, tracked_time, tracked_fresh):
+        """The estimate of this tick and what the law needs of it, or a hold ControlStep."""
         joints = np.asarray(joints, dtype=float)
-        tip_world = np.asarray(tracked_tip_world, dtype=float)
-        if joints.shape != (3,) or tip_world.shape != (3,) or \
-                not math.isfinite(joints.sum() + tip_world.sum() + time):
+        tracked = np.asarray(tracked_tip_world, dtype=float)
+        if joints.shape != (3,) or tracked.shape != (3,) or \
+                not math.isfinite(joints.sum() + tracked[:2].sum() + time):
             return self.hold("bad_input", time if math.isfinite(time) else None)
         dt = self.nominal_dt if self.last_time is None or time <= self.last_time else \
             min(time - self.last_time, 10.0 * self.nominal_dt)
         self._joint_history.append((time, joints))
         paired = joints if tracked_time is None else self._joints_at(tracked_time)
-        tip_base = world_to_base(paired, tip_world)
+        tip_base = world_to_base(paired, tracked)
         if estimate is None:
-            estimate = self.estimate(tip_base, paired[2])
+            estimate = self.estimator.observe(joints, paired, tip_base, tracked_fresh,
+                                              warm_start=self.last_estimate)
         if not (estimate.valid and math.isfinite(estimate.wrench.sum() +
                                                  estimate.stiffness.sum())):
             return self.hold("estimate_invalid", time)
-        self.last_time = time
-        self.last_estimate = estimate
-        self._last_tip_world = tip_world
-
         compliance_base = inverse_3x3(estimate.stiffness)
         if compliance_base is None:
             return self.hold("estimate_invalid", time)
+        sigma = estimate.normal_force_sigma(paired[1])
+        if not sigma <= self.force_sigma_limit:
+            self.last_time = time
+            return self.hold("uncertain", time)
+        tip_world = tracked if estimate.tip_world is None else estimate.tip_world
+        self.last_time = time
+        self.last_estimate = estimate
+        self._last_tip_world = tip_world
         on_wall = -world_force(paired[1], estimate.wrench)          # force of the tip on the wall
-        normal_force = float(on_wall[0])
-        self._update_phase(time, tip_world[0], normal_force)
-        in_contact = self.phase == "contact"
-        if in_contact:
-            self.environment.update(tip_world[0], normal_force)
+        return Sensed(dt, joints, paired, tip_base, tip_world, estimate, compliance_base,
+                       on_wall, float(on_wall[0]), sigma)
 
-        active_limits = []
-        override = self.override if reference is None else _as_reference(reference)
-        value, rate = self._reference(time, dt, override)
-        desired_force, desired_force_rate = value.desired_force, rate.desired_force_rate
-        if desired_force > self.limits.force_ceiling:
-            desired_force, desired_force_rate = self.limits.force_ceiling, 0.0
-            active_limits.append("force_ceiling")
-        compliance = resultant_compliance(world_compliance(paired[1], compliance_base),
-                                          self.environment.compliance)
-        normal_reference = self.environment.surface_position(desired_force) \
-            if self.environment.started else tip_world[0]
-        command = self.law.command(TaskInputs(
-            force=on_wall, position=tip_world[:2], desired_force=desired_force,
-            desired_force_rate=desired_force_rate, desired_position=value.desired_position,
-            desired_velocity=rate.desired_velocity, normal_reference=normal_reference,
-            compliance=compliance, dt=dt), force_active=in_contact)
-        velocity = command.velocity
-        if not in_contact:
-            velocity = velocity + np.array([self.approach_speed, 0.0])
+    def _update_environment(self, sensed, in_contact):
+        """The wall model of K_r: the estimator's identified wall, else RLS on (tip X, force)."""
+        if sensed.estimate.wall is not None:
+            self.environment.assign(*sensed.estimate.wall)
+        elif in_contact:
+            self.environment.update(sensed.tip_world[0], sensed.normal_force)
 
-        jacobian = tip_jacobian(self.tube, joints, tip_base, estimate.wrench,
-                                compliance_base)[:2]
+    def _joint_command(self, time, sensed, velocity, compliance, active_limits, command, value,
+                       desired_force):
+        """Safety limits, then Eq. (4.11): the joint setpoint of this tick."""
+        dt, estimate = sensed.dt, sensed.estimate
+        jacobian = tip_jacobian(self.tube, sensed.joints, sensed.tip_base, estimate.wrench,
+                                sensed.compliance_base)[:2]
         # free-tip motion the servos still owe the last setpoint (lag; latency of the pose)
-        pending = jacobian @ (self.setpoint - paired)
-
-        # safety: speed, then the force ceiling (it must hold), then the joints
+        pending = jacobian @ (self.setpoint - sensed.paired)
+        # safety: speed, then the force ceiling on the upper confidence bound, then the joints
         command_bound = False
         velocity, bound = limit_tip_speed(velocity, self.limits.tip_speed)
         if bound:
             active_limits.append("tip_speed")
             command_bound = True
-        velocity, bound, commanded = limit_force(velocity, normal_force, compliance[0, 0],
+        upper_force = sensed.normal_force + self.ceiling_confidence * sensed.sigma
+        velocity, bound, commanded = limit_force(velocity, upper_force, compliance[0, 0],
                                                  self.limits.force_ceiling, dt, pending[0],
                                                  self.limits.tip_speed)
+        commanded -= upper_force - sensed.normal_force
         if bound:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")
             command_bound = True
-
         inverse, condition = weighted_pseudo_inverse(jacobian[:, self.active],
                                                      self.joint_weights[self.active])
         if not condition < MAX_CONDITION:
             self.law.commit(dt, integrate=False)
             return self.hold("singular_jacobian", time)
-        increment = inverse @ velocity * dt                                # Eq. (4.11)
         setpoint = self.setpoint.copy()
-        setpoint[self.active] += increment
+        setpoint[self.active] += inverse @ velocity * dt                   # Eq. (4.11)
         setpoint, joint_bound = clip_joints(setpoint, self.joint_limits)
         if joint_bound:
             active_limits += joint_bound
             command_bound = True
         self.law.commit(dt, integrate=not command_bound)
         self.setpoint = setpoint
-
         step = ControlStep(
-            time=float(time), setpoint=setpoint.copy(), estimated_force=normal_force,
-            tangential_force=float(on_wall[1]),
-            force_error=float(desired_force - normal_force),
-            position_error=float(command.position_error[1]), in_contact=in_contact,
-            phase=self.phase, saturated=bool(active_limits), active_limits=active_limits,
+            time=float(time), setpoint=setpoint.copy(), estimated_force=sensed.normal_force,
+            tangential_force=float(sensed.on_wall[1]),
+            force_error=float(desired_force - sensed.normal_force),
+            position_error=float(command.position_error[1]),
+            in_contact=self.phase == "contact", phase=self.phase,
+            saturated=bool(active_limits), active_limits=active_limits,
             ke_estimate=self.environment.stiffness, desired_force=float(desired_force),
             desired_position=float(value.desired_position), commanded_force=float(commanded),
-            task_velocity=velocity, tip_base=tip_base, estimate=estimate)
+            task_velocity=velocity, tip_base=sensed.tip_base, estimate=estimate,
+            force_sigma=sensed.sigma, force_bound=or_nan(estimate.bound),
+            mismatch=bool(estimate.mismatch))
         self.last_step = step
         return step
 
-    def _update_phase(self, time, tip_x, normal_force):
-        if self.phase == "approach" and normal_force >= self.contact_threshold:
+    def _update_phase(self, time, tip_x, normal_force, sigma, fresh):
+        """Touch-down and lift-off on the confidence bounds of the estimate (touchdown)."""
+        in_contact = self.touchdown.update(normal_force, sigma, fresh)
+        if self.phase == "approach" and in_contact:
             self.phase = "contact"
             if self.contact_time is None:
                 self.contact_time = time
             self.law.start_contact(tip_x)
-        elif self.phase == "contact" and normal_force < 0.5 * self.contact_threshold:
+        elif self.phase == "contact" and not in_contact:
             self.phase = "approach"

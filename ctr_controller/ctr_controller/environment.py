@@ -92,6 +92,13 @@ class EnvironmentEstimator:
         self.covariance = np.diag([self.surface_sigma**2, spread**2])
         self.last_force = force
 
+    def assign(self, surface, compliance):
+        """Take (X_w, c_e) identified elsewhere (the model-based estimator) instead of the RLS."""
+        self.parameters = np.array([float(surface), float(np.clip(compliance,
+                                                                   *COMPLIANCE_RANGE))])
+        if self.covariance is None:
+            self.covariance = np.zeros((2, 2))
+
     def update(self, tip_x, force):
         """Add one (tip X, estimated normal force) sample; returns True when it was used."""
         if not self.started:

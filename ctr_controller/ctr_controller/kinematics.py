@@ -109,3 +109,26 @@ def tip_jacobian(tube, joints, tip_base, wrench_base, compliance_base):
         [c, -world_y + c * rot2_x - s * rot2_y, c * ext_x - s * ext_y],
         [s, world_x + s * rot2_x + c * rot2_y, s * ext_x + c * ext_y],
         [0.0, 1.0 + turn_theta, kappa * (1.0 + turn_theta)]])
+
+
+#: Grid points per moving joint of :func:`reachable_y`.
+WORKSPACE_POINTS = 9
+
+
+def reachable_y(tube, joint_limits, active, joints) -> tuple:
+    """(min, max) world Y of the unloaded tip with the ``active`` joints over their limits.
+
+    The other joints stay at ``joints``. A grid of :data:`WORKSPACE_POINTS` per joint: the
+    free tip moves smoothly with the joints, so its extremes lie on the grid's edges or
+    between neighbouring points, well inside the margin a reference needs anyway.
+    """
+    import itertools
+
+    from ctr_sim.robot import Robot
+
+    robot = Robot(tube)
+    limits = np.asarray(joint_limits, dtype=float)
+    axes = [np.linspace(*limits[i], WORKSPACE_POINTS) if i in set(int(a) for a in active)
+            else [float(joints[i])] for i in range(3)]
+    ys = [robot.free_tip(q1, q2, q3)[1] for q1, q2, q3 in itertools.product(*axes)]
+    return float(min(ys)), float(max(ys))

@@ -15,6 +15,15 @@ from ctr_sim.validate import InputError
 
 FORCE_CEILING = 7.5e-3      # N, membrane-peeling limit [34]
 TIP_SPEED = 500e-6          # m/s, top of the 100-500 um/s peeling range [36]
+#: Highest ceiling accepted with ``safety.above_retinal_limit: true`` (bench tests on phantoms),
+#: N: a typo such as 7.5e3 is refused even then.
+RETINAL_LIMIT_OPT_IN_MAX = 0.1
+
+
+def force_bound(ceiling: float, ke: float, tip_speed: float, dt: float) -> float:
+    """The most true force a run may see: the ceiling plus k_e times one tick of the tip-speed
+    limit (the force the wall can gain in the tick before the controller sees it), N."""
+    return ceiling + ke * tip_speed * dt
 
 
 @dataclass(frozen=True)

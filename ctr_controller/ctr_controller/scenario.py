@@ -11,10 +11,18 @@ A scenario file (SI units; relative paths are relative to the file)::
                               # else fitted on load
       lengths: [0.010, 0.027, 18]    # q3_min, q3_max, count: a variable-length fit on load
     estimator: {method: proposed, eta: 0.5}   # proposed | constant | prb_statics | continuum
+                                     # | known_normal | model (encoders + tube + wall, EKF)
                                      # point_contact: true estimates (fx, fy) with m = 0
+                                     # bandwidth: null (Hz, low-pass of deflection methods)
+                                     # wall_drift: 0 (m per sample, model), mismatch_window
     environment:
-      wall_gap: 2.0e-5               # m from the unloaded tip at the initial joints (or wall_x)
+      wall_gap: 2.0e-5               # m (> 0) from the unloaded tip at the initial joints
+                                     # (or wall_x); a start inside the wall is refused
       ke: 5.0                        # N/m, the true stiffness (the plant's)
+      friction: 0.0                  # Coulomb mu of the plant's wall (model != reality)
+      motion: {amplitude: 0.0, frequency: 0.0}   # m, Hz: the plant's wall moves
+      normal_angle: 0.0              # rad: the plant's wall is tilted
+    plant: {ei_scale: 1.0, curvature_scale: 1.0}  # plant EI, precurvature / the model's
     controller:
       working_mode: case1            # case1 (q1, q2) | case2 (q2, q3) | redundant (all three)
       architecture: hybrid           # hybrid | partial_hybrid | parallel | external_loop
@@ -22,6 +30,9 @@ A scenario file (SI units; relative paths are relative to the file)::
       ke_guess: null                 # null: k_e known; a number: estimated online from it
       contact_threshold: 2.0e-5      # N
       approach_speed: 2.0e-4         # m/s
+      touchdown_confidence: 3.0      # z of the touch-down test (noise cannot fake contact)
+      ceiling_confidence: 2.0        # the ceiling binds on estimate + z sigma
+      force_sigma_limit: 2.5e-3      # N: hold while the estimate's sigma is above it
       joint_weights: [1.0, 1.0, 1.0] # optional, pseudo-inverse weights (redundant mode)
     gains:
       force: {kp: 100.0, ki: 2500.0, kd: 0.0}   # 1/s, 1/s^2, -
@@ -30,16 +41,22 @@ A scenario file (SI units; relative paths are relative to the file)::
     reference:                       # trajectories of the time since first contact
       force: {type: exponential, start: 2.0e-5, final: 3.0e-3, time_constant: 2.5}
       position: {type: cosine, start: 0.0, amplitude: 1.0e-4, period: 4.0}  # Y offset, m
-    safety: {force_ceiling: 7.5e-3, tip_speed: 5.0e-4}
+    safety: {force_ceiling: 7.5e-3, tip_speed: 5.0e-4}   # a ceiling above 7.5 mN needs
+                                     # above_retinal_limit: true (and stays <= 0.1 N)
     joints:
       initial: [0.010, -0.3, 0.020]  # q1 m, q2 rad, q3 m
       limits: [[0.0, 0.03], [-1.5, 1.5], [0.010, 0.027]]
       servo_time_constant: 0.001     # s
     tracker: {noise: 0.0, angle_noise: 0.0, latency: 0.0, seed: 0}
+                                     # or a preset: ideal | oct | optical | em, or
+                                     # {preset: oct, noise: ...}; also rate (Hz), dropout,
+                                     # outlier_rate, outlier_size (ctr_sim.tracker)
     evaluation: {settle_time: 0.1}   # s after first contact before errors count (touch-down)
     duration: 10.0                   # s
 
 Every field is checked on load; an error names the field and what was expected.
+:func:`apply_overrides` sets dotted keys (``tracker.noise=1e-6``) before the check, as
+``ctr sim run --set`` does.
 """
 import copy
 from pathlib import Path
@@ -98,6 +115,7 @@ class Scenario(ScenarioSections):
         self._read_reference(data)
         self._read_safety(data)
         self._read_tracker(data)
+        self._read_plant(data)
         evaluation = read_section(data, "evaluation", required=False)
         self.settle_time = number(evaluation.get("settle_time", 0.1), "evaluation.settle_time",
                                    0.0, 60.0, unit="s")
@@ -153,16 +171,43 @@ class Scenario(ScenarioSections):
             raise InputError(f"{what}: the exposed lengths [{low!r}, {high!r}] m must lie in "
                              f"the PRB model's range [{fit_low!r}, {fit_high!r}] m (prb)")
 
+    def plant_tube(self):
+        """The plant's tube: the model's with EI and precurvature scaled (``plant``)."""
+        if self.ei_scale == 1.0 and self.curvature_scale == 1.0:
+            return self.tube
+        from ctr_sim.tube import Tube
+
+        tube = self.tube
+        radius = None if tube.radius_base is None else \
+            (tube.radius_base / self.curvature_scale, tube.radius_tip / self.curvature_scale)
+        return Tube(tube.length, tube.flexural_rigidity_base * self.ei_scale,
+                    tube.flexural_rigidity_tip * self.ei_scale, *(radius or (None, None)),
+                    name=f"{tube.name} (plant)")
+
+    def wall(self):
+        """The plant's wall (:class:`ctr_sim.wall.Wall`)."""
+        from ctr_sim.wall import Wall
+
+        return Wall(self.wall_x, self.ke, self.friction, *self.wall_motion, self.normal_angle,
+                    float(self.free_tip()[1]))
+
     def make_plant(self):
-        """The simulated robot (continuum interaction BVP, servos, tracker) at the start."""
+        """The simulated robot (continuum interaction BVP, servos, tracker) at the start.
+
+        Refuses a start with the tip already pressed into the wall.
+        """
         from ctr_sim.plant import SimulatedRobot
 
-        return SimulatedRobot(self.tube, self.wall_x, self.ke, self.initial_joints,
+        return SimulatedRobot(self.plant_tube(), self.wall_x, self.ke, self.initial_joints,
                               servo_time_constant=self.servo_time_constant,
-                              joint_limits=self.joint_limits, tracker_noise=self.tracker_noise,
-                              tracker_angle_noise=self.tracker_angle_noise,
-                              tracker_latency=self.tracker_latency, dt=1.0 / self.rate,
-                              seed=self.seed)
+                              joint_limits=self.joint_limits, tracker=self.tracker,
+                              dt=1.0 / self.rate, wall=self.wall(),
+                              refuse_initial_contact=True)
+
+    @property
+    def noise(self):
+        """(position m, angle rad or None) of the tracker, for the estimators' covariances."""
+        return (self.tracker.noise, self.tracker.angle_noise)
 
     def make_estimator(self, method=None, point_contact=None):
         """A fresh ForceEstimator on the scenario's PRB model (arguments override the file).
@@ -172,13 +217,27 @@ class Scenario(ScenarioSections):
         """
         from ctr_estimator.estimator import ForceEstimator
 
+        method = method or self.estimator_method
+        if method == "model":
+            return self._make_model_estimator()
         options = {}
         if self.point_contact if point_contact is None else point_contact:
             options["point_contact"] = True
             if self.tracker_noise > 0.0 and self.tracker_angle_noise > 0.0:
                 options["tracker_noise"] = (self.tracker_noise, self.tracker_angle_noise)
-        return ForceEstimator(self.prb_model(), method=method or self.estimator_method,
-                              eta=self.eta, **options)
+        return ForceEstimator(self.prb_model(), method=method, eta=self.eta, noise=self.noise,
+                              bandwidth=self.bandwidth, rate=self.rate, **options)
+
+    def _make_model_estimator(self):
+        from ctr_estimator.model_based import ModelBasedEstimator
+
+        rate = self.rate if self.tracker.rate is None else min(self.tracker.rate, self.rate)
+        return ModelBasedEstimator(
+            self.tube, ke=self.ke if self.ke_guess is None else self.ke_guess,
+            ke_known=self.ke_guess is None, noise=self.noise,
+            contact_threshold=self.contact_threshold,
+            touchdown_confidence=self.touchdown_confidence, sample_rate=rate,
+            mismatch_window=self.mismatch_window, wall_drift=self.wall_drift)
 
     def make_controller(self, estimator):
         """A HybridController for this scenario, reset to the initial joints."""
@@ -188,7 +247,8 @@ class Scenario(ScenarioSections):
             limits=self.safety, ke=self.ke if self.ke_guess is None else self.ke_guess,
             ke_known=self.ke_guess is None, contact_threshold=self.contact_threshold,
             approach_speed=self.approach_speed, joint_weights=self.joint_weights,
-            tube=self.tube)
+            tube=self.tube, touchdown_confidence=self.touchdown_confidence,
+            ceiling_confidence=self.ceiling_confidence, force_sigma_limit=self.force_sigma_limit)
         controller.reset(self.initial_joints)
         return controller
 
@@ -217,7 +277,9 @@ class Scenario(ScenarioSections):
         if self.prb_lengths is not None:
             prb["lengths"] = list(self.prb_lengths)
         data["prb"] = prb
-        data["environment"] = {"wall_x": float(self.wall_x), "ke": self.ke}
+        environment = {key: value for key, value in data.get("environment", {}).items()
+                       if key not in ("wall_gap", "wall_x")}
+        data["environment"] = {**environment, "wall_x": float(self.wall_x), "ke": self.ke}
         data["reference"] = {"force": trajectory_to_dict(self.reference.force),
                              "position": trajectory_to_dict(self.reference.position)}
         data["duration"] = self.duration
@@ -230,9 +292,67 @@ def _tube_key(tube):
     return data
 
 
-def load_scenario(name_or_path):
-    """A :class:`Scenario` from a shipped name (e.g. ``case1-soft-a``) or a YAML path."""
+def _override_value(text):
+    """A --set value: YAML (numbers, true/false, null, lists, mappings), '1e-6' as a number."""
+    import yaml
+
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def apply_overrides(data: dict, assignments) -> dict:
+    """A copy of scenario ``data`` with ``KEY=VALUE`` assignments (dotted keys) applied.
+
+    ``tracker.noise=1e-6`` sets a field of a section (a tracker preset name becomes
+    ``{preset: NAME}`` first); ``duration=2`` a top-level key. The result is checked as a file
+    is, so an error names the field and its range.
+    """
+    data = copy.deepcopy(data)
+    for assignment in assignments or ():
+        key, sep, text = str(assignment).partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise InputError(f"--set: expected KEY=VALUE with a dotted KEY (e.g. "
+                             f"tracker.noise=1e-6), got {assignment!r}")
+        if parts[0] not in SECTIONS:
+            raise InputError(f"--set {key}: unknown section {parts[0]!r}; known: "
+                             f"{sorted(SECTIONS)}")
+        target = data
+        for depth, part in enumerate(parts[:-1]):
+            child = target.get(part)
+            if isinstance(child, str) and depth == 0 and part == "tracker":
+                child = {"preset": child}
+            if child is None:
+                child = {}
+            if not isinstance(child, dict):
+                raise InputError(f"--set {key}: {'.'.join(parts[:depth + 1])} is not a "
+                                 f"mapping")
+            target[part] = child
+            target = child
+        target[parts[-1]] = _override_value(text.strip())
+    return data
+
+
+def load_scenario(name_or_path, overrides=None):
+    """A :class:`Scenario` from a shipped name (e.g. ``case1-soft-a``) or a YAML path.
+
+    ``overrides``: ``KEY=VALUE`` strings applied before the check (:func:`apply_overrides`).
+    """
     if isinstance(name_or_path, Scenario):
+        if overrides:
+            data = apply_overrides(name_or_path.to_dict(), overrides)
+            try:
+                return Scenario(data, source=name_or_path.source)
+            except InputError as err:
+                raise InputError(f"--set: {err}") from None
         return name_or_path
     path = Path(name_or_path)
     if not path.exists() and (SCENARIO_DIR / f"{name_or_path}.yaml").exists():
@@ -241,8 +361,8 @@ def load_scenario(name_or_path):
         raise InputError(f"scenario: no file {str(name_or_path)!r} and no shipped scenario of "
                          f"that name (shipped: {', '.join(shipped_scenarios())})")
     try:
-        return read_yaml(path, lambda data: Scenario(data, base_dir=path.parent,
-                                                     source=str(path)))
+        return read_yaml(path, lambda data: Scenario(apply_overrides(data, overrides),
+                                                     base_dir=path.parent, source=str(path)))
     except InputError as err:
         # name the file, not its whole path, first: scenario files live in the package
         raise InputError(str(err).replace(str(path), path.name, 1)) from None

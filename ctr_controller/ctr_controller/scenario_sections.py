@@ -8,29 +8,34 @@ from pathlib import Path
 
 import numpy as np
 
-from ctr_estimator.estimator import METHODS
+from ctr_estimator.estimator import ALL_METHODS
 from ctr_estimator.prb_io import resolve_prb
 from ctr_sim.robot import KE_RANGE
+from ctr_sim.tracker import FIELDS as TRACKER_FIELDS
+from ctr_sim.tracker import tracker_model
 from ctr_sim.tube import Tube, load_tube
 from ctr_sim.validate import InputError, choice, number
 
 from .controller import WORKING_MODES
 from .laws import ARCHITECTURES, Gains
-from .safety import FORCE_CEILING, TIP_SPEED, SafetyLimits
+from .safety import FORCE_CEILING, RETINAL_LIMIT_OPT_IN_MAX, TIP_SPEED, SafetyLimits
 from .trajectory import ReferenceTrajectories, trajectory_from_dict
 
 SECTIONS = {
     "name": None, "description": None, "tube": None, "duration": None,
     "prb": {"dof", "file", "lengths"},
-    "estimator": {"method", "eta", "point_contact"},
-    "environment": {"wall_gap", "wall_x", "ke"},
+    "estimator": {"method", "eta", "point_contact", "bandwidth", "wall_drift",
+                  "mismatch_window"},
+    "environment": {"wall_gap", "wall_x", "ke", "friction", "motion", "normal_angle"},
     "controller": {"working_mode", "architecture", "rate", "ke_guess", "contact_threshold",
-                   "approach_speed", "joint_weights"},
+                   "approach_speed", "joint_weights", "touchdown_confidence",
+                   "ceiling_confidence", "force_sigma_limit"},
     "gains": {"force", "position", "normal_kp"},
     "reference": {"force", "position"},
-    "safety": {"force_ceiling", "tip_speed"},
+    "safety": {"force_ceiling", "tip_speed", "above_retinal_limit"},
     "joints": {"initial", "limits", "servo_time_constant"},
-    "tracker": {"noise", "angle_noise", "latency", "seed"},
+    "tracker": set(TRACKER_FIELDS),
+    "plant": {"ei_scale", "curvature_scale"},
     "evaluation": {"settle_time"},
 }
 
@@ -62,8 +67,10 @@ def _resolve(path, base):
     return path if path.is_absolute() or base is None else (base / path)
 
 
-#: The estimators a scenario may run (the ones that need nothing but the tracked tip).
-ESTIMATOR_METHODS = METHODS
+#: The estimators a scenario may run: the deflection methods and the model-based one.
+ESTIMATOR_METHODS = ALL_METHODS
+#: Scale of the plant's EI and precurvature against the model's (model != reality studies).
+PLANT_SCALE_RANGE = (0.5, 2.0)
 
 
 
@@ -149,6 +156,13 @@ class ScenarioSections:
             raise InputError(f"estimator.point_contact: expected true or false, got "
                              f"{point_contact!r}")
         self.point_contact = point_contact
+        bandwidth = estimator.get("bandwidth")
+        self.bandwidth = None if bandwidth is None else \
+            number(bandwidth, "estimator.bandwidth", 0.0, 1e4, low_open=True, unit="Hz")
+        self.wall_drift = number(estimator.get("wall_drift", 0.0), "estimator.wall_drift", 0.0,
+                                 1e-4, unit="m")
+        self.mismatch_window = number(estimator.get("mismatch_window", 0.25),
+                                      "estimator.mismatch_window", 0.01, 10.0, unit="s")
 
     def _read_environment(self, data):
         environment = read_section(data, "environment")
@@ -162,8 +176,26 @@ class ScenarioSections:
         if "wall_x" in environment:
             self.wall_x = number(environment["wall_x"], "environment.wall_x", unit="m")
         else:
-            gap = number(environment["wall_gap"], "environment.wall_gap", -0.01, 0.01, unit="m")
+            # a start inside the wall is refused: the force there is not controlled
+            gap = number(environment["wall_gap"], "environment.wall_gap", 0.0, 0.01,
+                         low_open=True, unit="m (> 0: a start inside the wall is refused)")
             self.wall_x = self.free_tip()[0] + gap
+        if self.wall_x <= self.free_tip()[0]:
+            raise InputError(f"environment.wall_x: the unloaded tip at joints.initial "
+                             f"(X = {self.free_tip()[0]!r} m) is inside the wall; expected "
+                             f"wall_x > that (a start inside the wall is refused)")
+        self.friction = number(environment.get("friction", 0.0), "environment.friction", 0.0,
+                               1.0)
+        self.normal_angle = number(environment.get("normal_angle", 0.0),
+                                   "environment.normal_angle", -0.5, 0.5, unit="rad")
+        motion = environment.get("motion") or {}
+        if not isinstance(motion, dict) or set(motion) - {"amplitude", "frequency"}:
+            raise InputError(f"environment.motion: expected {{amplitude: m, frequency: Hz}}, "
+                             f"got {motion!r}")
+        self.wall_motion = (number(motion.get("amplitude", 0.0),
+                                   "environment.motion.amplitude", 0.0, 1e-3, unit="m"),
+                            number(motion.get("frequency", 0.0),
+                                   "environment.motion.frequency", 0.0, 100.0, unit="Hz"))
 
     def _read_controller(self, data):
         controller = read_section(data, "controller")
@@ -182,6 +214,13 @@ class ScenarioSections:
         self.approach_speed = number(controller.get("approach_speed", 2e-4),
                                       "controller.approach_speed", 0.0, TIP_SPEED,
                                       low_open=True, unit="m/s")
+        self.touchdown_confidence = number(controller.get("touchdown_confidence", 3.0),
+                                           "controller.touchdown_confidence", 0.0, 10.0)
+        self.ceiling_confidence = number(controller.get("ceiling_confidence", 2.0),
+                                         "controller.ceiling_confidence", 0.0, 10.0)
+        self.force_sigma_limit = number(controller.get("force_sigma_limit", 2.5e-3),
+                                        "controller.force_sigma_limit", 0.0, FORCE_CEILING,
+                                        low_open=True, unit="N")
         weights = controller.get("joint_weights")
         self.joint_weights = None if weights is None else \
             np.array(_vector(weights, "controller.joint_weights", 3))
@@ -219,9 +258,17 @@ class ScenarioSections:
 
     def _read_safety(self, data):
         safety = read_section(data, "safety", required=False)
+        above = safety.get("above_retinal_limit", False)
+        if not isinstance(above, bool):
+            raise InputError(f"safety.above_retinal_limit: expected true or false, got "
+                             f"{above!r}")
+        # a ceiling above the retinal limit only with the explicit, named opt-in
+        ceiling_high = RETINAL_LIMIT_OPT_IN_MAX if above else FORCE_CEILING
         self.safety = SafetyLimits(
             number(safety.get("force_ceiling", FORCE_CEILING), "safety.force_ceiling", 0.0,
-                    low_open=True, unit="N"),
+                   ceiling_high, low_open=True,
+                   unit="N" if above else "N (above the 7.5 mN retinal limit only with "
+                   "safety.above_retinal_limit: true)"),
             number(safety.get("tip_speed", TIP_SPEED), "safety.tip_speed", 0.0, low_open=True,
                     unit="m/s"))
         if self.contact_threshold >= self.safety.force_ceiling:
@@ -230,14 +277,22 @@ class ScenarioSections:
             raise InputError("controller.approach_speed: expected <= safety.tip_speed")
 
     def _read_tracker(self, data):
-        tracker = read_section(data, "tracker", required=False)
-        self.tracker_noise = number(tracker.get("noise", 0.0), "tracker.noise", 0.0, 0.01,
-                                     unit="m")
-        self.tracker_angle_noise = number(tracker.get("angle_noise", 0.0),
-                                           "tracker.angle_noise", 0.0, 1.0, unit="rad")
-        self.tracker_latency = number(tracker.get("latency", 0.0), "tracker.latency", 0.0,
-                                       1.0, unit="s")
-        seed = tracker.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise InputError(f"tracker.seed: expected an integer >= 0, got {seed!r}")
-        self.seed = seed
+        spec = data.get("tracker")
+        self.tracker = tracker_model(spec, "tracker")
+        # the plain attributes the node parameters read
+        self.tracker_noise = self.tracker.noise
+        self.tracker_angle_noise = self.tracker.angle_noise or 0.0
+        self.tracker_latency = self.tracker.latency
+        self.seed = self.tracker.seed
+        if self.tracker.position_only and self.estimator_method not in \
+                ("known_normal", "model") and not self.point_contact:
+            raise InputError(f"estimator.method: {self.estimator_method} reads the tip angle, "
+                             "which a position-only tracker (tracker.angle_noise: null) does "
+                             "not give; expected known_normal, model or point_contact: true")
+
+    def _read_plant(self, data):
+        plant = read_section(data, "plant", required=False)
+        self.ei_scale = number(plant.get("ei_scale", 1.0), "plant.ei_scale",
+                               *PLANT_SCALE_RANGE)
+        self.curvature_scale = number(plant.get("curvature_scale", 1.0),
+                                      "plant.curvature_scale", *PLANT_SCALE_RANGE)

@@ -112,6 +112,24 @@ class ContinuumInverse:
     def unloaded_tip(self, q3):
         return self.exposed(q3)[2].copy()
 
+    def compliance_at(self, q3, wrench, base_moment):
+        """Tip compliance d(x, y, theta)/d(fx, fy, m_t) of the exposed q3 under ``wrench``.
+
+        One RK4 shot with its three tangent columns from the known base moment (e.g. of a
+        contact solution); NaN when the load needs a grid beyond :data:`MAX_STEPS`.
+        """
+        return self.shot(q3, wrench, base_moment)[1]
+
+    def shot(self, q3, wrench, base_moment):
+        """(tip pose (x, y, theta), tip compliance) of one shot from (m0, fx, fy)."""
+        exposed, params, _ = self.exposed(q3)
+        grid = self.grid(exposed, wrench)
+        if grid is None:
+            return np.full(3, np.nan), np.full((3, 3), np.nan)
+        tip = _kernels.shoot(grid, params, float(base_moment), float(wrench[0]),
+                             float(wrench[1]), _COLUMNS, 3, _NO_PATH)
+        return np.array([tip[1], tip[2], tip[0]]), _tip_compliance(tip)
+
     def solve(self, tip_pose, q3, wrench_guess=None):
         """Wrench (fx, fy, m_t) that puts the tip of the exposed q3 at ``tip_pose`` (x, y, theta).
 

@@ -13,16 +13,27 @@ Methods
 ``prb_statics`` the PRB statics solved exactly for the deflection (Newton; see ``stiffness``).
 ``continuum``  Newton on the wrench of the rod BVP itself, warm-started (``continuum``); its
                stiffness is the inverse of the exact tip compliance.
+``known_normal`` a frictionless plate with a known normal (world X): one unknown, the normal
+               force F, by weighted least squares on dp = K^-1 u F (u the wrench of a unit
+               normal force in the base frame); needs q2. Its one-sample Cramer-Rao bound is the
+               smallest of the deflection methods (:mod:`ctr_estimator.bounds`).
+
+Every estimate carries the covariance of its wrench from the tracker noise model (``noise``):
+the linearised covariance of the weighted least-squares fit, which for these unbiased linear
+fits is also the one-sample Cramer-Rao bound of the method's own model. The stateful per-tick
+entry point :meth:`ForceEstimator.observe` adds an optional force bandwidth (a first-order
+low-pass on the wrench), the same call the model-based estimator answers.
 """
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ctr_sim.rod import DEFAULT_STEPS
 from ctr_sim.validate import InputError, choice, number
 
+from .bounds import noise_information, normal_row, single_sample_bound
 from .continuum import ContinuumInverse
 from .prb import PRBModel, VariableLengthPRB
 from .stiffness import (
@@ -33,7 +44,10 @@ from .stiffness import (
     prb_inverse_statics,
 )
 
-METHODS = ("proposed", "constant", "prb_statics", "continuum")
+METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
+#: What a scenario's ``estimator.method`` may be: the deflection methods and the model-based one
+#: (:mod:`ctr_estimator.model_based`).
+ALL_METHODS = METHODS + ("model",)
 _CACHE_SIZE = 128
 
 
@@ -58,6 +72,21 @@ class WrenchEstimate:
         Newton iterations (RK4 shots for continuum); 0 for the closed-form methods.
     joint_deflection : ndarray (n,) or None
         PRB joint deflections (Eq. 3.11 for proposed), the estimated shape.
+    covariance : ndarray (3, 3)
+        Covariance of ``wrench`` from the tracker noise (zeros for a noise-free tracker).
+    normal_sigma : float or None
+        Standard deviation of the normal force on the wall, N, when the method gives it
+        directly (known_normal, model); else from ``covariance`` and q2
+        (:meth:`normal_force_sigma`).
+    bound : float or None
+        Cramer-Rao bound on the normal force for the method's own model, N (causal, so for the
+        model-based estimator the bound given all samples so far).
+    mismatch : bool
+        The estimator's residual test says its model does not explain the data.
+    tip_world : ndarray (3,) or None
+        The model-based estimator's tip pose (joint encoders + model), world frame.
+    wall : tuple or None
+        The model-based estimator's wall (X_w m, c_e = 1/k_e m/N).
     """
 
     wrench: np.ndarray
@@ -68,6 +97,19 @@ class WrenchEstimate:
     method: str = "proposed"
     iterations: int = 0
     joint_deflection: np.ndarray | None = None
+    covariance: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    normal_sigma: float | None = None
+    bound: float | None = None
+    mismatch: bool = False
+    tip_world: np.ndarray | None = None
+    wall: tuple | None = None
+
+    def normal_force_sigma(self, q2: float) -> float:
+        """Standard deviation of the normal force on the wall (world X), N."""
+        if self.normal_sigma is not None:
+            return float(self.normal_sigma)
+        row = np.array([-math.cos(q2), math.sin(q2), 0.0])
+        return float(math.sqrt(max(row @ self.covariance @ row, 0.0)))
 
     def as_dict(self):
         """Plain floats for JSON (only call on valid estimates; NaN is not JSON)."""
@@ -98,6 +140,13 @@ class ForceEstimator:
         all three wrench components from a noisy deflection.
     tracker_noise : (float, float)
         Standard deviation of the tracked tip position (m) and angle (rad), for the weights.
+    noise : (float, float or None), optional
+        The tracker noise model (position m, angle rad; None = position-only tracker) from
+        which each estimate's covariance is computed; default None: no noise (zeros).
+    bandwidth : float or None
+        Force bandwidth of :meth:`observe` in Hz (a first-order low-pass), None: unfiltered.
+    rate : float
+        Rate of :meth:`observe` calls in Hz (for the filter).
     length_resolution : float
         A variable-length PRB model is rebuilt when q3 moves by this much (m); in between the
         PRB of the nearest multiple is used. The unloaded tip, from which the deflection is
@@ -107,7 +156,8 @@ class ForceEstimator:
     """
 
     def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS,
-                 point_contact=False, tracker_noise=(5e-6, 5e-4), length_resolution=1e-6):
+                 point_contact=False, tracker_noise=(5e-6, 5e-4), length_resolution=1e-6,
+                 noise=None, bandwidth=None, rate=1000.0):
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                              f"{type(model).__name__}")
@@ -115,17 +165,33 @@ class ForceEstimator:
         self.method = choice(method, "method", METHODS)
         self.eta = check_eta(eta)
         self.point_contact = bool(point_contact)
-        noise = np.asarray(tracker_noise, dtype=float)
-        if noise.shape != (2,) or not np.all(np.isfinite(noise)) or np.any(noise <= 0.0):
+        weights = np.asarray(tracker_noise, dtype=float)
+        if weights.shape != (2,) or not np.all(np.isfinite(weights)) or np.any(weights <= 0.0):
             raise InputError(f"tracker_noise: expected (position m, angle rad) > 0, got "
                              f"{tracker_noise!r}")
-        self._weights = 1.0 / noise[[0, 0, 1]]
+        self._weights = 1.0 / weights[[0, 0, 1]]
         if not (math.isfinite(length_resolution) and length_resolution >= 0.0):
             raise InputError(f"length_resolution: expected a length >= 0 in m, got "
                              f"{length_resolution!r}")
         self.length_resolution = float(length_resolution)
         self._continuum = ContinuumInverse(self.tube, steps=steps)
         self._per_length = OrderedDict()
+        self.noise = None if noise is None else (float(noise[0]), noise[1])
+        self._information = None if noise is None else noise_information(*noise)
+        if self.position_only and self.method not in ("known_normal",) and \
+                not self.point_contact:
+            raise InputError(f"method: {self.method} reads the tip angle, which a position-only"
+                             " tracker (angle_noise: null) does not give; use known_normal, "
+                             "point_contact or model")
+        self.bandwidth = None if bandwidth is None else \
+            number(bandwidth, "bandwidth", 0.0, 0.5 * rate, low_open=True, unit="Hz")
+        self._filter_gain = 1.0 if bandwidth is None else \
+            1.0 - math.exp(-2.0 * math.pi * self.bandwidth / rate)
+        self._filtered = None
+
+    @property
+    def position_only(self):
+        return self.noise is not None and self.noise[1] is None
 
     @classmethod
     def from_yaml(cls, path, method="proposed", eta=DEFAULT_ETA):
@@ -193,16 +259,20 @@ class ForceEstimator:
         return self._continuum.unloaded_tip(q3)
 
     # -- the estimate -----------------------------------------------------------------------------
-    def estimate(self, tip_pose_base, q3, warm_start=None):
+    def estimate(self, tip_pose_base, q3, warm_start=None, q2=None):
         """Wrench from the measured tip pose (x, y, theta) in the tube base frame.
 
         Parameters
         ----------
         tip_pose_base : array_like (3,)
+            theta may be NaN with a position-only tracker (``noise=(sigma, None)``).
         q3 : float
             Exposed length in m.
         warm_start : WrenchEstimate or array_like (3,), optional
             The previous estimate; used as the Newton start of the iterative methods.
+        q2 : float, optional
+            Shaft angle (rad): the direction of the wall normal in the base frame, needed by
+            ``known_normal``.
 
         Returns
         -------
@@ -213,9 +283,14 @@ class ForceEstimator:
         if pose.shape != (3,):
             raise InputError(f"tip_pose_base: expected (x, y, theta), got shape {pose.shape}")
         entry = self._at(q3)
-        deflection = pose - self._continuum.unloaded_tip(q3)
+        unloaded = self._continuum.unloaded_tip(q3)
+        if self.position_only and math.isnan(pose[2]):
+            pose = np.array([pose[0], pose[1], unloaded[2]])   # weight 0: the value is unused
+        deflection = pose - unloaded
         if not np.all(np.isfinite(pose)):
             return _invalid(deflection, self.method, "tip_pose_base: not finite; dropped")
+        if self.method == "known_normal":
+            return self._known_normal(entry, deflection, q2, q3)
         if self.method == "continuum":
             return self._continuum_estimate(pose, q3, deflection, entry, warm_start)
         if self.method == "constant":
@@ -238,6 +313,12 @@ class ForceEstimator:
         return self._checked(wrench, stiffness, deflection, iterations, phi - prb.rest_angles,
                              f"PRB statics solved exactly in {iterations} iterations")
 
+    def _fit_weights(self):
+        """Square-root weights of the least-squares fits: the noise model's, else the defaults."""
+        if self._information is not None:
+            return np.sqrt(self._information)
+        return self._weights
+
     def _wrench(self, stiffness, deflection):
         """w = K dp, or with a point contact the (fx, fy, 0) that best gives dp = K^-1 w."""
         if not self.point_contact:
@@ -246,9 +327,47 @@ class ForceEstimator:
             compliance = np.linalg.inv(stiffness)
         except np.linalg.LinAlgError:
             return np.full(3, np.nan)
-        force = np.linalg.lstsq(self._weights[:, None] * compliance[:, :2],
-                                self._weights * deflection, rcond=None)[0]
+        weights = self._weights if not self.position_only else self._fit_weights()
+        force = np.linalg.lstsq(weights[:, None] * compliance[:, :2],
+                                weights * deflection, rcond=None)[0]
         return np.array([force[0], force[1], 0.0])
+
+    def _known_normal(self, entry, deflection, q2, q3):
+        """F along the known wall normal: weighted Gauss-Newton on the continuum deflection.
+
+        Start from Eq. (3.14)'s estimate projected on the normal, then one step with the exact
+        tip pose and compliance of the rod under F u (one RK4 shot; the base moment from the
+        moment balance at the measured tip, so the tip moment is ~0).
+        """
+        if q2 is None:
+            raise InputError("q2: known_normal needs the shaft angle (the wall normal's "
+                             "direction in the base frame)")
+        normal = normal_row(q2)
+        stiffness, joint_deflection = entry["proposed"].solve(deflection)
+        unloaded = self._continuum.unloaded_tip(q3)
+        pose = unloaded + deflection
+        weights = self._fit_weights() ** 2
+        force = float(normal @ (stiffness @ deflection))
+        for _ in range(2):
+            wrench = force * normal
+            tip, compliance = self._continuum.shot(
+                q3, wrench, wrench[1] * pose[0] - wrench[0] * pose[1])
+            direction = compliance @ normal
+            residual = pose - tip
+            if self.position_only:
+                residual[2] = 0.0
+            information = float(direction @ (weights * direction))
+            force += float(direction @ (weights * residual)) / information
+        if not np.all(np.isfinite(compliance)):
+            return _invalid(deflection, self.method, "known_normal: the rod shot failed")
+        estimate = self._checked(force * normal, np.linalg.inv(compliance), deflection, 2,
+                                 joint_deflection, "known normal, weighted Gauss-Newton on the "
+                                 "continuum deflection")
+        if estimate.valid and self._information is not None:
+            variance = 1.0 / float(direction @ (self._information * direction))
+            estimate.covariance = variance * np.outer(normal, normal)
+            estimate.normal_sigma = estimate.bound = math.sqrt(variance)
+        return estimate
 
     def _continuum_estimate(self, pose, q3, deflection, entry, warm_start):
         guess = _warm_wrench(warm_start)
@@ -276,8 +395,89 @@ class ForceEstimator:
     def _checked(self, wrench, stiffness, deflection, iterations, joint_deflection, message):
         if not (np.all(np.isfinite(wrench)) and np.all(np.isfinite(stiffness))):
             return _invalid(deflection, self.method, f"{self.method}: non-finite result; dropped")
-        return WrenchEstimate(np.asarray(wrench, dtype=float), stiffness, deflection, True,
-                              message, self.method, iterations, joint_deflection)
+        estimate = WrenchEstimate(np.asarray(wrench, dtype=float), stiffness, deflection, True,
+                                  message, self.method, iterations, joint_deflection)
+        if self._information is not None and self.method != "known_normal":
+            estimate.covariance = wrench_covariance(stiffness, self._information,
+                                                    self.point_contact)
+        return estimate
+
+    # -- the per-tick entry point ---------------------------------------------------------------
+    def reset(self):
+        """Forget the filter state (a new run)."""
+        self._filtered = None
+
+    def observe(self, joints, paired_joints, tip_pose_base, fresh=True, warm_start=None):
+        """This tick's estimate: :meth:`estimate` at the joints the pose was true at, filtered.
+
+        ``joints`` (the encoders now) is unused by the deflection methods (they read the force
+        of the instant the pose was measured); ``fresh`` is False between tracker samples.
+        """
+        paired = np.asarray(paired_joints, dtype=float)
+        estimate = self.estimate(tip_pose_base, paired[2], warm_start=warm_start, q2=paired[1])
+        if estimate.valid and estimate.bound is None and self._information is not None:
+            estimate.bound = self.bound(estimate, tip_pose_base, paired)
+        if self.bandwidth is None or not estimate.valid:
+            return estimate
+        if self._filtered is None:
+            self._filtered = estimate.wrench.copy()
+        elif fresh:
+            self._filtered = self._filtered + self._filter_gain * (estimate.wrench -
+                                                                   self._filtered)
+        gain = self._filter_gain
+        # white noise through a first-order low-pass: variance x gain / (2 - gain)
+        shrink = gain / (2.0 - gain)
+        estimate.wrench = self._filtered.copy()
+        estimate.covariance = estimate.covariance * shrink
+        if estimate.normal_sigma is not None:
+            estimate.normal_sigma *= math.sqrt(shrink)
+        return estimate
+
+
+    def bound(self, estimate, tip_pose_base, joints):
+        """One-sample Cramer-Rao bound (N) on the normal force for this method's model.
+
+        The physics, not the method's approximation: the exact rod compliance at the estimated
+        wrench (one RK4 shot), with the unknowns this method assumes (three, or two for a point
+        contact); see :mod:`ctr_estimator.bounds`.
+        """
+        wrench = estimate.wrench
+        pose = np.asarray(tip_pose_base, dtype=float)
+        _, compliance = self._continuum.shot(joints[2], wrench, wrench[2] + wrench[1] * pose[0]
+                                             - wrench[0] * pose[1])
+        if not np.all(np.isfinite(compliance)):
+            return None
+        try:
+            return single_sample_bound(compliance, self._information, joints[1],
+                                       "point" if self.point_contact else "full")
+        except np.linalg.LinAlgError:
+            return None
+
+
+def inverse_or_none(matrix):
+    try:
+        return np.linalg.inv(matrix)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def wrench_covariance(stiffness, information, point_contact=False):
+    """Covariance of the wrench fitted to a deflection with noise information diag(information).
+
+    Full wrench: (C^T W C)^-1 = K W^-1 K^T (C = K^-1); point contact (m = 0): the 2 x 2
+    (A^T W A)^-1 of A = C[:, :2], padded.     """
+    compliance = inverse_or_none(stiffness)
+    if compliance is None:
+        return np.full((3, 3), np.nan)
+    columns = compliance if not point_contact else compliance[:, :2]
+    fisher = columns.T @ (information[:, None] * columns)
+    inverse = inverse_or_none(fisher)
+    if inverse is None:
+        return np.full((3, 3), np.nan)
+    covariance = np.zeros((3, 3))
+    size = columns.shape[1]
+    covariance[:size, :size] = inverse
+    return covariance
 
 
 def _warm_wrench(warm_start):

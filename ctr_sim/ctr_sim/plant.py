@@ -5,13 +5,14 @@ the two produce the same numbers. The controller sees only what a real one would
 readings and the tracked tip pose (delayed and noisy); the true contact force is for evaluation.
 """
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from .robot import Robot
+from .tracker import Tracker, TrackerModel
 from .validate import InputError, number
+from .wall import Wall
 
 #: RK4 steps over the whole tube for the simulated hardware: four times the solver's default, so
 #: the plant's tip is ~250x more accurate than a model run at the default (well below 1e-10 m).
@@ -32,9 +33,12 @@ class PlantState:
     tip : ndarray, shape (3,)
         True world tip pose (X, Y, theta).
     tracked_tip : ndarray, shape (3,)
-        The tracker's reading: the true pose ``latency`` ago plus noise.
+        The tracker's reading: the true pose ``latency`` ago plus noise (theta NaN for a
+        position-only tracker); between samples the last delivered one.
     tracked_time : float
         Time at which the tracked pose was true (the stamp a tracker would give).
+    tracked_fresh : bool
+        The tracker delivered this sample at this tick (False between samples, after a loss).
     force : float
         True normal contact force in N (evaluation only).
     in_contact : bool
@@ -52,6 +56,7 @@ class PlantState:
     in_contact: bool
     solver_ok: bool
     contact: object
+    tracked_fresh: bool = True
 
 
 def _limits(joint_limits, tube_length):
@@ -80,71 +85,86 @@ class SimulatedRobot:
         First-order lag of each joint servo in s (0 = the setpoint is reached in one tick).
     joint_limits : array_like, shape (3, 2), optional
         Hard stops; setpoints beyond them are clipped.
-    tracker_noise : float
-        Standard deviation of the tracked X and Y in m.
-    tracker_angle_noise : float
-        Standard deviation of the tracked angle in rad.
-    tracker_latency : float
-        Delay of the tracker in s (rounded to whole ticks of ``dt``).
+    tracker : ctr_sim.tracker.TrackerModel, optional
+        Noise, rate, latency, dropouts, outliers and seed of the tracker
+        (:mod:`ctr_sim.tracker`); when None, ``tracker_noise``, ``tracker_angle_noise``,
+        ``tracker_latency`` and ``seed`` give a tracker sampling every tick.
+    tracker_noise, tracker_angle_noise, tracker_latency, seed
+        Shorthand for ``TrackerModel(noise, angle_noise, None, latency, seed=seed)``.
     dt : float
         Tick length in s.
-    seed : int
-        Seed of the tracker noise, so that a run is reproducible.
     steps : int
         Least RK4 steps over the whole tube of the contact solve (the hardware's resolution).
+    wall : ctr_sim.wall.Wall, optional
+        A moving, tilted or rough wall (default: the plate ``wall_x`` on the spring ``ke``).
+    refuse_initial_contact : bool
+        Raise InputError when the tip starts pressed into the wall (a scenario's start must be
+        in free space: the force there is not controlled).
     """
 
     def __init__(self, tube, wall_x, ke, joints, *, servo_time_constant=0.0, joint_limits=None,
-                 tracker_noise=0.0, tracker_angle_noise=0.0, tracker_latency=0.0, dt=1e-3,
-                 seed=0, steps=PLANT_STEPS):
+                 tracker=None, tracker_noise=0.0, tracker_angle_noise=0.0, tracker_latency=0.0,
+                 dt=1e-3, seed=0, steps=PLANT_STEPS, wall=None, refuse_initial_contact=False):
         servo_time_constant = number(servo_time_constant, "servo_time_constant", 0.0, unit="s")
-        tracker_noise = number(tracker_noise, "tracker_noise", 0.0, unit="m")
-        tracker_angle_noise = number(tracker_angle_noise, "tracker_angle_noise", 0.0, unit="rad")
-        tracker_latency = number(tracker_latency, "tracker_latency", 0.0, unit="s")
         dt = number(dt, "dt", 0.0, low_open=True, unit="s")
+        if tracker is None:
+            tracker = TrackerModel(
+                noise=number(tracker_noise, "tracker_noise", 0.0, unit="m"),
+                angle_noise=number(tracker_angle_noise, "tracker_angle_noise", 0.0, unit="rad"),
+                latency=number(tracker_latency, "tracker_latency", 0.0, unit="s"), seed=seed)
         self.robot = Robot(tube, steps=steps)
-        self.wall_x = float(wall_x)
-        self.ke = float(ke)
+        self.wall = Wall(float(wall_x), float(ke)) if wall is None else wall
+        self.wall_x = self.wall.wall_x
+        self.ke = self.wall.ke
         self.dt = dt
         self.limits = _limits(joint_limits, tube.length)
         self.servo_gain = 1.0 if servo_time_constant == 0.0 else \
             1.0 - math.exp(-dt / servo_time_constant)
-        self.tracker_noise = np.array([tracker_noise, tracker_noise, tracker_angle_noise])
-        self.latency_ticks = int(round(tracker_latency / dt))
-        self.rng = np.random.default_rng(seed)
+        self.tracker = Tracker(tracker, dt)
+        self.latency_ticks = self.tracker.latency_ticks
         joints = np.array(joints, dtype=float)
         if joints.shape != (3,) or not np.all(np.isfinite(joints)):
             raise InputError("joints: expected three finite numbers (q1 m, q2 rad, q3 m)")
         self.setpoint = self.clip(joints)
-        self._history = deque(maxlen=self.latency_ticks + 1)
         self.state = self._solve(0.0, self.setpoint.copy(), None)
         if not self.state.solver_ok:
             raise InputError("joints: the contact BVP does not converge at the initial joints")
+        if refuse_initial_contact and self.state.in_contact and self.state.force > 0.0:
+            raise InputError(f"environment: the tip starts inside the wall (true force "
+                             f"{self.state.force * 1e3:.4g} mN at joints.initial); expected a "
+                             f"start in free space (environment.wall_gap > 0)")
 
     def clip(self, joints):
         """Joint positions clipped to the hard stops."""
         return np.clip(np.asarray(joints, dtype=float), self.limits[:, 0], self.limits[:, 1])
 
+    def _slip_velocity(self, previous, time):
+        """Tip speed along the wall surface over the last tick (for the friction's sign)."""
+        if previous is None or not previous.in_contact or time <= previous.time:
+            return 0.0
+        alpha = self.wall.normal_angle
+        return (-math.sin(alpha) * (previous.tip[0] - self._before[0]) +
+                math.cos(alpha) * (previous.tip[1] - self._before[1])) / self.dt
+
     def _solve(self, time, joints, previous):
-        contact = self.robot.solve_contact(*joints, self.wall_x, self.ke,
-                                           warm_start=None if previous is None
-                                           else previous.contact)
+        slip = 0.0 if previous is None else self._slip_velocity(previous, time)
+        contact = self.wall.solve(self.robot, joints, time,
+                                  warm_start=None if previous is None else previous.contact,
+                                  slip_velocity=slip)
         if not contact.converged:
             if previous is None:
                 return PlantState(time, joints, np.full(3, np.nan), np.full(3, np.nan), time,
-                                  math.nan, False, False, contact)
+                                  math.nan, False, False, contact, False)
             # keep the last physically consistent state rather than move to an unknown one
             held = PlantState(time, previous.joints, previous.tip, previous.tracked_tip,
                               previous.tracked_time, previous.force, previous.in_contact, False,
-                              previous.contact)
+                              previous.contact, False)
             return held
         tip = np.array(contact.tip)
-        self._history.append((time, tip))
-        tracked_time, tracked = self._history[0]
-        if self.tracker_noise.any():
-            tracked = tracked + self.rng.normal(0.0, 1.0, 3) * self.tracker_noise
-        return PlantState(time, joints, tip, tracked, tracked_time, contact.force,
-                          contact.in_contact, True, contact)
+        self._before = tip if previous is None else previous.tip
+        sample = self.tracker.observe(time, tip)
+        return PlantState(time, joints, tip, sample.pose, sample.time, contact.force,
+                          contact.in_contact, True, contact, sample.fresh)
 
     def step(self, setpoint):
         """Advance one tick toward the joint ``setpoint`` and return the new :class:`PlantState`.

@@ -1,0 +1,311 @@
+"""Model-based force: joint encoders + tube model + a wall identified online from the tracker.
+
+In contact the force is fixed by the joints (encoders, no noise) through the tube's contact BVP
+(Eq. 4.1-4.3) and the environment: wall position X_w and compliance c_e = 1/k_e. The tracker is
+needed only to identify those slow parameters, and their information accumulates over the whole
+contact, so the force error falls as 1/sqrt(samples) instead of staying at the one-sample bound
+of the deflection methods.
+
+Estimator (the choice the issue leaves open): an extended Kalman filter on theta = (X_w) or
+(X_w, ln c_e), without process noise by default (a still wall: the filter is then recursive least
+squares with a prior, and its covariance is the causal Cramer-Rao bound of this model for a
+linear Gaussian measurement). Per tracker sample:
+
+1. the model's tip pose p_m and compliance C at the joints the sample was true at (contact BVP
+   at the current theta, one RK4 shot with tangents);
+2. the innovation of the force along the known normal, nu = (g^T W r) / (g^T W g) with
+   r = p - p_m, g = C u (u the base-frame wrench of 1 N of normal force) and W = R^-1: under
+   the model the pose depends on theta only through the normal force, so nu is the sufficient
+   statistic of the sample (variance 1 / g^T W g);
+3. the update with dF/d(X_w, ln c_e) = -(1, F c_e) / (c_e + c_n), c_n = u^T C u the robot's
+   own compliance along the normal (implicit function theorem on F = (X_tip - X_w) / c_e).
+   ln c_e rather than c_e: a guess 10x off is a shift of 2.3, not a sign change, and the
+   linearisation holds over the prior; each update moves ln c_e by at most
+   :data:`MAX_LOG_STEP` (a trust region for the first samples, when the prior is wide), and a
+   step cut short leaves the covariance as it was;
+4. a residual test: NIS = nu^2 / S plus the pose residual that no normal force explains, chi^2
+   with as many degrees of freedom as the tracker measures; a gate drops outliers, and a
+   window of NIS whose mean is far above its degrees of freedom flags a model mismatch (a
+   moving, tilted or rough wall, a wrong EI or precurvature).
+
+Every tick the force is the model's at the current joints (no tracker latency), with variance
+dF/dtheta P dF/dtheta^T. Before contact the wall is unknown: the estimate is the known-normal
+innovation about the free tip, and :class:`~ctr_estimator.touchdown.Touchdown` decides when the
+wall is touched; its window initialises X_w (and the prior, through the c_e guess).
+The estimator never reads the plant's environment.
+"""
+import math
+from collections import deque
+
+import numpy as np
+
+from ctr_sim.robot import KE_RANGE, Robot, base_to_world
+from ctr_sim.rod import DEFAULT_STEPS
+from ctr_sim.validate import InputError, number
+
+from .bounds import noise_information, normal_row
+from .continuum import ContinuumInverse
+from .estimator import WrenchEstimate
+from .touchdown import Touchdown
+
+COMPLIANCE_RANGE = (1.0 / KE_RANGE[1], 1.0 / KE_RANGE[0])
+#: Tip accuracy of the model itself (m): the contact BVP on the estimator's grid against the
+#: hardware's (ctr_sim.plant.PLANT_STEPS) differs by up to ~2.5e-8 m; the filter adds it to
+#: the tracker noise so that a nearly noise-free tracker does not make it over-confident.
+MODEL_RESOLUTION = 3e-8
+#: chi^2 gates at 1 - 1e-4 for 2 and 3 degrees of freedom (outlier rejection).
+GATE = {2: 18.42, 3: 21.11}
+#: A window's mean NIS this many of its standard deviations above the mean flags a mismatch.
+MISMATCH_SIGMAS = 5.0
+MIN_WINDOW = 20
+#: Largest change of ln c_e per sample (trust region of the linearised update).
+MAX_LOG_STEP = 0.05
+
+
+class ModelBasedEstimator:
+    """The ``model`` estimator (see the module docstring).
+
+    Parameters
+    ----------
+    tube : ctr_sim.tube.Tube
+        The tube model (not necessarily the plant's).
+    ke : float
+        Wall stiffness, N/m: known (``ke_known``) or the initial guess.
+    ke_known : bool
+    noise : (float, float or None)
+        Tracker noise (position m, angle rad or None for a position-only tracker).
+    contact_threshold, touchdown_confidence : float
+        Of the touch-down test.
+    sample_rate : float
+        Tracker samples per second (for the mismatch window).
+    mismatch_window : float
+        Length of the NIS window, s.
+    compliance_spread : float
+        Prior spread of c_e: a factor (the standard deviation of ln c_e is its log).
+    wall_drift : float
+        Random-walk standard deviation of X_w per sample, m (0: a still wall).
+    steps : int
+        RK4 steps over the tube of the model's contact BVP.
+    """
+
+    method = "model"
+
+    def __init__(self, tube, *, ke: float, ke_known: bool = True, noise=(0.0, 0.0),
+                 contact_threshold: float = 2e-5, touchdown_confidence: float = 3.0,
+                 sample_rate: float = 1000.0, mismatch_window: float = 0.25,
+                 compliance_spread: float = 30.0, wall_drift: float = 0.0,
+                 steps: int = DEFAULT_STEPS):
+        ke = number(ke, "ke", *KE_RANGE, unit="N/m")
+        self.tube = tube
+        self.robot = Robot(tube, steps=steps)
+        self.continuum = ContinuumInverse(tube, steps=steps)
+        self.ke_known = bool(ke_known)
+        self.initial_compliance = 1.0 / ke
+        sigma, angle_sigma = float(noise[0]), noise[1]
+        self.position_only = angle_sigma is None
+        self.dof = 2 if self.position_only else 3
+        effective = math.hypot(sigma, MODEL_RESOLUTION)
+        effective_angle = None if angle_sigma is None else \
+            math.hypot(float(angle_sigma), MODEL_RESOLUTION / tube.length)
+        self.information = noise_information(effective, effective_angle, tube.length)
+        self.touchdown = Touchdown(contact_threshold, touchdown_confidence)
+        self.window_samples = max(MIN_WINDOW, int(round(mismatch_window * sample_rate)))
+        self.compliance_spread = number(compliance_spread, "compliance_spread", 1.0,
+                                        low_open=True)
+        self.wall_drift = number(wall_drift, "wall_drift", 0.0, unit="m")
+        self.reset()
+
+    def reset(self):
+        """Forget the wall (a new run)."""
+        self.theta = None           # (X_w, c_e)
+        self.covariance = None
+        self.touchdown.reset()
+        self.nis = deque(maxlen=self.window_samples)
+        self.rejected = deque(maxlen=self.window_samples)
+        self.mismatch = False
+        self.samples = 0
+        self._warm = {}
+        self._free = {}
+        self._last_innovation = (0.0, 0.0)
+        self._shared = None
+
+    @property
+    def started(self) -> bool:
+        return self.theta is not None
+
+    # -- the model -------------------------------------------------------------------------------
+    def _free_state(self, q3):
+        entry = self._free.get(q3)
+        if entry is None:
+            tip = self.continuum.unloaded_tip(q3)
+            entry = (tip, self.continuum.compliance_at(q3, np.zeros(3), 0.0))
+            if len(self._free) > 64:
+                self._free.clear()
+            self._free[q3] = entry
+        return entry
+
+    def _predict(self, joints, key):
+        """(signed normal force, model tip pose in base frame, compliance, contact or None)."""
+        q1, q2, q3 = (float(v) for v in joints)
+        if self.theta is None:
+            tip, compliance = self._free_state(q3)
+            return 0.0, tip, compliance, None
+        wall_x, compliance_e = self.theta
+        contact = self.robot.solve_contact(q1, q2, q3, wall_x, 1.0 / compliance_e,
+                                           warm_start=self._warm.get(key))
+        if not contact.converged:
+            raise _ModelFailure("the model's contact BVP did not converge")
+        self._warm[key] = contact
+        if contact.in_contact:
+            compliance = self.continuum.compliance_at(q3, contact.wrench_base,
+                                                      contact.base_moment)
+            return contact.force, np.array(contact.tip_base), compliance, contact
+        tip, compliance = self._free_state(q3)
+        # a bilateral linear model off the wall keeps the filter's gradient alive
+        normal = normal_row(q2)
+        free_x = base_to_world(q1, q2, tip[0], tip[1])[0]
+        signed = (free_x - wall_x) / (compliance_e + normal @ compliance @ normal)
+        return signed, tip, compliance, contact
+
+    def _gradient(self, force, compliance, q2):
+        """dF/d(X_w, ln c_e) at a model state (dF/dX_w alone when k_e is known)."""
+        normal = normal_row(q2)
+        robot_compliance = float(normal @ compliance @ normal)
+        denominator = self.theta[1] + robot_compliance
+        gradient = -np.array([1.0, force * self.theta[1]]) / denominator
+        return gradient if not self.ke_known else gradient[:1]
+
+    def _move(self, step):
+        """theta after a filter step in (X_w, ln c_e)."""
+        wall_x = self.theta[0] + step[0]
+        compliance_e = self.theta[1]
+        if not self.ke_known:
+            compliance_e = float(np.clip(compliance_e * math.exp(
+                float(np.clip(step[1], -MAX_LOG_STEP, MAX_LOG_STEP))), *COMPLIANCE_RANGE))
+        return np.array([wall_x, compliance_e])
+
+    # -- one tick --------------------------------------------------------------------------------
+    def observe(self, joints, paired_joints, tip_pose_base, fresh: bool = True,
+                warm_start=None) -> WrenchEstimate:
+        """The estimate at ``joints`` (encoders now) given the tracked pose of ``paired_joints``."""
+        joints = np.asarray(joints, dtype=float)
+        paired = np.asarray(paired_joints, dtype=float)
+        pose = np.asarray(tip_pose_base, dtype=float)
+        try:
+            self._shared = None
+            if fresh and np.all(np.isfinite(pose[:2])):
+                self._sample(paired, pose)
+                if not np.array_equal(joints, paired):
+                    self._shared = None
+            return self._estimate(joints, pose)
+        except (_ModelFailure, InputError, np.linalg.LinAlgError) as err:
+            return WrenchEstimate(np.full(3, np.nan), np.full((3, 3), np.nan),
+                                  np.full(3, np.nan), False, f"model: {err}", self.method)
+
+    def _sample(self, paired, pose):
+        force, model_tip, compliance, contact = self._predict(paired, "paired")
+        if self.started:
+            # the same joints now (no latency): the estimate reuses this solve, moved to the
+            # updated theta to first order (theta moves by ~1e-9 m per sample)
+            self._shared = (force, compliance, contact, self.theta.copy())
+        return self._update(paired, pose, force, model_tip, compliance)
+
+    def _update(self, paired, pose, force, model_tip, compliance):
+        residual = pose - model_tip
+        if self.position_only or not math.isfinite(residual[2]):
+            residual[2] = 0.0
+        direction = compliance @ normal_row(paired[1])
+        information = float(direction @ (self.information * direction))
+        innovation = float(direction @ (self.information * residual)) / information
+        unexplained = max(float(residual @ (self.information * residual))
+                          - innovation ** 2 * information, 0.0)
+        variance = 1.0 / information
+        self._last_innovation = (force + innovation, math.sqrt(variance))
+        if not self.started:
+            if self.touchdown.update(force + innovation, math.sqrt(variance)):
+                self._start(paired, compliance)
+            return
+        gradient = self._gradient(force, compliance, paired[1])
+        if self.wall_drift > 0.0:
+            self.covariance[0, 0] += self.wall_drift ** 2
+        spread = float(gradient @ self.covariance @ gradient) + variance
+        nis = innovation ** 2 / spread + unexplained
+        if nis > GATE[self.dof]:
+            self.rejected.append(1)
+            self._check_mismatch()
+            return
+        self.rejected.append(0)
+        self.nis.append(nis)
+        gain = self.covariance @ gradient / spread
+        step = gain * innovation
+        self.theta = self._move(step)
+        if not self.ke_known and abs(step[1]) > MAX_LOG_STEP:
+            # a step cut short by the trust region has not used the sample's information
+            self.samples += 1
+            return
+        self.covariance = self.covariance - np.outer(gain, gain) * spread
+        self.samples += 1
+        self._check_mismatch()
+
+    def _start(self, paired, compliance):
+        """X_w from the touch-down window: the free tip's X minus the travel its force needs."""
+        q1, q2, q3 = paired
+        tip, _ = self._free_state(q3)
+        normal = normal_row(q2)
+        robot_compliance = float(normal @ compliance @ normal)
+        mean, mean_sigma = self.touchdown.mean, self.touchdown.mean_sigma
+        free_x = base_to_world(q1, q2, tip[0], tip[1])[0]
+        compliance_e = self.initial_compliance
+        self.theta = np.array([free_x - (compliance_e + robot_compliance) * mean, compliance_e])
+        # prior: the touch-down mean's spread and, with k_e unknown, the guess's
+        mapping = np.array([[-(compliance_e + robot_compliance), -mean * compliance_e],
+                            [0.0, 1.0]])
+        prior = np.diag([max(mean_sigma, 1e-9) ** 2, math.log(self.compliance_spread) ** 2])
+        covariance = mapping @ prior @ mapping.T
+        self.covariance = covariance[:1, :1] if self.ke_known else covariance
+
+    def _check_mismatch(self):
+        if self.mismatch or len(self.rejected) < self.window_samples:
+            return
+        if sum(self.rejected) > 0.2 * len(self.rejected):
+            self.mismatch = True
+            return
+        if len(self.nis) >= MIN_WINDOW:
+            mean = sum(self.nis) / len(self.nis)
+            limit = self.dof + MISMATCH_SIGMAS * math.sqrt(2.0 * self.dof / len(self.nis))
+            self.mismatch = mean > limit
+
+    def _estimate(self, joints, pose):
+        normal = normal_row(joints[1])
+        if not self.started:
+            force, sigma = self._last_innovation
+            _, compliance = self._free_state(float(joints[2]))
+            tip_world, wall = None, None
+        else:
+            if self._shared is not None:
+                force, compliance, contact, before = self._shared
+                gradient = self._gradient(force, compliance, joints[1])
+                change = np.array([self.theta[0] - before[0],
+                                   math.log(self.theta[1] / before[1])])[:gradient.size]
+                force = force + float(gradient @ change)
+            else:
+                force, _, compliance, contact = self._predict(joints, "now")
+            gradient = self._gradient(force, compliance, joints[1])
+            sigma = math.sqrt(max(float(gradient @ self.covariance @ gradient), 0.0))
+            force = max(force, 0.0)
+            tip_base = self._free_state(float(joints[2]))[0] if contact is None or \
+                not contact.in_contact else np.array(contact.tip_base)
+            tip_world = np.array(base_to_world(joints[0], joints[1], *tip_base))
+            wall = (float(self.theta[0]), float(self.theta[1]))
+        stiffness = np.linalg.inv(compliance)
+        unloaded = self._free_state(float(joints[2]))[0]
+        estimate = WrenchEstimate(
+            force * normal, stiffness, pose - unloaded, True,
+            "model: " + ("wall identified" if self.started else "free, known-normal innovation"),
+            self.method, covariance=sigma ** 2 * np.outer(normal, normal), normal_sigma=sigma,
+            bound=sigma, mismatch=self.mismatch, tip_world=tip_world, wall=wall)
+        return estimate
+
+
+class _ModelFailure(RuntimeError):
+    """The model's own solve failed this tick (reported as an invalid estimate)."""
