@@ -24,6 +24,7 @@ from sensor_msgs.msg import JointState
 from ctr_bringup.inprocess import InProcessGraph
 from ctr_bringup.launcher import fresh_domain_id
 from ctr_controller.closed_loop import run_scenario
+from ctr_controller.scenario import load_scenario
 from ctr_graph import rowlog, topics, wire
 from ctr_interfaces.msg import TaskReference, WrenchEstimate
 
@@ -257,7 +258,6 @@ def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
     _no_force_jump(after, after_t, after_t[0] - 1e-9, report["contact_time"])
     # it kept the scenario's time base (the first contact of the run, from the launcher): past
     # the ramp the reference is the scenario's trajectory where it would have been
-    from ctr_controller.scenario import load_scenario
 
     contact_time = report["contact_time"]
     assert contact_time < 0.5 < died
@@ -273,7 +273,6 @@ def _no_force_jump(log, time_s, since, contact_time):
     than 5 % of that gap (the reference keeps moving while the loop holds, by ~0.5 mN over
     the outages here; a jump would cover it in one tick). Real-time runs see tick-to-tick
     estimation noise of ~10 uN right after a restart, which the 5 % allows."""
-    from ctr_controller.scenario import load_scenario
 
     scenario = load_scenario("case1-soft-a")
     mask = (time_s > since) & (time_s < since + 0.3)
@@ -297,3 +296,51 @@ def test_a_death_ends_the_launch_without_respawn(tmp_path):
     assert not report["completed"]
     assert report["nodes"]["simulator"]["exit_code"] == 0     # stopped cleanly
     assert report["nodes"]["estimator"]["exit_code"] == 0
+
+
+# ------------------------------------------------------------------------ isolation, orphans
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    status = Path(f"/proc/{pid}/status")
+    return status.exists() and "State:\tZ" not in status.read_text()
+
+
+@pytest.mark.slow
+def test_a_second_graph_on_the_domain_is_refused_and_the_first_runs_on(tmp_path):
+    """Two launches on one domain would drive each other's robot: the second refuses to start,
+    naming the domain, and the first run stays under its force ceiling."""
+    (tmp_path / "first").mkdir()
+    first = Launch(tmp_path / "first", "--duration", "60")
+    first.wait_sim_time(0.3)
+    second = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "launch.py"), "case1-hard", "--duration", "1",
+         "--domain-id", str(first.domain), "--json"],
+        capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2, second.stderr[-2000:]
+    assert f"ROS_DOMAIN_ID={first.domain} already has a ctr graph" in second.stderr
+    assert "Traceback" not in second.stderr
+    assert first.process.poll() is None, "the first graph did not run on"
+    first.process.send_signal(signal.SIGINT)
+    code, report = first.finish()
+    assert code == 0 and report["deaths"] == [], first.log()
+    assert report["max_true_force"] <= load_scenario("case1-soft-a").safety.force_ceiling
+
+
+@pytest.mark.slow
+def test_killing_the_launcher_ends_its_nodes_and_closes_the_bag(tmp_path):
+    bag = tmp_path / "bag"
+    launch = Launch(tmp_path, "--duration", "60", "--record", str(bag))
+    launch.wait_sim_time(0.5)
+    pids = json.loads((launch.run_dir / "pids.json").read_text())
+    assert set(pids) == {"simulator", "estimator", "controller", "recorder"}
+    launch.process.kill()                                   # SIGKILL: no clean-up of its own
+    launch.process.wait(10)
+    deadline = time.monotonic() + 30
+    while any(_alive(pid) for pid in pids.values()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert [name for name, pid in pids.items() if _alive(pid)] == []
+    assert (bag / "metadata.yaml").exists(), "the recorder did not close its bag"
+    launch.finish(timeout=5)

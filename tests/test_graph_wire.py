@@ -201,3 +201,22 @@ def test_qos_profiles():
     assert lockstep.durability == DurabilityPolicy.TRANSIENT_LOCAL
     with pytest.raises(ValueError, match="realtime"):
         topics.stream_qos("fast")
+
+
+def test_joint_messages_of_another_run_are_refused():
+    ours, theirs = wire.joint_state_layout("a1"), wire.joint_state_layout("b2")
+    sec, nanosec, values = wire.decode_joint_state(ours, ours.pack(1, 5, 0.01, -0.3, 0.02))
+    assert (sec, nanosec) == (1, 5) and values.tolist() == [0.01, -0.3, 0.02]
+    with pytest.raises(wire.BadMessage, match="another run"):
+        wire.decode_joint_state(ours, theirs.pack(1, 5, 0.01, -0.3, 0.02))
+
+
+def test_run_namespaces_and_who_is_foreign():
+    assert topics.run_namespace("") == "/ctr"
+    assert topics.run_namespace("ab12") == "/ctr/run_ab12"
+    assert topics.run_of("/ctr/run_ab12") == "ab12"
+    with pytest.raises(ValueError, match="run id"):
+        topics.run_namespace("a-b")
+    own = topics.run_namespace("ab12")
+    assert topics.is_foreign("/ctr/run_cd34", own) and topics.is_foreign("/ctr", own)
+    assert not topics.is_foreign(own, own) and not topics.is_foreign("/", own)

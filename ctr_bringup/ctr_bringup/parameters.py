@@ -119,22 +119,26 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
     return {name: {**config_parameters(name), **values} for name, values in derived.items()}
 
 
-def write_parameter_files(parameters, run_dir):
-    """One ROS params YAML per node; returns {node: path}."""
+def write_parameter_files(parameters, run_dir, run_id: str = ""):
+    """One ROS params YAML per node, keyed by the node's name in run ``run_id``'s namespace;
+    returns {node: path}."""
     paths = {}
+    namespace = topics.run_namespace(run_id)
     for name, values in parameters.items():
         path = Path(run_dir) / f"{name}.params.yaml"
-        _dump_yaml(path, {f"{topics.NAMESPACE}/{name}": {"ros__parameters": values}})
+        _dump_yaml(path, {f"{namespace}/{name}": {"ros__parameters": values}})
         paths[name] = path
     return paths
 
 
-def node_command(name, params_file, extra_parameters=()):
-    """argv that starts node ``name`` with its parameter file (the venv's console script)."""
+def node_command(name, params_file, extra_parameters=(), run_id: str = ""):
+    """argv that starts node ``name`` of run ``run_id`` (in its namespace: the run's identity,
+    ``ctr_graph.topics.run_namespace``) with its parameter file (the venv's console script)."""
     script, module = NODE_EXECUTABLES[name]
     executable = Path(sys.executable).parent / script
     argv = [str(executable)] if executable.exists() else [sys.executable, "-m", module]
-    argv += ["--ros-args", "--params-file", str(params_file)]
+    argv += ["--ros-args", "-r", f"__ns:={topics.run_namespace(run_id)}",
+             "--params-file", str(params_file)]
     for key, value in extra_parameters:
         argv += ["-p", f"{key}:={value}"]
     return argv

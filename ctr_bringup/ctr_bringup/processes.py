@@ -2,10 +2,22 @@
 in escalating steps."""
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import signal
 import subprocess
 import sys
 import threading
+
+PR_SET_PDEATHSIG = 1   # prctl(2): the signal a process gets when its parent dies
+
+
+def end_with_parent():
+    """In the child, before exec: SIGTERM when the launcher dies, even by SIGKILL (Linux), so no
+    node or recorder outlives it (a recorder then closes its bag). The launcher starts children
+    from its main thread, whose end is the process's end."""
+    libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 
 STOP_TIMEOUT = 5.0       # s for a node to exit after SIGINT before SIGTERM / SIGKILL
 
@@ -45,7 +57,8 @@ class Process:
         self.stopping = False
         self.popen = subprocess.Popen(argv or self.argv, env=self.env, stdin=subprocess.DEVNULL,
                                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                      start_new_session=True)  # Ctrl-C reaches the launcher only
+                                      start_new_session=True,  # Ctrl-C reaches the launcher only
+                                      preexec_fn=end_with_parent)
         self.log_thread = self.output.forward(self.name, self.popen.stdout)
 
     def poll(self):

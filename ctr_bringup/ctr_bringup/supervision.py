@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from ctr_graph import runtime, topics, wire
+from ctr_graph.session import fast_discovery_env
 from ctr_sim.validate import InputError
 
 from . import evaluation
@@ -31,6 +32,9 @@ MAX_RESTARTS = 5
 
 
 DEFAULT_RT_PRIORITY = 20
+#: s a launch looks for another graph on its domain before it starts (the graph's participants
+#: announce every 0.25 s with the fast-discovery profile: seen within ~0.3 s on an idle machine).
+DISCOVERY_WAIT = 2.0
 
 
 # ------------------------------------------------------------------------------ monitoring
@@ -71,6 +75,17 @@ class Monitor:
         while not self.stop_event.is_set():
             self.tap.spin_once(0.05)
 
+    def other_graphs(self, own_namespace: str, wait: float) -> list:
+        """Nodes of another ctr run on the domain, looked for during ``wait`` s of discovery."""
+        deadline = time.monotonic() + wait
+        while True:
+            others = sorted(f"{namespace.rstrip('/')}/{name}"
+                            for name, namespace in self.node.get_node_names_and_namespaces()
+                            if topics.is_foreign(namespace, own_namespace))
+            if others or time.monotonic() > deadline:
+                return others
+            time.sleep(0.05)
+
     def close(self):
         self.stop_event.set()
         self.thread.join(2.0)
@@ -102,20 +117,22 @@ class Launch:
                         RCUTILS_COLORIZED_OUTPUT="0",
                         RCUTILS_CONSOLE_OUTPUT_FORMAT="[{severity}] [{time}] {message}",
                         CTR_RT_PRIORITY=str(priority))
+        # every participant of the graph announces itself every 0.25 s, so that a launch finds
+        # another graph on its domain within DISCOVERY_WAIT
+        self.env.update(fast_discovery_env(self.env))
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET" if split else "LOCALHOST")
         parameters = node_parameters(scenario, args.mode, self.duration, run_dir,
                                      args.record is not None)
-        for values in parameters.values():
-            values["run_id"] = self.run_id
         self.stats_files = {name: [Path(p["stats_file"])] for name, p in parameters.items()}
         self.truth_file = Path(parameters["simulator"]["truth_log"])
         self.status_files = [Path(parameters["controller"]["status_log"])]
-        files = write_parameter_files(parameters, run_dir)
-        self.nodes = {name: Process(name, node_command(name, files[name]), self.env, output)
+        files = write_parameter_files(parameters, run_dir, self.run_id)
+        self.nodes = {name: Process(name, node_command(name, files[name], run_id=self.run_id),
+                                    self.env, output)
                       for name in self.local}
         self.recorder = None
         if args.record is not None:
-            argv = [str(Path(sys.executable).parent / "ctr"), "bag", "record", args.record,
+            argv = [str(Path(sys.executable).parent / "ctr"), "bag", "record", "-o", args.record,
                     *topics.GRAPH_TOPICS, "--domain-id", str(self.domain_id)]
             if priority > 0:   # below the nodes, above everything else: it must keep up
                 argv += ["--rt-priority", str(max(1, priority - 10))]
@@ -143,6 +160,11 @@ class Launch:
                                                                           signal.SIGTERM)}
         code = 0
         try:
+            others = self.monitor.other_graphs(topics.run_namespace(self.run_id), DISCOVERY_WAIT)
+            if others:
+                raise InputError(f"--domain-id: ROS_DOMAIN_ID={self.domain_id} already has a ctr "
+                                 f"graph ({', '.join(others[:6])}): give another domain or stop "
+                                 "that graph; two graphs on one domain would drive each other")
             if self.recorder is not None:
                 self.recorder.start()
             if self.viewer is not None:
@@ -218,7 +240,8 @@ class Launch:
             extra.append(("status_log", str(status)))
             if self.monitor.contact_time is not None:
                 extra.append(("contact_time", repr(self.monitor.contact_time)))
-        argv = node_command(process.name, self.run_dir / f"{process.name}.params.yaml", extra)
+        argv = node_command(process.name, self.run_dir / f"{process.name}.params.yaml", extra,
+                            run_id=self.run_id)
         self.say(f"restarting '{process.name}' ({process.restarts}/{MAX_RESTARTS})")
         process.start(argv)
         self._write_pids()

@@ -37,6 +37,7 @@ from sensor_msgs.msg import JointState
 
 from ctr_estimator.estimator import WrenchEstimate as Estimate
 from ctr_graph import diagnostics, rowlog, runtime, topics, wire
+from ctr_graph.isolation import ForeignWatch
 from ctr_graph.pairing import TickPairing
 from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
 from ctr_interfaces.srv import SetArchitecture, SetReference
@@ -137,6 +138,7 @@ class ControllerNode(Node):
         self.counts = {"steps": 0, "holds": 0, "missed": 0, "bad_input": 0,
                        "references": 0, "references_refused": 0}
         self.bad_input = runtime.BadInputGuard(self, self.counts)
+        self.foreign = ForeignWatch(self, (topics.WRENCH_ESTIMATE, topics.TIP_POSE))
         self.latencies = runtime.LatencyHistogram()   # joint reading in -> setpoint out
         self.log = rowlog.RowLog(rowlog.STATUS_LOG, status_file,
                                  names={"phase": PHASES, "limits": LIMITS,
@@ -152,7 +154,7 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
                                  raw=True)
-        self.joint_wire = wire.joint_state_layout()
+        self.joint_wire = wire.joint_state_layout(topics.run_of(self.get_namespace()))
         self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
         self.estimate_wire = wire.wrench_estimate_layout(
             self.scenario.estimator_method)
@@ -192,7 +194,7 @@ class ControllerNode(Node):
             self.controller.reset(values)   # the first setpoint is where the joints are
             self.controller.contact_time = self.resume_contact_time
             self.started = True
-        elif seconds > self.last_answer and (self._estimator_gone() or (
+        elif seconds > self.last_answer and (self._estimator_gone() or self.foreign.blocked or (
                 self.counts["steps"] and max(seconds - self.newest_pose,
                                              seconds - self.newest_estimate) > self.stale_timeout)):
             self._hold(seconds)

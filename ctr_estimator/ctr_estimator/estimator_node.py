@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from ctr_graph import diagnostics, runtime, topics, wire
+from ctr_graph.isolation import ForeignWatch
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 from ctr_sim.robot import world_to_base
 from ctr_sim.validate import InputError
@@ -61,7 +62,8 @@ class EstimatorNode(Node):
         self.last_estimate = None
         self.offset = np.zeros(3)                   # deflection taken as zero (rezero)
         self.last_deflection = None
-        self.counts = {"poses": 0, "estimates": 0, "invalid": 0, "bad_input": 0}
+        self.counts = {"poses": 0, "estimates": 0, "invalid": 0, "bad_input": 0, "foreign": 0}
+        self.foreign = ForeignWatch(self, (topics.TIP_POSE,))
         self.bad_input = runtime.BadInputGuard(self, self.counts)
         self.busy = 0.0                             # s spent estimating
 
@@ -74,7 +76,7 @@ class EstimatorNode(Node):
                                  raw=True)
         self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
         self.create_service(Trigger, "~/rezero", self.on_rezero)
-        self.joint_wire = wire.joint_state_layout()
+        self.joint_wire = wire.joint_state_layout(topics.run_of(self.get_namespace()))
         self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
         self.estimate_wire = wire.wrench_estimate_layout(self.method)
         self.wrench_wire = wire.planar_wrench_layout(topics.TUBE_BASE_FRAME)
@@ -104,6 +106,9 @@ class EstimatorNode(Node):
         self._process()
 
     def on_pose(self, data):
+        if self.foreign.blocked:   # another run's simulator publishes poses too
+            self.counts["foreign"] += 1
+            return
         decoded = self.bad_input.decode("a tip pose", wire.decode_planar_pose,
                                         self.pose_wire, data, topics.WORLD_FRAME)
         if decoded is None:

@@ -1,6 +1,7 @@
 """The start gate of a run: the first tick goes out only when the graph's links are matched."""
 from __future__ import annotations
 
+from . import topics
 from .errors import GraphInputError
 
 
@@ -20,12 +21,16 @@ class StartGate:
     """Required subscription and publisher counts per topic, checked against the graph.
 
     ``own_publishers`` / ``own_subscriptions`` map topics to the node's own endpoints, which know
-    exactly what matched them; other topics are counted from the graph.
+    exactly what matched them; other topics are counted from the graph. ``isolated`` (a node of
+    a run, ``ctr_graph.topics.run_namespace``): only endpoints of the node's own run and tools
+    outside ``/ctr`` count, and the gate stays shut while a node of another run publishes on a
+    required topic.
     """
 
     def __init__(self, node, subscriptions, publishers, own_publishers=None,
-                 own_subscriptions=None):
+                 own_subscriptions=None, isolated=False):
         self.node = node
+        self.isolated = isolated
         self.subscriptions = parse_requirements(subscriptions, "required_subscriptions")
         self.publishers = parse_requirements(publishers, "required_publishers")
         self.own_publishers = own_publishers or {}
@@ -38,8 +43,21 @@ class StartGate:
         """True when ``topic`` must have a publisher before the run starts."""
         return any(required == topic for required, _ in self.publishers)
 
+    def _count(self, infos) -> int:
+        own = self.node.get_namespace()
+        return sum(not topics.is_foreign(info.node_namespace, own) for info in infos)
+
+    def foreign(self, topic: str) -> list:
+        """Nodes of another run that publish on ``topic``."""
+        own = self.node.get_namespace()
+        return [f"{info.node_namespace}/{info.node_name}"
+                for info in self.node.get_publishers_info_by_topic(topic)
+                if topics.is_foreign(info.node_namespace, own)]
+
     def missing(self) -> list:
         """What is not matched yet, one text per topic (empty: open)."""
+        if self.isolated:
+            return self._missing_isolated()
         missing = []
         for topic, count in self.subscriptions:
             own = self.own_publishers.get(topic)
@@ -53,4 +71,19 @@ class StartGate:
                 self.node.count_publishers(topic)
             if have < count:
                 missing.append(f"{topic} publishers {have}/{count}")
+        return missing
+
+    def _missing_isolated(self) -> list:
+        missing = []
+        for topic, count in self.subscriptions:
+            have = self._count(self.node.get_subscriptions_info_by_topic(topic))
+            if have < count:
+                missing.append(f"{topic} subscriptions {have}/{count} of this run")
+        for topic, count in self.publishers:
+            have = self._count(self.node.get_publishers_info_by_topic(topic))
+            if have < count:
+                missing.append(f"{topic} publishers {have}/{count} of this run")
+            strangers = self.foreign(topic)
+            if strangers:
+                missing.append(f"{topic} also published by another run: {', '.join(strangers)}")
         return missing

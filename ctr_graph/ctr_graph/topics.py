@@ -17,6 +17,9 @@ that matches late still gets the current tick). A best-effort, volatile reader m
 from .errors import GraphInputError
 
 NAMESPACE = "/ctr"
+#: A launched run's nodes live in ``/ctr/run_<id>`` (``-r __ns:=...``): the run's identity, which
+#: the start gate and the nodes check so that a graph acts only on its own messages.
+RUN_PREFIX = "run_"
 
 # Per-tick streams (the control rate).
 TIP_POSE = "/ctr/tip_pose"                # geometry_msgs/PoseStamped, world: tracked tip
@@ -86,6 +89,30 @@ GRAPH_TOPICS = tuple(dict.fromkeys(
     [topic for name in NODE_NAMES for topic in PUBLISHES[name]] + [REFERENCE, "/rosout"]))
 #: Slow topics the launcher's monitor listens to.
 MONITORED = (LOOP_TIMING, CONTACT_TIME)
+
+
+def run_namespace(run_id: str) -> str:
+    """The node namespace of run ``run_id`` ("" : no run identity, plain ``/ctr``)."""
+    if not run_id:
+        return NAMESPACE
+    if not run_id.replace("_", "").isalnum():
+        raise GraphInputError(f"run id: expected letters, digits or '_', got {run_id!r}")
+    return f"{NAMESPACE}/{RUN_PREFIX}{run_id}"
+
+
+def run_of(namespace: str) -> str:
+    """The run id of a node namespace ("" for ``/ctr`` and anything else)."""
+    prefix = f"{NAMESPACE}/{RUN_PREFIX}"
+    return namespace[len(prefix):] if namespace.startswith(prefix) else ""
+
+
+def is_foreign(namespace: str, own_namespace: str) -> bool:
+    """True for a ctr node of another run (or of no run) than ``own_namespace``'s.
+
+    Tools (recorders, ``ctr topic``, viewers) live outside ``/ctr`` and are never foreign.
+    """
+    ctr = namespace == NAMESPACE or namespace.startswith(NAMESPACE + "/")
+    return ctr and namespace != own_namespace
 
 
 def required_subscriptions(mode: str, recording: bool, monitored: bool) -> dict:

@@ -78,6 +78,7 @@ class Layout:
 
     def __init__(self, template, fields, readable=True):
         self.msg_type = type(template)
+        self.frame_id = getattr(getattr(template, "header", None), "frame_id", None)
         self.fields = tuple(fields)
         kinds = []
         for i, path in enumerate(self.fields):
@@ -211,14 +212,19 @@ def stamp_ns(sec: int, nanosec: int) -> int:
 STAMP = ("header.stamp.sec", "header.stamp.nanosec")
 
 
-def joint_state_layout():
-    """sensor_msgs/JointState with names q1, q2, q3: (sec, nanosec, q1, q2, q3)."""
+def joint_state_layout(run_id: str = ""):
+    """sensor_msgs/JointState with names q1, q2, q3: (sec, nanosec, q1, q2, q3).
+
+    JointState has no frame, so ``header.frame_id`` carries the run id: a reading or setpoint of
+    another run differs from the template and is refused by :func:`decode_joint_state`.
+    """
     from sensor_msgs.msg import JointState
 
     from .topics import JOINT_NAMES
 
-    return Layout(JointState(name=list(JOINT_NAMES), position=[0.0] * 3),
-                  STAMP + ("position[0]", "position[1]", "position[2]"))
+    msg = JointState(name=list(JOINT_NAMES), position=[0.0] * 3)
+    msg.header.frame_id = run_id
+    return Layout(msg, STAMP + ("position[0]", "position[1]", "position[2]"))
 
 
 def planar_pose_layout(frame_id):
@@ -292,6 +298,10 @@ def decode_joint_state(layout, data):
         from sensor_msgs.msg import JointState
 
         msg = deserialize_message(data, JointState)
+        run_id = layout.frame_id
+        if msg.header.frame_id != run_id:
+            raise BadMessage(f"a joint message of another run (header.frame_id "
+                             f"{msg.header.frame_id!r}, this run's is {run_id!r})")
         if list(msg.name) != list(JOINT_NAMES) or len(msg.position) != 3:
             raise BadMessage(f"joint names {list(msg.name)} with {len(msg.position)} positions"
                              f" (expected {list(JOINT_NAMES)} and 3 positions)")

@@ -78,7 +78,8 @@ class SimulatorNode(Node):
         self.setpoint_sub = self.create_subscription(JointState, topics.JOINT_SETPOINT,
                                                      self.on_setpoint, stream, raw=True)
         # per-tick messages go out as CDR bytes (ctr_graph.wire): a fraction of rclpy's cost
-        self.joint_wire = wire.joint_state_layout()
+        self.run_id = topics.run_of(self.get_namespace())
+        self.joint_wire = wire.joint_state_layout(self.run_id)
         self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
         self.wrench_wire = wire.planar_wrench_layout(topics.WORLD_FRAME)
         self.clock_wire = wire.clock_layout()
@@ -107,7 +108,7 @@ class SimulatorNode(Node):
         self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
         self.gate = StartGate(
-            self, self.required_subscriptions, self.required_publishers,
+            self, self.required_subscriptions, self.required_publishers, isolated=bool(self.run_id),
             own_publishers={topics.JOINT_STATES: self.joint_pub, topics.TIP_POSE: self.pose_pub,
                             topics.TRUE_WRENCH: self.wrench_pub,
                             topics.TRUE_TIP_POSE: self.true_pose_pub, topics.CLOCK: self.clock_pub},
