@@ -71,7 +71,7 @@ def finish(proc: subprocess.Popen, timeout: float = 30.0) -> tuple[int, str, str
 class RosNode:
     """An rclpy context on ``domain`` with one node and an executor, for a ``with`` block."""
 
-    def __init__(self, domain: int, name: str):
+    def __init__(self, domain: int, name: str, namespace: str = ""):
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -83,7 +83,7 @@ class RosNode:
         )  # effective if this is the process's first participant
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -363,6 +363,8 @@ def test_pub_delivers_task_references():
             "3",
             "-r",
             "20",
+            "-w",
+            "1",  # ros2's option: this listener is not the controller the wiring names
         )
         assert ros.spin_until(lambda: len(received) >= 3 or pub.poll() is not None, timeout=30)
         ros.spin_until(lambda: pub.poll() is not None, timeout=10)
@@ -379,6 +381,55 @@ def test_pub_delivers_task_references():
         assert msg.header.frame_id == "world"
         assert started - 1 <= msg.header.stamp.sec <= time.time() + 1  # 'now' is the current time
     assert out.startswith("publisher: beginning loop") and out.count("publishing #") == 3
+
+
+@pytest.mark.ros
+def test_echo_with_a_type_ends_at_its_timeout():
+    started = time.monotonic()
+    echo = ctr_process(fresh_domain(), "topic", "echo", "/nope", "std_msgs/msg/String",
+                       "--timeout", "1")
+    code, out, err = finish(echo, timeout=30)
+    assert code == 1 and out == ""
+    assert "'/nope' has no publisher after 1 s" in err and "Traceback" not in err
+    assert time.monotonic() - started < 15  # ~1 s plus the start of Python and ROS
+
+
+@pytest.mark.ros
+@pytest.mark.integration
+def test_pub_waits_for_the_node_that_consumes_the_topic():
+    """A recorder matches at once, the controller (the wiring's consumer of /ctr/reference)
+    only 2 s later with a volatile subscription: --once must reach the controller."""
+    from ctr_graph import topics
+    from ctr_interfaces.msg import TaskReference
+
+    domain = fresh_domain()
+    with RosNode(domain, "ctr_test_recorder") as recorder:
+        recorded = []
+        recorder.node.create_subscription(
+            TaskReference, topics.REFERENCE, recorded.append, topics.command_qos()
+        )
+        pub = ctr_process(domain, "topic", "pub", "--once", topics.REFERENCE,
+                          "ctr_interfaces/msg/TaskReference", "{desired_force: 0.004}",
+                          "--timeout", "30")
+        recorder.spin_until(lambda: False, timeout=2.0)
+        with RosNode(domain, "controller", namespace=topics.NAMESPACE) as controller:
+            received = []
+            controller.node.create_subscription(
+                TaskReference, topics.REFERENCE, received.append, topics.command_qos()
+            )
+            assert controller.spin_until(lambda: received or pub.poll() is not None, timeout=30)
+            controller.spin_until(lambda: pub.poll() is not None, timeout=10)
+            code, out, err = finish(pub)
+    assert code == 0, err
+    assert [m.desired_force for m in received] == [0.004]
+    assert "waiting for /ctr/controller on /ctr/reference" in err
+
+
+def test_pub_says_when_nobody_received_it():
+    done = ctr(fresh_domain(), "topic", "pub", "-w", "0", "--once", "/ctr_test/nobody",
+               "std_msgs/msg/String", "{data: hello}", timeout=60)
+    assert done.returncode == 1
+    assert "nobody received the 1 message(s) on /ctr_test/nobody" in done.stderr
 
 
 @pytest.mark.ros
