@@ -344,3 +344,15 @@ def test_killing_the_launcher_ends_its_nodes_and_closes_the_bag(tmp_path):
     assert [name for name, pid in pids.items() if _alive(pid)] == []
     assert (bag / "metadata.yaml").exists(), "the recorder did not close its bag"
     launch.finish(timeout=5)
+
+
+def test_rate_ok_says_when_a_run_missed_its_rate():
+    from ctr_bringup.supervision import rate_ok
+
+    timing = {"ticks": 20000, "rate": 1000.0, "rate_requested": 1000.0, "missed_cycles": 0,
+              "lockstep_timeouts": 0}
+    assert rate_ok(timing, "realtime") is True
+    assert rate_ok({**timing, "rate": 880.0}, "realtime") is False      # two graphs at once
+    assert rate_ok({**timing, "missed_cycles": 5571}, "realtime") is False
+    assert rate_ok({**timing, "lockstep_timeouts": 1}, "lockstep") is False
+    assert rate_ok(None, "realtime") is None

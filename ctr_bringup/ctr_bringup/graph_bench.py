@@ -9,6 +9,7 @@
   the middleware's.
 - What one middleware hop costs: a ping-pong between two processes with the graph's QoS and
   message (latency of one hop; CPU time of one publish plus one take, executor included).
+- Case 2 (``case2-soft``: q3 moves) the same way, with the recorder on: rate, p99, missed.
 - The lockstep graph: ticks per second of wall time, and how closely it reproduces
   ``ctr sim run`` (relative difference of the max force error).
 """
@@ -23,12 +24,16 @@ from pathlib import Path
 SCENARIO = "case1-soft-a"
 
 
-def _launch(mode, duration, run_dir):
+#: Case 2 (q3 moves, the estimator follows the exposed length), recorded as a user would.
+CASE2_SCENARIO = "case2-soft"
+
+
+def _launch(mode, duration, run_dir, scenario=SCENARIO, *extra):
     from ctr_bringup.parameters import fresh_domain_id
 
-    argv = [sys.executable, "-m", "ctr_tools.launch_cli", SCENARIO, f"--{mode}",
+    argv = [sys.executable, "-m", "ctr_tools.launch_cli", scenario, f"--{mode}",
             "--duration", str(duration), "--json", "--domain-id", str(fresh_domain_id()),
-            "--run-dir", str(run_dir)]
+            "--run-dir", str(run_dir), *extra]
     run = subprocess.run(argv, capture_output=True, text=True, timeout=120 + 20 * duration)
     if run.returncode != 0:
         raise RuntimeError(f"ctr launch failed ({run.returncode}): {run.stderr[-2000:]}")
@@ -160,6 +165,11 @@ def run(quick=False):
             "graph_max_force_error_N": report.get("max_force_error"),
             "graph_max_position_error_m": report.get("max_position_error")})
         figures.update(_node_cpu(Path(tmp) / "realtime", timing["ticks"]))
+        case2 = _launch("realtime", duration, Path(tmp) / "case2", CASE2_SCENARIO,
+                        "--record", str(Path(tmp) / "case2-bag"))["timing"]
+        figures.update({"graph_case2_rate_hz": case2["rate"],
+                        "graph_case2_latency_p99_ms": case2["latency_p99"] * 1e3,
+                        "graph_case2_missed_cycles": case2["missed_cycles"]})
         lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
         started = time.perf_counter()
         lockstep = _launch("lockstep", lockstep_duration, Path(tmp) / "lockstep")

@@ -35,6 +35,10 @@ DEFAULT_RT_PRIORITY = 20
 #: s a launch looks for another graph on its domain before it starts (the graph's participants
 #: announce every 0.25 s with the fast-discovery profile: seen within ~0.3 s on an idle machine).
 DISCOVERY_WAIT = 2.0
+#: A real-time run keeps its rate when it ticks at >= RATE_OK_FRACTION of the asked rate and
+#: misses at most MISSED_OK_FRACTION of its ticks (``rate_ok`` in the report).
+RATE_OK_FRACTION = 0.99
+MISSED_OK_FRACTION = 1e-3
 
 
 # ------------------------------------------------------------------------------ monitoring
@@ -296,6 +300,7 @@ class Launch:
         simulator = stats["simulator"][0] if stats["simulator"] else {}
         timing = simulator.get("timing")
         summary.update({
+            "rate_ok": rate_ok(timing, self.args.mode),
             "domain_id": self.domain_id, "run_id": self.run_id, "local_nodes": list(self.local),
             "rt_priority": self.rt_priority,
             "wall_time_s": self.wall_time, "timing": timing,
@@ -307,3 +312,15 @@ class Launch:
             "controller": [entry.get("counts") for entry in stats["controller"]],
             "estimator": [entry.get("counts") for entry in stats["estimator"]]})
         return summary
+
+
+def rate_ok(timing: dict | None, mode: str) -> bool | None:
+    """True when a run kept its rate (real time) or stayed deterministic (lockstep: no tick
+    advanced without its answer); None without timing."""
+    if not timing or not timing.get("ticks"):
+        return None
+    if mode == "lockstep":
+        return timing.get("lockstep_timeouts", 0) == 0
+    rate = timing.get("rate") or 0.0
+    return rate >= RATE_OK_FRACTION * timing["rate_requested"] and \
+        timing["missed_cycles"] <= MISSED_OK_FRACTION * timing["ticks"]

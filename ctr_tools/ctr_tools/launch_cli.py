@@ -31,6 +31,9 @@ def _foxglove_address(text):
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The command line of ``ctr launch`` / ``scripts/launch.py``."""
     parser.add_argument("scenario", help="shipped scenario name (ctr sim list) or YAML path")
+    parser.add_argument("--set", action="append", default=None, metavar="KEY=VALUE",
+                        help="override a scenario field by its dotted key, e.g. --set "
+                             "tracker.noise=1e-6 (repeatable; checked as the file is)")
     parser.add_argument("--record", metavar="DIR", default=None,
                         help="record every graph topic into this new rosbag2 (MCAP) directory")
     parser.add_argument("--foxglove", nargs="?", const="%s:%d" % DEFAULT_ADDRESS, default=None,
@@ -90,6 +93,9 @@ def _human(report):
                      f"latency p50 {timing['latency_p50'] * 1e3:.3f} ms, p99 "
                      f"{timing['latency_p99'] * 1e3:.3f} ms, max {timing['latency_max'] * 1e3:.3f}"
                      f" ms; missed cycles {timing['missed_cycles']}, late {timing['late']}")
+    if report.get("rate_ok") is False and report["mode"] == "realtime":
+        lines.append("  rate_ok: false: the loop did not keep its rate (rate or missed cycles "
+                     "above the limits): its figures are not those of a 1 kHz loop")
     if timing and timing.get("lockstep_timeouts"):
         lines.append(f"  lockstep: {timing['lockstep_timeouts']} ticks advanced without an answer:"
                      " this run is not deterministic")
@@ -176,7 +182,7 @@ def check_launch(args) -> argparse.Namespace:
     _check_paths(args)
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration: expected a time > 0 in s, got {args.duration:g}")
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, getattr(args, "set", None))
     duration = scenario.duration if args.duration is None else args.duration
     with tempfile.TemporaryDirectory(prefix="ctr-launch-check-") as scratch:
         parameters = node_parameters(scenario, args.mode, duration, scratch,
