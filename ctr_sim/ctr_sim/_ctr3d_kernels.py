@@ -253,7 +253,11 @@ def residual(y, tubes, tip_tube, tip_moment, scale_moment, length, ncol, out):
 @njit(cache=True)
 def newton(grid, tubes, alpha, tip_tube, tip_force, tip_moment, point_s, point_f, x0,
            scale_moment, xtol, max_iter):
-    """Newton with backtracking on the base unknowns; returns (x, converged, shots, final y)."""
+    """Newton with backtracking on the base unknowns.
+
+    Returns (x, converged, shots, final y, det of the Jacobian at y); the determinant's sign is
+    what the stability report reads.
+    """
     nt = tubes.shape[0]
     nx = 2 + nt
     length = grid[-1]
@@ -268,7 +272,7 @@ def newton(grid, tubes, alpha, tip_tube, tip_force, tip_moment, point_s, point_f
     size = BASE + 2 * nt
     for _ in range(max_iter):
         if not np.all(np.isfinite(out)):
-            return x, False, shots, y
+            return x, False, shots, y, 0.0
         r = out[0].copy()
         step = np.linalg.solve(out[1:].T.copy(), -r)
         # the tip moves by the Newton step times its sensitivity: stop when that is below xtol
@@ -279,7 +283,7 @@ def newton(grid, tubes, alpha, tip_tube, tip_force, tip_moment, point_s, point_f
                 moved += y[size * (j + 1) + a] * step[j]
             change += abs(moved) * (1.0 if a < 3 else length)
         if change <= xtol:
-            return x, True, shots, y
+            return x, True, shots, y, np.linalg.det(out[1:].T.copy())
         merit = np.sum(r * r)
         scale = 1.0
         accepted = False
@@ -294,10 +298,10 @@ def newton(grid, tubes, alpha, tip_tube, tip_force, tip_moment, point_s, point_f
                 break
             scale *= 0.5
         if not accepted:
-            return x, False, shots, y
+            return x, False, shots, y, 0.0
         x = trial_x
         y = trial
-    return x, False, shots, y
+    return x, False, shots, y, 0.0
 
 
 @njit(cache=True)

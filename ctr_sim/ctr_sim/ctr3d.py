@@ -227,13 +227,13 @@ def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None
 def _newton(problem, alpha, load_fraction, x0, xtol):
     """Kernel Newton at a given alpha and load fraction; a singular Jacobian is a failure."""
     try:
-        x, ok, shots, y = kernels.newton(
+        x, ok, shots, y, det = kernels.newton(
             problem.grid, problem.table, alpha, problem.tip_tube, load_fraction * problem.force,
             load_fraction * problem.moment, problem.point_s, load_fraction * problem.point_f,
             x0, problem.scale_moment, xtol, MAX_ITERATIONS)
     except np.linalg.LinAlgError:
         return x0, False, 1, None
-    return x, bool(ok), int(shots), y
+    return x, bool(ok), int(shots), (y, det)
 
 
 def _march(solve_at, x):
@@ -294,21 +294,22 @@ def _initial_guess(problem):
 
 def quaternion(rotation) -> np.ndarray:
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
-    r = np.asarray(rotation, dtype=float)
-    trace = np.trace(r)
-    candidates = np.array([trace, r[0, 0], r[1, 1], r[2, 2]])
-    k = int(np.argmax(candidates))
-    if k == 0:
-        w = math.sqrt(1.0 + trace) / 2.0
-        q = np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
-                      (r[1, 0] - r[0, 1]) / (4 * w)])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation, float).tolist()
+    trace = r00 + r11 + r22
+    largest = max(trace, r00, r11, r22)
+    if largest == trace:
+        w = 0.5 * math.sqrt(1.0 + trace)
+        q = (w, (r21 - r12) / (4 * w), (r02 - r20) / (4 * w), (r10 - r01) / (4 * w))
+    elif largest == r00:
+        x = 0.5 * math.sqrt(1.0 + 2.0 * r00 - trace)
+        q = ((r21 - r12) / (4 * x), x, (r10 + r01) / (4 * x), (r20 + r02) / (4 * x))
+    elif largest == r11:
+        y = 0.5 * math.sqrt(1.0 + 2.0 * r11 - trace)
+        q = ((r02 - r20) / (4 * y), (r10 + r01) / (4 * y), y, (r21 + r12) / (4 * y))
     else:
-        i, j, m = k - 1, k % 3, (k + 1) % 3
-        v = np.empty(3)
-        v[i] = math.sqrt(1.0 + 2.0 * r[i, i] - trace) / 2.0
-        v[j] = (r[j, i] + r[i, j]) / (4 * v[i])
-        v[m] = (r[m, i] + r[i, m]) / (4 * v[i])
-        q = np.concatenate(([(r[m, j] - r[j, m]) / (4 * v[i])], v))
+        z = 0.5 * math.sqrt(1.0 + 2.0 * r22 - trace)
+        q = ((r10 - r01) / (4 * z), (r20 + r02) / (4 * z), (r21 + r12) / (4 * z), z)
+    q = np.array(q)
     return q if q[0] >= 0.0 else -q
 
 
@@ -410,9 +411,10 @@ def solve_ctr3d(robot: SpatialRobot, alpha, beta, wrench=None, *, point_forces=N
     problem = make_problem(robot, alpha, beta, wrench, point_forces, s_eval, steps, step_angle)
     nt = problem.alpha.size
     x0 = _initial_guess(problem) if guess is None else _vector(guess, 2 + nt, "guess", "N m, 1/m")
-    x, ok, shots, continuation, message, y = _solve_unknowns(problem, x0, xtol)
+    x, ok, shots, continuation, message, final = _solve_unknowns(problem, x0, xtol)
     if not ok:
         return _nan_solution(nt, message, shots, continuation)
+    y, determinant = final
     if s_eval is not None or compliance:
         # one more shot for the shape or the load columns; else Newton's last shot is the answer
         extra = 3 if compliance else 0
@@ -426,7 +428,7 @@ def solve_ctr3d(robot: SpatialRobot, alpha, beta, wrench=None, *, point_forces=N
         positions = path[problem.index, :3].copy()
     else:
         positions = y[None, :3].copy()
-    report = stability_report(problem, y) if stability else None
+    report = stability_report(problem, determinant) if stability else None
     base_moment = np.array([x[0], x[1], problem.table[:, kernels.GJ] @ x[2:]])
     twist = y[kernels.BASE:kernels.BASE + nt] - problem.alpha
     tip_rotation = _tip_rotation(y, problem.tip_tube, nt)

@@ -20,6 +20,7 @@ circular tube of any wall).
 """
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -140,6 +141,14 @@ class SpatialRobot:
 
     tubes: tuple
     name: str = ""
+
+    def __hash__(self):
+        # hashed on every solve (the grids are cached per robot): compute it once
+        return self._hash
+
+    @cached_property
+    def _hash(self):
+        return hash((self.tubes, self.name))
 
     def __post_init__(self):
         if not self.tubes:

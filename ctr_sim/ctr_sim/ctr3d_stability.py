@@ -104,10 +104,10 @@ def _reference_sign(problem, nx):
     return _remember(_REFERENCE_SIGN, key, compute)
 
 
-def stability_report(problem, y) -> StabilityReport:
-    """Classify the converged state ``y`` (with its unknowns' tangent columns) of ``problem``."""
+def stability_report(problem, determinant: float) -> StabilityReport:
+    """Classify a converged solution of ``problem`` by its shooting Jacobian's determinant."""
     nx = 2 + problem.alpha.size
-    sign = _determinant_sign(y, problem, problem.moment, nx)
+    sign = int(np.sign(determinant))
     reference = _reference_sign(problem, nx)
     lam = _remember(_LAMBDA, problem.table.tobytes(), lambda: dupont_lambda(problem.table))
     stable = sign == reference
