@@ -2,7 +2,7 @@
 
 The ``ros2`` CLI and rosbag2 are not installable from the ROS wheels; ``ctr topic`` and ``ctr bag``
 give their everyday commands (one module per verb: :mod:`ctr_tools.topic`, :mod:`ctr_tools.bag`,
-:mod:`ctr_tools.record`, :mod:`ctr_tools.plot`). Heavy modules
+:mod:`ctr_tools.record`, :mod:`ctr_tools.reindex`, :mod:`ctr_tools.plot`). Heavy modules
 (rclpy, rosbags, matplotlib) are imported inside the handlers so ``ctr --help`` stays fast.
 """
 

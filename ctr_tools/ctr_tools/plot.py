@@ -62,25 +62,8 @@ def _status_fields(msg, tracked_y: dict) -> dict:
     }
 
 
-def tracking_series(
-    bag,
-    status_topic=topics.CONTROLLER_STATUS,
-    wrench_topic=topics.TRUE_WRENCH,
-    pose_topic=topics.TIP_POSE,
-    true_pose_topic=topics.TRUE_TIP_POSE,
-) -> tuple:
-    """``(evaluation, sources)``: the run's :class:`ctr_bringup.evaluation.Evaluation` from the
-    bag, built by the launcher's own builder (ticks paired by stamp), and where each series came
-    from.
-
-    The actual position is the true tip (``true_pose_topic``) when the bag has it, else the tracked
-    one (``pose_topic``). The first contact is ``/ctr/contact_time`` when recorded.
-    """
-    from tqdm import tqdm
-
-    from ctr_bringup.evaluation import STATUS_FIELDS, join_ticks
-
-    present = {t["name"]: t["count"] for t in bag_summary(bag)["topics"]}
+def _check_sources(bag, present, status_topic, wrench_topic, pose_topic, true_pose_topic):
+    """The topic of the actual position; an InputError naming what the bag lacks."""
 
     def recorded(topic):
         return present.get(topic, 0) > 0
@@ -96,13 +79,13 @@ def tracking_series(
             raise InputError(
                 f"bag {str(bag)!r}: no {role} messages on {topic} (recorded: {listing})"
             )
-    wanted = [
-        t
-        for t in dict.fromkeys(
-            (status_topic, wrench_topic, pose_topic, actual_pose_topic, topics.CONTACT_TIME)
-        )
-        if recorded(t)
-    ]
+    return actual_pose_topic
+
+
+def _read_sources(bag, wanted, present, status_topic, wrench_topic) -> tuple:
+    """``(statuses, {topic: {stamp: value}}, contact time)`` of the ``wanted`` topics."""
+    from tqdm import tqdm
+
     by_topic = {topic: {} for topic in wanted}
     statuses, contact_time = [], None
     messages = tqdm(
@@ -125,6 +108,37 @@ def tracking_series(
             by_topic[topic][stamp] = (
                 -msg.wrench.force.x if topic == wrench_topic else msg.pose.position.y
             )
+    return statuses, by_topic, contact_time
+
+
+def tracking_series(
+    bag,
+    status_topic=topics.CONTROLLER_STATUS,
+    wrench_topic=topics.TRUE_WRENCH,
+    pose_topic=topics.TIP_POSE,
+    true_pose_topic=topics.TRUE_TIP_POSE,
+) -> tuple:
+    """``(evaluation, sources)``: the run's :class:`ctr_bringup.evaluation.Evaluation` from the
+    bag, built by the launcher's own builder (ticks paired by stamp), and where each series came
+    from.
+
+    The actual position is the true tip (``true_pose_topic``) when the bag has it, else the tracked
+    one (``pose_topic``). The first contact is ``/ctr/contact_time`` when recorded.
+    """
+    from ctr_bringup.evaluation import STATUS_FIELDS, join_ticks
+
+    present = {t["name"]: t["count"] for t in bag_summary(bag)["topics"]}
+    actual_pose_topic = _check_sources(bag, present, status_topic, wrench_topic, pose_topic,
+                                       true_pose_topic)
+    wanted = [
+        t
+        for t in dict.fromkeys(
+            (status_topic, wrench_topic, pose_topic, actual_pose_topic, topics.CONTACT_TIME)
+        )
+        if present.get(t, 0) > 0
+    ]
+    statuses, by_topic, contact_time = _read_sources(bag, wanted, present, status_topic,
+                                                     wrench_topic)
     rows = [_status_fields(msg, by_topic.get(pose_topic, {})) for msg in statuses]
     status = {field: [row[field] for row in rows] for field in STATUS_FIELDS}
     status["stamp_ns"] = np.array(status["stamp_ns"], dtype=np.int64)
