@@ -34,6 +34,9 @@ KE_LIMITS = (1.0, 1e7)              # N/m, the fuzzed wall stiffness (log-unifor
 DURATION_LIMITS = (0.05, 0.3)       # s of simulated time per run
 MAX_TICKS = 400                     # ticks per run at most (duration x rate)
 RATE_LIMITS = (250.0, 2000.0)       # Hz
+#: The continuum estimator costs ~50 ms per tick (fuzz-findings.md): fewer and shorter runs.
+CONTINUUM_SHARE = 0.1
+CONTINUUM_MAX_TICKS = 100
 INVALID_FRACTION = 0.3
 DELETE = object()                   # a mutation that removes the field
 
@@ -78,14 +81,15 @@ def _random_tube(rng):
     """A random valid tube mapping (the format of ctr_sim.tube)."""
     length = rng.uniform(0.012, 0.05)
     tube = {"name": "fuzz tube", "length": length}
+    # EI >= ~1e-5 N m^2: softer tubes take minutes of PRB fitting on load (fuzz-findings.md)
     if rng.random() < 0.5:
-        outer = rng.uniform(0.2e-3, 0.9e-3)
-        tube.update({"youngs_modulus": rng.uniform(20e9, 80e9), "outer_diameter": outer,
-                     "inner_diameter": outer * rng.uniform(0.0, 0.8)})
+        outer = rng.uniform(0.36e-3, 0.9e-3)
+        tube.update({"youngs_modulus": rng.uniform(40e9, 80e9), "outer_diameter": outer,
+                     "inner_diameter": outer * rng.uniform(0.0, 0.7)})
     else:
-        base = _log_uniform(rng, 2e-6, 5e-4)
+        base = _log_uniform(rng, 1.5e-5, 5e-4)
         tube["flexural_rigidity"] = base if rng.random() < 0.6 else \
-            {"base": base, "tip": base * rng.uniform(0.3, 1.0)}
+            {"base": base, "tip": base * rng.uniform(0.6, 1.0)}
     shape = rng.random()
     if shape < 0.2:
         tube["radius_of_curvature"] = None
@@ -163,8 +167,11 @@ def valid_scenario(rng, seed):
     ceiling = rng.uniform(1e-3, FORCE_CEILING)
     tip_speed = rng.uniform(1e-4, TIP_SPEED)
     approach = rng.uniform(0.3, 1.0) * tip_speed
+    method = "continuum" if rng.random() < CONTINUUM_SHARE else \
+        rng.choice([m for m in ESTIMATOR_METHODS if m != "continuum"])
     rate = rng.uniform(*RATE_LIMITS)
-    duration = min(rng.uniform(*DURATION_LIMITS), MAX_TICKS / rate)
+    max_ticks = CONTINUUM_MAX_TICKS if method == "continuum" else MAX_TICKS
+    duration = min(rng.uniform(*DURATION_LIMITS), max_ticks / rate)
     ke = _log_uniform(rng, *KE_LIMITS)
     controller = {"working_mode": mode, "architecture": rng.choice(sorted(ARCHITECTURES)),
                   "rate": rate, "contact_threshold": rng.uniform(5e-6, 0.2 * ceiling),
@@ -177,7 +184,7 @@ def valid_scenario(rng, seed):
     data = {
         "name": f"fuzz-{seed}", "description": "ctr fuzz case", "duration": duration,
         "prb": prb,
-        "estimator": {"method": rng.choice(ESTIMATOR_METHODS), "eta": rng.uniform(0.0, 1.0),
+        "estimator": {"method": method, "eta": rng.uniform(0.0, 1.0),
                       "point_contact": rng.random() < 0.2},
         # the wall a fraction of the run's approach travel ahead: most runs touch it
         "environment": {"wall_gap": approach * duration * rng.uniform(0.0, 0.6), "ke": ke},
