@@ -102,7 +102,7 @@ def test_no_module_is_too_long_and_no_package_too_large():
 
 def test_every_new_package_is_in_the_workspace_and_the_readme():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    for package in PYTHON_PACKAGES + ("ctr_interfaces",):
+    for package in PYTHON_PACKAGES + ("ctr_interfaces", "tf2_msgs"):
         link = ROOT / "ros2_ws" / "src" / package
         assert link.is_symlink() and link.resolve() == (ROOT / package).resolve(), package
         assert f"`{package}/`" in readme, package
