@@ -327,7 +327,11 @@ class HybridController:
         if compliance_base is None:
             return self.hold("estimate_invalid", time)
         sigma = estimate.normal_force_sigma(paired[1])
-        if not sigma <= self.force_sigma_limit:
+        # in contact the estimate itself must be good enough; before it, the touch-down test's
+        # resolution (its longest window) must be, or the wall would be found too late
+        resolution = sigma if self.phase == "contact" else \
+            self.touchdown.confidence * sigma / math.sqrt(self.touchdown.max_window)
+        if not resolution <= self.force_sigma_limit:
             self.last_time = time
             return self.hold("uncertain", time)
         tip_world = tracked if estimate.tip_world is None else estimate.tip_world
@@ -359,7 +363,11 @@ class HybridController:
         if bound:
             active_limits.append("tip_speed")
             command_bound = True
-        upper_force = sensed.normal_force + self.ceiling_confidence * sensed.sigma
+        if self.phase == "contact":
+            upper_force = sensed.normal_force + self.ceiling_confidence * sensed.sigma
+        else:       # approach: the touch-down window's mean is the better reading of the force
+            upper_force = self.touchdown.mean + self.ceiling_confidence * \
+                self.touchdown.mean_sigma
         velocity, bound, commanded = limit_force(velocity, upper_force, compliance[0, 0],
                                                  self.limits.force_ceiling, dt, pending[0],
                                                  self.limits.tip_speed)

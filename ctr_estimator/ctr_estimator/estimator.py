@@ -48,6 +48,8 @@ METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
 #: What a scenario's ``estimator.method`` may be: the deflection methods and the model-based one
 #: (:mod:`ctr_estimator.model_based`).
 ALL_METHODS = METHODS + ("model",)
+#: Gauss-Newton steps of known_normal (from Eq. 3.14's estimate; from no load without angle).
+KNOWN_NORMAL_ITERATIONS = {False: 2, True: 3}
 _CACHE_SIZE = 128
 
 
@@ -347,8 +349,9 @@ class ForceEstimator:
         unloaded = self._continuum.unloaded_tip(q3)
         pose = unloaded + deflection
         weights = self._fit_weights() ** 2
-        force = float(normal @ (stiffness @ deflection))
-        for _ in range(2):
+        # without the angle, Eq. (3.14)'s K at dtheta = 0 is no start: Newton from no load
+        force = 0.0 if self.position_only else float(normal @ (stiffness @ deflection))
+        for _ in range(KNOWN_NORMAL_ITERATIONS[self.position_only]):
             wrench = force * normal
             tip, compliance = self._continuum.shot(
                 q3, wrench, wrench[1] * pose[0] - wrench[0] * pose[1])
