@@ -12,6 +12,7 @@ SUBCOMMAND_MODULES = (
     "ctr_tools.launch_cli",     # launch
     "ctr_tools.graph_cli",      # topic, bag
     "ctr_tools.ctr3d_cli",      # ctr3d
+    "ctr_tools.study_cli",      # study tracker
     "ctr_tools.fuzz_cli",       # fuzz
 )
 

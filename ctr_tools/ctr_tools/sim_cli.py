@@ -1,5 +1,5 @@
 """``ctr sim run``, ``ctr sim list`` and ``ctr reproduce`` (registered by ctr_controller.cli)."""
-from ctr_estimator.estimator import METHODS
+from ctr_estimator.estimator import ALL_METHODS
 from ctr_tools.cli_util import InputError, add_json_flag, emit, finite_float, output_dir
 
 
@@ -20,8 +20,12 @@ def register(subparsers):
     run.add_argument("--out", required=True, help="output directory")
     run.add_argument("--duration", type=finite_float, default=None,
                      help="simulated time in s (default: the scenario's)")
-    run.add_argument("--estimator", choices=METHODS, default=None,
+    run.add_argument("--estimator", choices=ALL_METHODS, default=None,
                      help="override the scenario's force estimator")
+    run.add_argument("--set", action="append", default=None, metavar="KEY=VALUE",
+                     help="override a scenario field by its dotted key, e.g. --set "
+                          "tracker.noise=1e-6 --set estimator.method=model (repeatable; "
+                          "checked as the file is)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(run)
     run.set_defaults(func=_run)
@@ -35,7 +39,8 @@ def register(subparsers):
         description="Regenerate the thesis results side by side with the thesis values: "
                     "writes DIR/report.md, DIR/tables.json and the PNGs.")
     reproduce.add_argument("--out", required=True, help="output directory")
-    reproduce.add_argument("--only", choices=("estimator", "controller"), action="append",
+    reproduce.add_argument("--only", choices=("estimator", "controller", "tracker"),
+                           action="append",
                            default=None, help="only this part (repeatable)")
     add_json_flag(reproduce)
     reproduce.set_defaults(func=_reproduce)
@@ -49,7 +54,10 @@ def _run(args):
     if args.duration is not None and not args.duration > 0.0:
         raise InputError(f"--duration: expected a time > 0 in s, got {args.duration!r}")
     out = output_dir(args.out, "--out")
-    result = run_scenario(args.scenario, duration=args.duration,
+    from ctr_controller.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.set)
+    result = run_scenario(scenario, duration=args.duration,
                           progress=not args.no_progress, estimator_method=args.estimator)
     out.mkdir(parents=True, exist_ok=True)
     name = result.scenario.name
@@ -107,7 +115,7 @@ def _list(args):
 def _reproduce(args):
     from ctr_tools.reproduce import assemble
 
-    parts = tuple(args.only) if args.only else ("estimator", "controller")
+    parts = tuple(args.only) if args.only else ("estimator", "controller", "tracker")
     result = assemble(args.out, parts=parts, progress=True)
     emit(args, {"report": result["report"], "tables": result["tables_path"],
                 "skipped": result["skipped"]},

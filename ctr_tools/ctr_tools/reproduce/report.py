@@ -29,7 +29,9 @@ PARTS = {"estimator": Part("PRB modelling and force estimation (Ch. 2-3)",
                            ("ctr_tools.reproduce.ch2", "ctr_tools.reproduce.ch3"),
                            "ctr_estimator"),
          "controller": Part("Closed-loop control (Ch. 4)", ("ctr_tools.reproduce.ch4",),
-                            "ctr_controller")}
+                            "ctr_controller"),
+         "tracker": Part("Force control with a real tracker (beyond the thesis)",
+                         ("ctr_tools.reproduce.study_tracker",), "ctr_controller")}
 
 
 def run_part(name: str, out_dir, grid: Grid = FULL, progress: bool = True):
