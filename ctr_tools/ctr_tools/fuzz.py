@@ -14,7 +14,9 @@ crashes
 nan
     A non-finite number in the summary or in a series of a converged run (one whose plant
     contact solve converged at every tick). ``None`` (e.g. no error before contact) is not a
-    number and does not count.
+    number and does not count, nor does NaN in the columns that mark "not available" with it
+    by design (``ctr_controller.evaluation.SENSING_COLUMNS``, the estimator's bound and
+    sigma); those runs are reported as ``nan_marker_runs``.
 over_ceiling
     ``max_true_force`` above ``force_ceiling + k_e * tip_speed / rate``: the ceiling plus
     what the wall stiffness gives for one tick of travel at the tip-speed limit (issue 9,
@@ -127,11 +129,27 @@ def _numbers(obj, prefix=""):
         yield prefix.rstrip("."), float(obj)
 
 
-def non_finite(summary, series):
-    """Names of the summary entries and series that hold a NaN or an infinity."""
+def _marker_columns():
+    """Series columns where NaN marks "not available" by design (the estimator's bound)."""
+    from ctr_controller import evaluation
+
+    return set(getattr(evaluation, "SENSING_COLUMNS", ()))
+
+
+def non_finite(summary, series, markers=frozenset()):
+    """(names of the summary entries and series that hold a NaN or an infinity, names of the
+    ``markers`` columns that hold NaN: "not available", not counted)."""
     bad = [name for name, value in _numbers(summary) if not math.isfinite(value)]
-    return bad + [name for name, values in series.items()
-                  if not np.all(np.isfinite(np.asarray(values, dtype=float)))]
+    marked = []
+    for name, values in series.items():
+        values = np.asarray(values, dtype=float)
+        if np.all(np.isfinite(values)):
+            continue
+        if name in markers and not np.any(np.isinf(values)):
+            marked.append(name)
+        else:
+            bad.append(name)
+    return bad, marked
 
 
 def force_bound(scenario):
@@ -157,7 +175,7 @@ def _check_run(result, load_time, run_time, case, budget, outcome):
         "ticks": int(summary.get("steps", case.ticks))})
     problems = []
     if outcome["solver_failures"] == 0:
-        bad = non_finite(summary, result.timeseries)
+        bad, outcome["nan_markers"] = non_finite(summary, result.timeseries, _marker_columns())
         if bad:
             problems.append(("nan", f"non-finite {', '.join(bad[:6])}"))
     peak = summary.get("max_true_force")
@@ -367,6 +385,7 @@ def summarize(outcomes):
         "contact_runs": sum(o["contact"] for o in ran),
         "ceiling_active_runs": sum(o["ceiling_active"] for o in ran),
         "solver_failure_runs": sum(o["solver_failures"] > 0 for o in ran),
+        "nan_marker_runs": sum(bool(o.get("nan_markers")) for o in ran),
         "max_force_over_bound": max(ratios, default=None),
         "max_load_s": max((o["load_s"] for o in ran), default=None),
         "max_run_s_per_tick": max((o["run_s"] / max(o["ticks"], 1) for o in ran

@@ -119,6 +119,33 @@ def _trajectory(rng, scale, positive):
             "period": rng.uniform(0.1, 5.0)}
 
 
+def _optional(data, section, values):
+    """Add the optional ``values`` to ``data[section]`` that the scenario reader has."""
+    known = SECTIONS.get(section) or set()
+    target = data.setdefault(section, {})
+    target.update({key: value for key, value in values.items() if key in known})
+
+
+def _tracker(rng, rate, method, point_contact):
+    """A tracker mapping: ideal, a little noise, or a preset with fields over it."""
+    tracker = {"latency": rng.randint(0, 3) / rate, "seed": rng.randint(0, 2**31)}
+    kind = rng.random()
+    if kind < 0.4:
+        tracker.update({"noise": 0.0, "angle_noise": 0.0})
+    elif kind < 0.85:
+        tracker.update({"noise": _log_uniform(rng, 1e-9, 2e-6),
+                        "angle_noise": rng.uniform(0.0, 1e-4)})
+        if rng.random() < 0.3:
+            tracker.update({"rate": rng.uniform(100.0, rate), "dropout": rng.uniform(0.0, 0.05),
+                            "outlier_rate": rng.uniform(0.0, 0.01),
+                            "outlier_size": rng.uniform(0.0, 1e-5)})
+    else:
+        # a device preset; the position-only OCT needs an estimator that does without the angle
+        angle_free = method in ("known_normal", "model") or point_contact
+        tracker["preset"] = rng.choice(["optical", "em"] + ["oct"] * angle_free)
+    return {key: value for key, value in tracker.items() if key in (SECTIONS["tracker"] or ())}
+
+
 def _gains(rng):
     def loop(kd):
         kp = rng.uniform(20.0, 300.0)
@@ -180,12 +207,15 @@ def valid_scenario(rng, seed):
                   min(max(ke * 10 ** rng.uniform(-1.0, 1.0), KE_LIMITS[0]), KE_LIMITS[1])}
     if mode == "redundant" and rng.random() < 0.5:
         controller["joint_weights"] = [rng.uniform(0.1, 10.0) for _ in range(3)]
-    noisy = rng.random() < 0.5
+    point_contact = rng.random() < 0.2
+    above = rng.random() < 0.1
+    if above:   # the named opt-in above the retinal limit
+        ceiling = rng.uniform(FORCE_CEILING, 3.0 * FORCE_CEILING)
     data = {
         "name": f"fuzz-{seed}", "description": "ctr fuzz case", "duration": duration,
         "prb": prb,
         "estimator": {"method": method, "eta": rng.uniform(0.0, 1.0),
-                      "point_contact": rng.random() < 0.2},
+                      "point_contact": point_contact},
         # the wall a fraction of the run's approach travel ahead: most runs touch it
         "environment": {"wall_gap": approach * duration * rng.uniform(0.0, 0.6), "ke": ke},
         "controller": controller,
@@ -194,12 +224,27 @@ def valid_scenario(rng, seed):
                       "position": _trajectory(rng, 2e-4, positive=False)},
         "safety": {"force_ceiling": ceiling, "tip_speed": tip_speed},
         "joints": joints,
-        "tracker": {"noise": _log_uniform(rng, 1e-9, 2e-6) if noisy else 0.0,
-                    "angle_noise": rng.uniform(0.0, 1e-4) if noisy else 0.0,
-                    "latency": rng.randint(0, 3) / rate, "seed": rng.randint(0, 2**31)},
+        "tracker": _tracker(rng, rate, method, point_contact),
         "evaluation": {"settle_time": rng.uniform(0.0, 0.1)},
-        "tube": tube,   # last, so that a file cut short always loses a required section
     }
+    _optional(data, "estimator", {
+        "bandwidth": None if rng.random() < 0.5 else _log_uniform(rng, 5.0, 1e3),
+        "wall_drift": rng.uniform(0.0, 1e-5) if rng.random() < 0.3 else 0.0,
+        "mismatch_window": rng.uniform(0.05, 1.0)})
+    _optional(data, "environment", {
+        "friction": rng.uniform(0.0, 0.5) if rng.random() < 0.3 else 0.0,
+        "normal_angle": rng.uniform(-0.3, 0.3) if rng.random() < 0.3 else 0.0,
+        "motion": {"amplitude": rng.uniform(0.0, 2e-5), "frequency": rng.uniform(0.0, 20.0)}
+        if rng.random() < 0.2 else {"amplitude": 0.0, "frequency": 0.0}})
+    _optional(data, "controller", {
+        "touchdown_confidence": rng.uniform(0.0, 10.0),
+        "ceiling_confidence": rng.uniform(0.0, 10.0),
+        "force_sigma_limit": min(rng.uniform(0.1, 1.0) * ceiling, FORCE_CEILING)})
+    _optional(data, "safety", {"above_retinal_limit": above})
+    if rng.random() < 0.3:   # a plant that differs from the model the estimator was fitted to
+        _optional(data, "plant", {"ei_scale": rng.uniform(0.8, 1.25),
+                                  "curvature_scale": rng.uniform(0.8, 1.25)})
+    data["tube"] = tube   # last, so that a file cut short always loses a required section
     _check_fields(data)
     return data, int(round(duration * rate))
 
@@ -232,6 +277,26 @@ MUTATIONS = (
     (("environment", "wall_gap"), _bad_numbers(None, 0.01) + [-1e-3, -1e-5, 0.02]),
     (("environment", "wall_x"), [math.nan, "far", None]),
     (("safety", "force_ceiling"), _bad_numbers(0.0, FORCE_CEILING) + [7.5e3, 0.1, 0.0]),
+    (("safety", "above_retinal_limit"), ["yes", 1, None]),
+    (("estimator", "bandwidth"), _bad_numbers(0.0, 1e4) + [0.0]),
+    (("estimator", "wall_drift"), _bad_numbers(0.0, 1e-4)),
+    (("estimator", "mismatch_window"), _bad_numbers(0.01, 10.0) + [0.0]),
+    (("environment", "friction"), _bad_numbers(0.0, 1.0)),
+    (("environment", "normal_angle"), _bad_numbers(-0.5, 0.5)),
+    (("environment", "motion"), ["fast", {"amplitude": 1e-2, "frequency": 1.0},
+                                 {"amplitude": 1e-5, "frequency": -1.0},
+                                 {"amplitude": 1e-5, "period": 1.0}]),
+    (("controller", "touchdown_confidence"), _bad_numbers(0.0, 10.0)),
+    (("controller", "force_sigma_limit"), _bad_numbers(0.0, FORCE_CEILING) + [0.0]),
+    (("tracker", "preset"), ["xray", None, 3]),
+    (("tracker", "rate"), [0.0, -10.0, 1e6, "fast", math.nan]),
+    (("tracker", "dropout"), [1.0, -0.1, math.nan]),
+    (("tracker", "outlier_rate"), [1.5, -0.1]),
+    (("tracker", "outlier_size"), [1.0, -1e-3]),
+    (("tracker",), ["xray", 5, [1.0]]),
+    (("plant", "ei_scale"), [0.1, 5.0, 0.0, math.nan, "x"]),
+    (("plant", "curvature_scale"), [0.49, 2.01, None]),
+    (("plant", "mass"), [1.0]),
     (("safety", "tip_speed"), _bad_numbers(0.0) + [0.0, -1e-4]),
     (("controller", "rate"), _bad_numbers(1.0, 1e5) + [0.0]),
     (("controller", "working_mode"), ["case3", 1, None]),
@@ -298,6 +363,15 @@ def _mutate(data, path, value):
         target[path[-1]] = value
 
 
+def _exists(path):
+    """A mutation of a field the reader has (or of a field meant to be unknown)."""
+    if path[0] not in SECTIONS:
+        return path == ("colour",)
+    fields = SECTIONS[path[0]]
+    return len(path) == 1 or fields is None or path[1] in fields or \
+        path in (("controller", "speed"), ("plant", "mass")) or path[0] == "gains"
+
+
 def invalid_case(rng, seed):
     """A valid scenario with one thing broken (a field, a section or the file)."""
     data, ticks = valid_scenario(rng, seed)
@@ -306,9 +380,11 @@ def invalid_case(rng, seed):
         if kind == "not_a_mapping":
             return Case(seed, False, f"file:{kind}", rng.choice([[1, 2], "scenario", 3.0]))
         return Case(seed, False, f"file:{kind}", data, file=kind)
-    path, values = rng.choice(MUTATIONS)
+    path, values = rng.choice([m for m in MUTATIONS if _exists(m[0])])
     value = rng.choice(values)
     _mutate(data, path, value)
+    if path[0] == "safety":   # a ceiling above the retinal limit is invalid without the opt-in
+        data["safety"].pop("above_retinal_limit", None)
     shown = "<deleted>" if value is DELETE else repr(value)
     # most through a YAML file as `ctr sim run` reads it; some straight to Scenario (YAML
     # cannot carry every Python value, e.g. a NaN read back is still NaN but a dict key order is)
