@@ -293,19 +293,21 @@ def _tube_key(tube):
 
 
 def _override_value(text):
-    """A --set value: YAML (numbers, true/false, null, lists, mappings), '1e-6' as a number."""
-    import yaml
+    """A --set value: a number ('1e-6' too), true/false, null, a JSON list or mapping, or text."""
+    import json
 
+    if text in ("null", "~", "None"):
+        return None
+    if text in ("true", "True", "false", "False"):
+        return text.lower() == "true"
     try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
         return text
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
 
 
 def apply_overrides(data: dict, assignments) -> dict:

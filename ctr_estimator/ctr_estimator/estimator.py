@@ -26,7 +26,6 @@ low-pass on the wrench), the same call the model-based estimator answers.
 """
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -43,6 +42,7 @@ from .stiffness import (
     constant_stiffness,
     prb_inverse_statics,
 )
+from .wrench import WrenchEstimate, invalid_estimate
 
 METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
 #: What a scenario's ``estimator.method`` may be: the deflection methods and the model-based one
@@ -51,77 +51,6 @@ ALL_METHODS = METHODS + ("model",)
 #: Gauss-Newton steps of known_normal (from Eq. 3.14's estimate; from no load without angle).
 KNOWN_NORMAL_ITERATIONS = {False: 2, True: 3}
 _CACHE_SIZE = 128
-
-
-@dataclass
-class WrenchEstimate:
-    """One force estimate.
-
-    Attributes
-    ----------
-    wrench : ndarray (3,)
-        (fx, fy, m) on the tip in the tube base frame, N and N m.
-    stiffness : ndarray (3, 3)
-        Cartesian stiffness at this deflection (Eq. 3.14 for proposed, Eq. 3.1 for constant,
-        the inverse tip compliance for continuum), in N/m, N, N m/rad.
-    deflection : ndarray (3,)
-        Measured tip pose minus the unloaded tip pose (m, m, rad).
-    valid : bool
-        False when the input was not finite or the method failed; numbers are then NaN.
-    message : str
-    method : str
-    iterations : int
-        Newton iterations (RK4 shots for continuum); 0 for the closed-form methods.
-    joint_deflection : ndarray (n,) or None
-        PRB joint deflections (Eq. 3.11 for proposed), the estimated shape.
-    covariance : ndarray (3, 3)
-        Covariance of ``wrench`` from the tracker noise (zeros for a noise-free tracker).
-    normal_sigma : float or None
-        Standard deviation of the normal force on the wall, N, when the method gives it
-        directly (known_normal, model); else from ``covariance`` and q2
-        (:meth:`normal_force_sigma`).
-    bound : float or None
-        Cramer-Rao bound on the normal force for the method's own model, N (causal, so for the
-        model-based estimator the bound given all samples so far).
-    mismatch : bool
-        The estimator's residual test says its model does not explain the data.
-    tip_world : ndarray (3,) or None
-        The model-based estimator's tip pose (joint encoders + model), world frame.
-    wall : tuple or None
-        The model-based estimator's wall (X_w m, c_e = 1/k_e m/N).
-    """
-
-    wrench: np.ndarray
-    stiffness: np.ndarray
-    deflection: np.ndarray
-    valid: bool
-    message: str
-    method: str = "proposed"
-    iterations: int = 0
-    joint_deflection: np.ndarray | None = None
-    covariance: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
-    normal_sigma: float | None = None
-    bound: float | None = None
-    mismatch: bool = False
-    tip_world: np.ndarray | None = None
-    wall: tuple | None = None
-
-    def normal_force_sigma(self, q2: float) -> float:
-        """Standard deviation of the normal force on the wall (world X), N."""
-        if self.normal_sigma is not None:
-            return float(self.normal_sigma)
-        row = np.array([-math.cos(q2), math.sin(q2), 0.0])
-        return float(math.sqrt(max(row @ self.covariance @ row, 0.0)))
-
-    def as_dict(self):
-        """Plain floats for JSON (only call on valid estimates; NaN is not JSON)."""
-        return {"fx": float(self.wrench[0]), "fy": float(self.wrench[1]),
-                "m": float(self.wrench[2]), "valid": self.valid, "message": self.message}
-
-
-def _invalid(deflection, method, message):
-    return WrenchEstimate(np.full(3, np.nan), np.full((3, 3), np.nan),
-                          np.asarray(deflection, dtype=float), False, message, method)
 
 
 class ForceEstimator:
@@ -290,7 +219,7 @@ class ForceEstimator:
             pose = np.array([pose[0], pose[1], unloaded[2]])   # weight 0: the value is unused
         deflection = pose - unloaded
         if not np.all(np.isfinite(pose)):
-            return _invalid(deflection, self.method, "tip_pose_base: not finite; dropped")
+            return invalid_estimate(deflection, self.method, "tip_pose_base: not finite; dropped")
         if self.method == "known_normal":
             return self._known_normal(entry, deflection, q2, q3)
         if self.method == "continuum":
@@ -310,7 +239,7 @@ class ForceEstimator:
             prb, deflection, prb.rest_angles + joint_deflection,
             wrench if guess is None else guess)
         if not converged:
-            return _invalid(deflection, self.method,
+            return invalid_estimate(deflection, self.method,
                             f"PRB statics did not converge in {iterations} iterations")
         return self._checked(wrench, stiffness, deflection, iterations, phi - prb.rest_angles,
                              f"PRB statics solved exactly in {iterations} iterations")
@@ -362,7 +291,7 @@ class ForceEstimator:
             information = float(direction @ (weights * direction))
             force += float(direction @ (weights * residual)) / information
         if not np.all(np.isfinite(compliance)):
-            return _invalid(deflection, self.method, "known_normal: the rod shot failed")
+            return invalid_estimate(deflection, self.method, "known_normal: the rod shot failed")
         estimate = self._checked(force * normal, np.linalg.inv(compliance), deflection, 2,
                                  joint_deflection, "known normal, weighted Gauss-Newton on the "
                                  "continuum deflection")
@@ -384,20 +313,22 @@ class ForceEstimator:
         if self.point_contact:
             solution = self._continuum.solve_point_contact(pose, q3, self._weights, guess)
             if not solution.converged:
-                return _invalid(deflection, self.method, "continuum " + solution.message)
+                return invalid_estimate(deflection, self.method, "continuum " + solution.message)
             return self._checked(solution.wrench, solution.stiffness, deflection,
                                  solution.iterations, None, "continuum " + solution.message)
         solution = self._continuum.solve(pose, q3, guess)
         if not solution.converged and guess is not None:
             solution = self._continuum.solve(pose, q3, None)     # retry from no load
         if not solution.converged:
-            return _invalid(deflection, self.method, "continuum inverse " + solution.message)
+            return invalid_estimate(deflection, self.method,
+                                    "continuum inverse " + solution.message)
         return self._checked(solution.wrench, solution.stiffness, deflection,
                              solution.iterations, None, "continuum inverse " + solution.message)
 
     def _checked(self, wrench, stiffness, deflection, iterations, joint_deflection, message):
         if not (np.all(np.isfinite(wrench)) and np.all(np.isfinite(stiffness))):
-            return _invalid(deflection, self.method, f"{self.method}: non-finite result; dropped")
+            return invalid_estimate(deflection, self.method,
+                                    f"{self.method}: non-finite result; dropped")
         estimate = WrenchEstimate(np.asarray(wrench, dtype=float), stiffness, deflection, True,
                                   message, self.method, iterations, joint_deflection)
         if self._information is not None and self.method != "known_normal":

@@ -45,8 +45,8 @@ from ctr_sim.validate import InputError, number
 
 from .bounds import noise_information, normal_row
 from .continuum import ContinuumInverse
-from .estimator import WrenchEstimate
 from .touchdown import Touchdown
+from .wrench import WrenchEstimate
 
 COMPLIANCE_RANGE = (1.0 / KE_RANGE[1], 1.0 / KE_RANGE[0])
 #: Tip accuracy of the model itself (m): the contact BVP on the estimator's grid against the
