@@ -17,25 +17,22 @@ frame at s = 0 is the base frame turned by alpha_i about z. Loads are in the bas
 """
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
 from . import _ctr3d_kernels as kernels
+from . import ctr3d_grid as grids
 from .ctr3d_robot import SpatialRobot
 from .ctr3d_stability import StabilityReport, stability_report
-from .rod import integration_grid
 from .validate import InputError
 
-#: Least RK4 steps over the robot; more when curvature or load need them (:func:`required_steps`).
+#: Least RK4 steps over the robot; sections get more when their curvature or the load need them.
 DEFAULT_STEPS = 16
 #: Largest bending angle, or sqrt(|f|/EI) s, in one RK4 step (rad); smaller than in :mod:`rod`
 #: because the frame is integrated as a matrix: tip error about 1e-10 m (tests/test_ctr3d.py).
 MAX_STEP_ANGLE = 0.05
 DEFAULT_XTOL = 1e-12
 MAX_ITERATIONS = 30
-#: RK4 steps of the unloaded shot that gives Newton's first guess (a lever arm, not an answer).
-GUESS_STEPS = 8
 #: Smallest continuation step is 1 / MAX_CONTINUATION of the way.
 MAX_CONTINUATION = 64
 
@@ -123,7 +120,7 @@ def _vector(value, size, name, unit):
         raise InputError(f"{name}: expected {size} numbers ({unit}), got {value!r}") from None
     if array.size != size:
         raise InputError(f"{name}: expected {size} numbers ({unit}), got {array.size}")
-    if not np.isfinite(array).all():
+    if not all(map(math.isfinite, array.tolist())):
         raise InputError(f"{name}: expected finite numbers ({unit})")
     return array
 
@@ -147,54 +144,6 @@ def _point_forces(point_forces, length):
     return np.minimum(rows[:, 0], length), np.ascontiguousarray(rows[:, 1:])
 
 
-@lru_cache(maxsize=64)
-def _robot_constants(robot):
-    """(smallest EI, largest precurvature) of the robot's tubes."""
-    precurvature = max([0.0] + [1.0 / min(t.radius_base, t.radius_tip) for t in robot.tubes
-                                if not t.is_straight])
-    return min(t.flexural_rigidity for t in robot.tubes), precurvature
-
-
-def required_steps(robot, length, force, moment, step_angle=MAX_STEP_ANGLE) -> int:
-    """RK4 steps over ``length`` that resolve the precurvature and a load of this size."""
-    ei_min, precurvature = _robot_constants(robot)
-    curvature = precurvature + moment / ei_min + math.sqrt(force / ei_min)
-    return 4 * math.ceil(length * curvature / step_angle / 4)
-
-
-@lru_cache(maxsize=256)
-def _kernel_table(robot, beta):
-    table = robot.kernel_table(beta)
-    table.flags.writeable = False
-    return table
-
-
-@dataclass(frozen=True)
-class _Layout:
-    tip_tube: int
-    grid: np.ndarray
-    index: np.ndarray
-    coarse_grid: np.ndarray
-    scale_moment: float
-
-
-@lru_cache(maxsize=1024)
-def _layout(robot, beta, steps, point_s, s_eval):
-    """Grids of one robot at one beta (cached: a loop at fixed beta builds them once)."""
-    table = _kernel_table(robot, beta)
-    ends = table[:, kernels.END]
-    tip_tube = int(np.argmax(ends))  # ties: the innermost of them carries the tip
-    length = float(ends[tip_tube])
-    knots = np.concatenate((table[:, kernels.CURVE_START], ends, point_s))
-    knots = knots[(knots > 0.0) & (knots < length)]
-    requested = np.zeros(0) if s_eval is None else np.array(s_eval)
-    grid, index = integration_grid(length, np.concatenate((knots, requested, [length])), steps)
-    index = index[knots.size:-1] if s_eval is not None else index[-1:]
-    coarse, _ = integration_grid(length, np.concatenate((knots, [length])), GUESS_STEPS)
-    scale = length / _robot_constants(robot)[0]
-    return _Layout(tip_tube, grid, np.ascontiguousarray(index), coarse, scale)
-
-
 def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None,
                  steps=DEFAULT_STEPS, step_angle=MAX_STEP_ANGLE) -> Problem:
     """Check the inputs and build the grid; errors name the argument."""
@@ -210,18 +159,33 @@ def make_problem(robot, alpha, beta, wrench=None, point_forces=None, s_eval=None
     if not (isinstance(step_angle, (int, float)) and 0.0 < step_angle <= 1.0):
         raise InputError(f"step_angle: expected a number in (0, 1] rad, got {step_angle!r}")
     beta_key = tuple(beta.tolist())
-    table = _kernel_table(robot, beta_key)
-    length = float(table[:, kernels.END].max())
+    table = grids.kernel_table(robot, beta_key)
+    length = max(table[:, kernels.END].tolist())
     point_s, point_f = _point_forces(point_forces, length)
     if s_eval is not None:
-        s_eval = tuple(np.asarray(s_eval, dtype=float).ravel().tolist())
-    load = np.abs(wrench[:3]).sum() + np.abs(point_f).sum()
-    steps = max(int(steps), required_steps(robot, length, load,
-                                           np.abs(wrench[3:]).sum() + load * length, step_angle))
-    layout = _layout(robot, beta_key, steps, tuple(point_s.tolist()), s_eval)
-    return Problem(robot, table, alpha, beta, layout.tip_tube, layout.grid, layout.index,
+        s_eval = _arc_lengths(s_eval, length)
+    parts = grids.sections(robot, beta_key, tuple(point_s.tolist()))
+    loads = np.abs(wrench).tolist()
+    force = sum(loads[:3]) + (float(np.abs(point_f).sum()) if point_f.size else 0.0)
+    ei_min = grids.smallest_flexural_rigidity(robot)
+    load_curvature = (sum(loads[3:]) + force * length) / ei_min + math.sqrt(force / ei_min)
+    layout = grids.layout(parts, grids.section_steps(parts, load_curvature, int(steps),
+                                                     step_angle), s_eval)
+    return Problem(robot, table, alpha, beta, parts.tip_tube, layout.grid, layout.index,
                    layout.coarse_grid, wrench[:3].copy(), wrench[3:].copy(), point_s, point_f,
-                   layout.scale_moment)
+                   length / ei_min)
+
+
+def _arc_lengths(s_eval, length):
+    """``s_eval`` as a tuple of arc lengths in [0, length]; the error names it."""
+    try:
+        values = np.asarray(s_eval, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"s_eval: expected arc lengths in [0, {length:g}] m") from None
+    if values.size == 0 or not np.isfinite(values).all() or values.min() < 0.0 or \
+            values.max() > length * (1.0 + 1e-12):
+        raise InputError(f"s_eval: expected arc lengths in [0, {length:g}] m")
+    return tuple(np.minimum(values, length).tolist())
 
 
 def _newton(problem, alpha, load_fraction, x0, xtol):
