@@ -25,7 +25,7 @@ unbounded
     A case whose load (scenario + PRB model) took over ``load_s`` of CPU time, or whose run
     took over ``tick_s`` of CPU time per tick on average (CPU time of the worker, so that a
     busy machine does not count), or that did not answer at all within its wall-time deadline
-    ``HANG_FACTOR * (load_s + ticks * tick_s) + HANG_SLACK_S`` (then it is killed).
+    ``HANG_FACTOR * (load_s + ticks * tick_s) + hang_slack_s`` (then it is killed).
 invalid_accepted
     An invalid case whose scenario loads without ``InputError``: ``Scenario`` /
     ``load_scenario``, then what ``run_scenario`` builds before its first tick (PRB model,
@@ -56,10 +56,10 @@ from .fuzz_cases import make_case, scenario_bytes
 COUNTERS = ("crashes", "nan", "over_ceiling", "unbounded", "invalid_accepted")
 #: Case seeds of one fuzz run are ``seed * SEED_STRIDE + i``, so runs of other seeds differ.
 SEED_STRIDE = 1_000_000
-#: A case that has not answered after HANG_FACTOR times its CPU budget plus HANG_SLACK_S of
-#: wall time is taken as hung (a busy machine slows a run by a factor, not forever).
+#: A case that has not answered after HANG_FACTOR times its CPU budget plus
+#: ``Budget.hang_slack_s`` of wall time is taken as hung (a busy machine slows a run by a
+#: factor, not forever).
 HANG_FACTOR = 4.0
-HANG_SLACK_S = 30.0
 MAX_LISTED = 50                     # failures and rejections listed in the report at most
 WARM_UP_SCENARIO = "case1-soft-a"
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,15 +79,18 @@ class Budget:
         Mean CPU time per tick of the run.
     warm_up_s : float
         A worker's start: imports and one short run (JIT-compiled kernels).
+    hang_slack_s : float
+        Wall time added to a case's hang deadline (see :meth:`deadline`).
     """
 
     load_s: float = 20.0
     tick_s: float = 0.01
     warm_up_s: float = 300.0
+    hang_slack_s: float = 30.0
 
     def deadline(self, case):
         """Wall seconds after which a case that has not answered is killed and counted."""
-        return HANG_FACTOR * (self.load_s + case.ticks * self.tick_s) + HANG_SLACK_S
+        return HANG_FACTOR * (self.load_s + case.ticks * self.tick_s) + self.hang_slack_s
 
 
 # -- one case (runs in a worker, or in-process) -------------------------------------------------

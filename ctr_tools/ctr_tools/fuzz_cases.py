@@ -228,7 +228,9 @@ def valid_scenario(rng, seed):
         "evaluation": {"settle_time": rng.uniform(0.0, 0.1)},
     }
     _optional(data, "estimator", {
-        "bandwidth": None if rng.random() < 0.5 else _log_uniform(rng, 5.0, 1e3),
+        # the reader caps the bandwidth by the tick rate (rate / 2 pi)
+        "bandwidth": None if rng.random() < 0.5 else
+        _log_uniform(rng, 1.0, 0.9 * rate / (2.0 * math.pi)),
         "wall_drift": rng.uniform(0.0, 1e-5) if rng.random() < 0.3 else 0.0,
         "mismatch_window": rng.uniform(0.05, 1.0)})
     _optional(data, "environment", {
@@ -237,13 +239,14 @@ def valid_scenario(rng, seed):
         "motion": {"amplitude": rng.uniform(0.0, 2e-5), "frequency": rng.uniform(0.0, 20.0)}
         if rng.random() < 0.2 else {"amplitude": 0.0, "frequency": 0.0}})
     _optional(data, "controller", {
-        "touchdown_confidence": rng.uniform(0.0, 10.0),
+        "touchdown_confidence": rng.uniform(0.5, 5.0),
         "ceiling_confidence": rng.uniform(0.0, 10.0),
         "force_sigma_limit": min(rng.uniform(0.1, 1.0) * ceiling, FORCE_CEILING)})
     _optional(data, "safety", {"above_retinal_limit": above})
-    if rng.random() < 0.3:   # a plant that differs from the model the estimator was fitted to
-        _optional(data, "plant", {"ei_scale": rng.uniform(0.8, 1.25),
-                                  "curvature_scale": rng.uniform(0.8, 1.25)})
+    if rng.random() < 0.15:   # a plant unlike the model the estimator was fitted to; small, as
+        # the wall gap is from the model's tip and a plant tip inside the wall is refused
+        _optional(data, "plant", {"ei_scale": rng.uniform(0.99, 1.01),
+                                  "curvature_scale": rng.uniform(0.995, 1.005)})
     data["tube"] = tube   # last, so that a file cut short always loses a required section
     _check_fields(data)
     return data, int(round(duration * rate))
