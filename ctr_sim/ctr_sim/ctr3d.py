@@ -191,10 +191,13 @@ def _arc_lengths(s_eval, length):
 def _newton(problem, alpha, load_fraction, x0, xtol):
     """Kernel Newton at a given alpha and load fraction; a singular Jacobian is a failure."""
     try:
+        force, moment, point_f = (problem.force, problem.moment, problem.point_f) \
+            if load_fraction == 1.0 else (load_fraction * problem.force,
+                                          load_fraction * problem.moment,
+                                          load_fraction * problem.point_f)
         x, ok, shots, y, det = kernels.newton(
-            problem.grid, problem.table, alpha, problem.tip_tube, load_fraction * problem.force,
-            load_fraction * problem.moment, problem.point_s, load_fraction * problem.point_f,
-            x0, problem.scale_moment, xtol, MAX_ITERATIONS)
+            problem.grid, problem.table, alpha, problem.tip_tube, force, moment, problem.point_s,
+            point_f, x0, problem.scale_moment, xtol, MAX_ITERATIONS)
     except np.linalg.LinAlgError:
         return x0, False, 1, None
     return x, bool(ok), int(shots), (y, det)
