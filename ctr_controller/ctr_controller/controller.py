@@ -225,7 +225,10 @@ class HybridController:
             commanded_force=last.estimated_force if last else 0.0,
             task_velocity=np.zeros(2),
             tip_base=last.tip_base if last else np.full(3, np.nan),
-            estimate=last.estimate if last else None)
+            estimate=last.estimate if last else None,
+            force_sigma=last.force_sigma if last else 0.0,
+            force_bound=last.force_bound if last else math.nan,
+            mismatch=reason == "mismatch" or bool(last and last.mismatch))
         return step
 
     # -- helpers --------------------------------------------------------------------------------
@@ -334,6 +337,9 @@ class HybridController:
         if not resolution <= self.force_sigma_limit:
             self.last_time = time
             return self.hold("uncertain", time)
+        if estimate.mismatch:       # the estimator's model does not explain the data: stop
+            self.last_time = time
+            return self.hold("mismatch", time)
         tip_world = tracked if estimate.tip_world is None else estimate.tip_world
         self.last_time = time
         self.last_estimate = estimate

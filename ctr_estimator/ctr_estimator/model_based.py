@@ -21,12 +21,13 @@ linear Gaussian measurement). Per tracker sample:
    own compliance along the normal (implicit function theorem on F = (X_tip - X_w) / c_e).
    ln c_e rather than c_e: a guess 10x off is a shift of 2.3, not a sign change, and the
    linearisation holds over the prior; each update moves ln c_e by at most
-   :data:`MAX_LOG_STEP` (a trust region for the first samples, when the prior is wide), and a
-   step cut short leaves the covariance as it was;
+   :data:`MAX_LOG_STEP` (a trust region for the first samples, when the prior is wide: the
+   whole step is shortened), and a shortened step leaves the covariance as it was;
 4. a residual test: NIS = nu^2 / S plus the pose residual that no normal force explains, chi^2
    with as many degrees of freedom as the tracker measures; a gate drops outliers, and a
    window of NIS whose mean is far above its degrees of freedom flags a model mismatch (a
-   moving, tilted or rough wall, a wrong EI or precurvature).
+   moving, tilted or rough wall, a wrong EI or precurvature). The window restarts after a
+   trust-region step (the linearisation did not hold yet).
 
 Every tick the force is the model's at the current joints (no tracker latency), with variance
 dF/dtheta P dF/dtheta^T. Before contact the wall is unknown: the estimate is the known-normal
@@ -223,7 +224,7 @@ class ModelBasedEstimator:
         self._last_innovation = (force + innovation, math.sqrt(variance))
         if not self.started:
             if self.touchdown.update(force + innovation, math.sqrt(variance)):
-                self._start(paired, compliance)
+                self._start(paired, compliance, force + innovation, math.sqrt(variance))
             return
         gradient = self._gradient(force, compliance, paired[1])
         if self.wall_drift > 0.0:
@@ -238,22 +239,31 @@ class ModelBasedEstimator:
         self.nis.append(nis)
         gain = self.covariance @ gradient / spread
         step = gain * innovation
-        self.theta = self._move(step)
         if not self.ke_known and abs(step[1]) > MAX_LOG_STEP:
-            # a step cut short by the trust region has not used the sample's information
+            # trust region: the whole step shortened (its direction kept); a shortened step
+            # has not used the sample's information, so the covariance stays
+            self.theta = self._move(step * (MAX_LOG_STEP / abs(step[1])))
             self.samples += 1
+            self.nis.clear()        # the residual test waits until the linearisation holds
+            self.rejected.clear()
             return
+        self.theta = self._move(step)
         self.covariance = self.covariance - np.outer(gain, gain) * spread
         self.samples += 1
         self._check_mismatch()
 
-    def _start(self, paired, compliance):
-        """X_w from the touch-down window: the free tip's X minus the travel its force needs."""
+    def _start(self, paired, compliance, force, sigma):
+        """X_w from the touch-down sample: the free tip's X minus the travel its force needs.
+
+        The sample that completed the touch-down, not the window's mean: on a hard wall the
+        force rises within the window, and the mean would start X_w microns off with a prior
+        that claims a tenth of a micron.
+        """
         q1, q2, q3 = paired
         tip, _ = self._free_state(q3)
         normal = normal_row(q2)
         robot_compliance = float(normal @ compliance @ normal)
-        mean, mean_sigma = self.touchdown.mean, self.touchdown.mean_sigma
+        mean, mean_sigma = force, sigma
         free_x = base_to_world(q1, q2, tip[0], tip[1])[0]
         compliance_e = self.initial_compliance
         self.theta = np.array([free_x - (compliance_e + robot_compliance) * mean, compliance_e])
