@@ -9,7 +9,8 @@ the same two-tube robot (tubes at beta = 0, as pyctr's beta is a fraction of the
   in-plane load), pyctr at its default tolerances with a step size (1 mm) that keeps every
   segment (its default 10 mm drops the 7 mm one), against ctr3d at the coarsest RK4 step whose
   tip error is still below pyctr's (``ctr3d_speedup_vs_pyctr``) and at ctr3d's default steps
-  (``ctr3d_speedup_vs_pyctr_default_steps``, ctr3d then some 1e4 times more accurate);
+  (``ctr3d_speedup_vs_pyctr_default_steps``, ctr3d then some 1e4 times more accurate); both
+  timed in CPU time of the solving thread (pyctr runs in its own process);
 - agreement where the models coincide (that case, the inner tube alone with nu = 0 under a
   spatial wrench, and the torsionally rigid limit), with pyctr's tolerances tightened;
 - the difference once torsion is active (alpha = (0, 2), no load): pyctr fixes u_iz(0) = 0 and
@@ -26,6 +27,7 @@ import os
 import subprocess
 import sys
 import sysconfig
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +51,19 @@ TIGHT = {"rtol": 1e-12, "atol": 1e-14}
 MATCH_STEP_ANGLES = (0.05, 0.1, 0.2, 0.4, 0.8)
 DEFAULT_VENV = Path("/tmp/pyctr-venv")
 RUNNER = Path(__file__).with_name("pyctr_runner.py")
+
+
+def best_cpu_time(func, repeats, rounds=5):
+    """Best (over rounds) mean CPU time of one call in s, as the pyctr runner measures it:
+    pyctr runs in another process, so wall time would compare two moments of a shared machine."""
+    func()
+    best = float("inf")
+    for _ in range(rounds):
+        start = time.thread_time()
+        for _ in range(repeats):
+            func()
+        best = min(best, (time.thread_time() - start) / repeats)
+    return best
 
 
 def _calibrated_bvp(robot, case, reference, quick):
@@ -145,7 +160,7 @@ def compare_pyctr(checkout, quick=False) -> dict:
     results = {}
     for name, (model, alpha, wrench) in cases.items():
         ours = solve_ctr3d(model, alpha, [0.0] * len(alpha), wrench, steps=FINE_STEPS)
-        runs = [_pyctr_case(ours, alpha, wrench, {}, 1 if quick else 3)]
+        runs = [_pyctr_case(ours, alpha, wrench, {}, 2 if quick else 5)]
         if name != "torsion":
             runs.append(_pyctr_case(ours, alpha, wrench, TIGHT))
         answers = _run_pyctr(python, model, runs)
@@ -156,16 +171,17 @@ def compare_pyctr(checkout, quick=False) -> dict:
         return float(np.max(np.abs(np.array(results[name]["pyctr"][run]["tip"])
                                    - results[name]["ours"].tip_position)))
 
-    pyctr_time, pyctr_error = planar["pyctr"][0]["time_s"], difference("planar", 0)
-    default_time = best_time(lambda: solve_ctr3d(robot, *PLANAR_CASE), 200)
+    pyctr_cpu, pyctr_error = planar["pyctr"][0]["cpu_s"], difference("planar", 0)
+    default_cpu = best_cpu_time(lambda: solve_ctr3d(robot, *PLANAR_CASE), 200)
     angle, error = _matched_step_angle(robot, planar["ours"].tip_position, pyctr_error)
-    matched_time = best_time(lambda: solve_ctr3d(robot, *PLANAR_CASE, step_angle=angle), 200)
-    return {"ctr3d_pyctr_solve_s": pyctr_time,
-            "ctr3d_pyctr_case_solve_s": matched_time,
+    matched_cpu = best_cpu_time(lambda: solve_ctr3d(robot, *PLANAR_CASE, step_angle=angle), 200)
+    return {"ctr3d_pyctr_solve_s": planar["pyctr"][0]["time_s"],
+            "ctr3d_pyctr_solve_cpu_s": pyctr_cpu,
+            "ctr3d_pyctr_case_solve_cpu_s": matched_cpu,
             "ctr3d_pyctr_case_step_angle": angle,
             "ctr3d_pyctr_case_tip_error_m": error,
-            "ctr3d_speedup_vs_pyctr": pyctr_time / matched_time,
-            "ctr3d_speedup_vs_pyctr_default_steps": pyctr_time / default_time,
+            "ctr3d_speedup_vs_pyctr": pyctr_cpu / matched_cpu,
+            "ctr3d_speedup_vs_pyctr_default_steps": pyctr_cpu / default_cpu,
             "ctr3d_pyctr_tip_difference_m": pyctr_error,
             "ctr3d_pyctr_tip_difference_tight_m": max(
                 difference(name, 1) for name in ("planar", "single_nu0", "rigid")),

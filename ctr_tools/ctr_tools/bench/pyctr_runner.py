@@ -57,14 +57,15 @@ def run_case(robot, case):
     _tolerances(case.get("rtol"), case.get("atol"))
     robot.rotate(case["alpha"])
     robot.translate(case["beta"])
-    times = []
+    times, cpu_times = [], []
     for _ in range(case.get("repeats", 1)):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.thread_time()
         positions, orientations, *_ = robot.push_end(np.asarray(case["wrench"], float),
                                                      case["step_size"])
         times.append(time.perf_counter() - start)
+        cpu_times.append(time.thread_time() - cpu_start)
     return {"tip": positions[-1].tolist(), "rotation": orientations[-1].tolist(),
-            "time_s": min(times)}
+            "time_s": min(times), "cpu_s": min(cpu_times)}
 
 
 def main():
