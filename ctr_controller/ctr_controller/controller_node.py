@@ -146,8 +146,9 @@ class ControllerNode(Node):
 
         stream = topics.stream_qos(self.mode)
         self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, stream)
-        self.status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS,
-                                                stream)
+        self.status_pub = runtime.ListenedPublisher(
+            self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, stream),
+            always=self.mode == "lockstep")
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         self.estimate_sub = self.create_subscription(WrenchEstimate, topics.WRENCH_ESTIMATE,
                                                      self.on_estimate, stream, raw=True)
@@ -306,6 +307,15 @@ class ControllerNode(Node):
         self.setpoint_pub.publish(self.last_setpoint)
         latency = time.perf_counter() - arrival
         self.latencies.add(latency)
+        if self.status_pub.listened():
+            self._publish_status(step, sec, nanosec, stale, latency)
+        self.log.add(stamp_ns=wire.stamp_ns(sec, nanosec), desired_force=step.desired_force,
+                     estimated_force=step.estimated_force, commanded_force=step.commanded_force,
+                     desired_position=step.desired_position, phase=step.phase,
+                     limits=step.active_limits, ke_estimate=step.ke_estimate,
+                     architecture=self.controller.architecture)
+
+    def _publish_status(self, step, sec, nanosec, stale, latency):
         status = self.status_msg
         status.header.stamp.sec, status.header.stamp.nanosec = sec, nanosec
         status.architecture = self.controller.architecture
@@ -325,11 +335,6 @@ class ControllerNode(Node):
         status.missed_cycles = self.counts["missed"]
         status.step = self.counts["steps"]
         self.status_pub.publish(status)
-        self.log.add(stamp_ns=wire.stamp_ns(sec, nanosec), desired_force=step.desired_force,
-                     estimated_force=step.estimated_force, commanded_force=step.commanded_force,
-                     desired_position=step.desired_position, phase=step.phase,
-                     limits=step.active_limits, ke_estimate=step.ke_estimate,
-                     architecture=self.controller.architecture)
 
     # -- commands -------------------------------------------------------------------------------
     def _apply_reference(self, msg):
@@ -423,7 +428,7 @@ class ControllerNode(Node):
                      "cpu_time_running_s": time.process_time() - self.cpu_at_start,
                      "counts": self.counts,
                      "published": {topics.JOINT_SETPOINT: published,
-                                   topics.CONTROLLER_STATUS: published},
+                                   topics.CONTROLLER_STATUS: self.status_pub.count},
                      "contact_time": self.controller.contact_time,
                      "latency_p50": self.latencies.percentile(50),
                      "latency_p99": self.latencies.percentile(99)}

@@ -69,8 +69,11 @@ class EstimatorNode(Node):
 
         stream = topics.stream_qos(self.mode)
         self.estimate_pub = self.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
-        self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream)
-        self.deflection_pub = self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream)
+        always = self.mode == "lockstep"   # readers there need the whole history
+        self.wrench_pub = runtime.ListenedPublisher(
+            self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream), always)
+        self.deflection_pub = runtime.ListenedPublisher(
+            self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream), always)
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
                                  raw=True)
@@ -184,8 +187,9 @@ class EstimatorNode(Node):
             stats = {"node": self.NODE_NAME,
                      "cpu_time_running_s": time.process_time() - self.cpu_at_start,
                      "counts": self.counts,
-                     "published": dict.fromkeys((topics.WRENCH_ESTIMATE, topics.ESTIMATED_WRENCH,
-                                                 topics.TIP_DEFLECTION), published),
+                     "published": {topics.WRENCH_ESTIMATE: published,
+                                   topics.ESTIMATED_WRENCH: self.wrench_pub.count,
+                                   topics.TIP_DEFLECTION: self.deflection_pub.count},
                      "busy_per_estimate": self.busy / published if published else None}
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)

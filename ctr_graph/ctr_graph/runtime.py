@@ -353,3 +353,43 @@ class Metronome:
     def stop(self, timeout: float = 1.0) -> None:
         self.stopped = True
         self.thread.join(timeout)
+
+
+class ListenedPublisher:
+    """A publisher of a topic that may have no reader: it publishes only while one listens.
+
+    The evaluation-only truth, ``/clock`` in real time and the per-tick topics for people cost
+    one serialization and one send each per tick; nobody reading them, they cost nothing. The
+    subscription count is looked up every ``LISTEN_CHECK`` s. ``always`` (lockstep mode: its
+    transient-local history must be complete for a reader that comes late) publishes every
+    message. ``count`` is the number of messages published.
+    """
+
+    LISTEN_CHECK = 0.05
+
+    def __init__(self, publisher, always: bool = False):
+        import math
+
+        self.publisher = publisher
+        self.always = always
+        self.count = 0
+        self._listened = always
+        self._checked = -math.inf
+
+    def listened(self) -> bool:
+        import time
+
+        if not self.always:
+            now = time.monotonic()
+            if now - self._checked > self.LISTEN_CHECK:
+                self._listened = self.publisher.get_subscription_count() > 0
+                self._checked = now
+        return self._listened
+
+    def publish(self, message) -> None:
+        if self.listened():
+            self.publisher.publish(message)
+            self.count += 1
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()

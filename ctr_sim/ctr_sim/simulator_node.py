@@ -69,9 +69,13 @@ class SimulatorNode(Node):
         stream = topics.stream_qos(self.mode)
         self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, stream)
         self.pose_pub = self.create_publisher(PoseStamped, topics.TIP_POSE, stream)
-        self.wrench_pub = self.create_publisher(WrenchStamped, topics.TRUE_WRENCH, stream)
-        self.true_pose_pub = self.create_publisher(PoseStamped, topics.TRUE_TIP_POSE, stream)
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, stream)
+        always = self.mode == "lockstep"   # readers there need the whole history
+        self.wrench_pub = runtime.ListenedPublisher(
+            self.create_publisher(WrenchStamped, topics.TRUE_WRENCH, stream), always)
+        self.true_pose_pub = runtime.ListenedPublisher(
+            self.create_publisher(PoseStamped, topics.TRUE_TIP_POSE, stream), always)
+        self.clock_pub = runtime.ListenedPublisher(
+            self.create_publisher(Clock, topics.CLOCK, stream), always)
         self.shape_pub = self.create_publisher(Path, topics.TUBE_SHAPE, topics.command_qos())
         self.timing_pub = self.create_publisher(LoopTiming, topics.LOOP_TIMING,
                                                 topics.command_qos())
@@ -405,7 +409,8 @@ class SimulatorNode(Node):
         """Messages published so far, per topic."""
         ticks = self.tick + 1
         return {**dict.fromkeys((topics.JOINT_STATES, topics.TIP_POSE), ticks + self.repeats),
-                **dict.fromkeys((topics.TRUE_WRENCH, topics.TRUE_TIP_POSE, topics.CLOCK), ticks),
+                topics.TRUE_WRENCH: self.wrench_pub.count,
+                topics.TRUE_TIP_POSE: self.true_pose_pub.count, topics.CLOCK: self.clock_pub.count,
                 **self.slow_published}
 
     def close(self):
