@@ -184,7 +184,7 @@ def markdown(tables: dict) -> tuple:
     lines += ["### Model != reality (case1-soft-a, model estimator, sigma 1 um)", ""]
     rows = [[label, r.get("refused") or _cell(r.get("rms_force_error")),
              _cell(r.get("rms_estimate_error")), _cell(r.get("crlb_rms_force")),
-             r.get("coverage_2sigma"), r.get("mismatch_flagged"), r.get("mismatch_time")]
+             r.get("coverage_2sigma"), _flag(r.get("mismatch_flagged")), r.get("mismatch_time")]
             for label, r in tables["robustness"].items()]
     lines += [table(["case", "RMS error (uN)", "estimate error (uN)", "bound (uN)",
                      "coverage 2 sigma", "mismatch flagged", "flagged at (s)"], rows), ""]
@@ -192,6 +192,10 @@ def markdown(tables: dict) -> tuple:
               f"{prose.num('max_true_force', '.4g', 1e3)} mN (retinal limit "
               f"{prose.given(RETINAL_LIMIT * 1e3, 'g')} mN).", ""]
     return "\n".join(lines), prose
+
+
+def _flag(value):
+    return "-" if value is None else ("yes" if value else "no")
 
 
 def _pair(entry):
