@@ -29,6 +29,7 @@ def kernel_table(robot, beta):
 
 @lru_cache(maxsize=256)
 def smallest_flexural_rigidity(robot) -> float:
+    """The smallest EI of the robot's tubes (N m^2): it bounds the curvature a load adds."""
     return min(t.flexural_rigidity for t in robot.tubes)
 
 
