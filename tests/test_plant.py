@@ -55,3 +55,42 @@ def test_contact_force_is_reported():
     plant = SimulatedRobot(inner_tube(), 0.032, 500.0, JOINTS)
     assert plant.state.in_contact and plant.state.force > 0
     assert plant.state.solver_ok
+
+
+def _pressed_wall(**options):
+    from ctr_sim.robot import Robot
+    from ctr_sim.wall import Wall
+
+    robot = Robot(inner_tube(), steps=64)
+    free = robot.free_tip(*JOINTS)
+    return robot, Wall(free[0] - 2e-4, 5.0, reference_y=free[1], **options)
+
+
+def test_tilted_wall_contact_sits_on_the_displaced_plane():
+    robot, wall = _pressed_wall(normal_angle=0.1)
+    contact = wall.solve(robot, JOINTS, 0.0)
+    normal = np.array([math.cos(0.1), math.sin(0.1)])
+    assert contact.converged and contact.in_contact and contact.force > 0
+    assert normal @ np.array(contact.tip[:2]) == pytest.approx(
+        wall.surface(0.0) + contact.force / wall.ke, abs=1e-12)
+
+
+def test_friction_tilts_the_tip_force_by_mu_against_the_slip():
+    robot, wall = _pressed_wall(friction=0.1)
+    contact = wall.solve(robot, JOINTS, 0.0, slip_velocity=1e-3)    # sliding toward +Y
+    fx, fy, _ = contact.wrench_base
+    q2 = JOINTS[1]
+    world = np.array([math.cos(q2) * fx - math.sin(q2) * fy, math.sin(q2) * fx + math.cos(q2) * fy])
+    assert world[0] == pytest.approx(-contact.force)
+    assert world[1] == pytest.approx(-0.1 * contact.force * math.tanh(1e3), rel=1e-9)
+    assert contact.tip[0] == pytest.approx(wall.wall_x + contact.force / wall.ke, abs=1e-12)
+
+
+def test_moving_wall_surface_follows_its_motion():
+    _, wall = _pressed_wall(amplitude=1e-5, frequency=2.0)
+    assert wall.surface(0.125) - wall.surface(0.0) == pytest.approx(1e-5)
+
+
+def test_a_start_inside_the_wall_can_be_refused():
+    with pytest.raises(InputError, match="inside the wall"):
+        SimulatedRobot(inner_tube(), 0.032, 500.0, JOINTS, refuse_initial_contact=True)
