@@ -17,5 +17,7 @@ setup(
     zip_safe=True,
     description="Bring-up of the ctr graph: parameter files, launcher, in-process graph, bench.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["ctr_viewer = ctr_bringup.viewer_node:main"]},
+    entry_points={"console_scripts": [
+        "ctr_viewer = ctr_bringup.viewer_node:main",
+        "ctr_estimator_controller = ctr_bringup.composed:main"]},
 )

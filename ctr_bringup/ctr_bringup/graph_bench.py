@@ -9,6 +9,7 @@
   the middleware's.
 - What one middleware hop costs: a ping-pong between two processes with the graph's QoS and
   message (latency of one hop; CPU time of one publish plus one take, executor included).
+- The same loop with the estimator and the controller composed in one process (``--compose``).
 - Case 2 (``case2-soft``: q3 moves) the same way, with the recorder on: rate, p99, missed.
 - The lockstep graph: ticks per second of wall time, and how closely it reproduces
   ``ctr sim run`` (relative difference of the max force error).
@@ -46,6 +47,19 @@ def _node_cpu(run_dir, ticks):
         stats = json.loads((Path(run_dir) / f"{name}.json").read_text())
         figures[f"graph_cpu_{name}_us_per_tick"] = stats["cpu_time_running_s"] / ticks * 1e6
     return figures
+
+
+def _composed_figures(timing, run_dir):
+    """The loop with the estimator and the controller in one process (``--compose``)."""
+    stats = {name: json.loads((Path(run_dir) / f"{name}.json").read_text())
+             for name in ("simulator", "estimator")}   # the composed process's CPU is in both
+    ticks = timing["ticks"]
+    return {"graph_composed_rate_hz": timing["rate"],
+            "graph_composed_latency_p50_ms": timing["latency_p50"] * 1e3,
+            "graph_composed_latency_p99_ms": timing["latency_p99"] * 1e3,
+            "graph_composed_missed_cycles": timing["missed_cycles"],
+            "graph_composed_cpu_us_per_tick": sum(
+                s["cpu_time_running_s"] for s in stats.values()) / ticks * 1e6}
 
 
 def _compute_baseline(ticks):
@@ -165,6 +179,8 @@ def run(quick=False):
             "graph_max_force_error_N": report.get("max_force_error"),
             "graph_max_position_error_m": report.get("max_position_error")})
         figures.update(_node_cpu(Path(tmp) / "realtime", timing["ticks"]))
+        composed = _launch("realtime", duration, Path(tmp) / "composed", SCENARIO, "--compose")
+        figures.update(_composed_figures(composed["timing"], Path(tmp) / "composed"))
         case2 = _launch("realtime", duration, Path(tmp) / "case2", CASE2_SCENARIO,
                         "--record", str(Path(tmp) / "case2-bag"))["timing"]
         figures.update({"graph_case2_rate_hz": case2["rate"],

@@ -25,9 +25,12 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 FRESH_DOMAINS = range(101, 233)
 
 
+#: The process of the estimator and the controller composed (``ctr launch --compose``).
+COMPOSED = "estimator+controller"
 NODE_EXECUTABLES = {"simulator": ("ctr_simulator", "ctr_sim.simulator_node"),
                     "estimator": ("ctr_estimator", "ctr_estimator.estimator_node"),
-                    "controller": ("ctr_controller", "ctr_controller.controller_node")}
+                    "controller": ("ctr_controller", "ctr_controller.controller_node"),
+                    COMPOSED: ("ctr_estimator_controller", "ctr_bringup.composed")}
 
 
 # ------------------------------------------------------------------------------ set-up
@@ -67,7 +70,8 @@ def config_parameters(name: str, config_dir=CONFIG_DIR) -> dict:
             from None
 
 
-def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True):
+def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True,
+                    composed=False):
     """Per-node ROS parameters for ``scenario`` (and the files they point to, in ``run_dir``).
 
     ``recording``: a recorder subscribes to every topic; ``monitored``: the launcher's monitor
@@ -91,7 +95,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
     _dump_yaml(scenario_file, data)
 
     lockstep = mode == "lockstep"
-    subscriptions = topics.required_subscriptions(mode, recording, monitored)
+    subscriptions = topics.required_subscriptions(mode, recording, monitored, composed)
     limits = [float(v) for v in scenario.joint_limits.ravel()]
     simulator = {
         "tube_file": str(tube_file), "wall_x": float(scenario.wall_x), "ke": float(scenario.ke),
@@ -133,12 +137,14 @@ def write_parameter_files(parameters, run_dir, run_id: str = ""):
 
 def node_command(name, params_file, extra_parameters=(), run_id: str = ""):
     """argv that starts node ``name`` of run ``run_id`` (in its namespace: the run's identity,
-    ``ctr_graph.topics.run_namespace``) with its parameter file (the venv's console script)."""
+    ``ctr_graph.topics.run_namespace``) with its parameter file (or files, for
+    :data:`COMPOSED`), by the venv's console script."""
     script, module = NODE_EXECUTABLES[name]
     executable = Path(sys.executable).parent / script
     argv = [str(executable)] if executable.exists() else [sys.executable, "-m", module]
-    argv += ["--ros-args", "-r", f"__ns:={topics.run_namespace(run_id)}",
-             "--params-file", str(params_file)]
+    argv += ["--ros-args", "-r", f"__ns:={topics.run_namespace(run_id)}"]
+    for path in params_file if isinstance(params_file, (list, tuple)) else [params_file]:
+        argv += ["--params-file", str(path)]
     for key, value in extra_parameters:
         argv += ["-p", f"{key}:={value}"]
     return argv

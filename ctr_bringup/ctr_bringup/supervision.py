@@ -16,7 +16,13 @@ from ctr_sim.validate import InputError
 
 from . import evaluation
 from .launcher_split import local_nodes, run_identity
-from .parameters import fresh_domain_id, node_command, node_parameters, write_parameter_files
+from .parameters import (
+    COMPOSED,
+    fresh_domain_id,
+    node_command,
+    node_parameters,
+    write_parameter_files,
+)
 from .processes import Process
 
 RECORDER_STOP_TIMEOUT = 30.0
@@ -125,15 +131,21 @@ class Launch:
         # another graph on its domain within DISCOVERY_WAIT
         self.env.update(fast_discovery_env(self.env))
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET" if split else "LOCALHOST")
+        composed = getattr(args, "compose", False) and \
+            {"estimator", "controller"} <= set(self.local)
         parameters = node_parameters(scenario, args.mode, self.duration, run_dir,
-                                     args.record is not None)
+                                     args.record is not None, composed=composed)
         self.stats_files = {name: [Path(p["stats_file"])] for name, p in parameters.items()}
         self.truth_file = Path(parameters["simulator"]["truth_log"])
         self.status_files = [Path(parameters["controller"]["status_log"])]
         files = write_parameter_files(parameters, run_dir, self.run_id)
         self.nodes = {name: Process(name, node_command(name, files[name], run_id=self.run_id),
                                     self.env, output)
-                      for name in self.local}
+                      for name in self.local if not (composed and name in files_of_composed())}
+        if composed:
+            self.nodes[COMPOSED] = Process(COMPOSED, node_command(
+                COMPOSED, [files[n] for n in files_of_composed()], run_id=self.run_id),
+                self.env, output)
         self.recorder = None
         if args.record is not None:
             argv = [str(Path(sys.executable).parent / "ctr"), "bag", "record", "-o", args.record,
@@ -251,7 +263,7 @@ class Launch:
         self._write_pids()
 
     def _stop_all(self):
-        for name in ("simulator", "controller", "estimator"):
+        for name in ("simulator", COMPOSED, "controller", "estimator"):
             if name in self.nodes:
                 self.nodes[name].stop()
         if self.recorder is not None:
@@ -324,3 +336,8 @@ def rate_ok(timing: dict | None, mode: str) -> bool | None:
     rate = timing.get("rate") or 0.0
     return rate >= RATE_OK_FRACTION * timing["rate_requested"] and \
         timing["missed_cycles"] <= MISSED_OK_FRACTION * timing["ticks"]
+
+
+def files_of_composed() -> tuple:
+    """The nodes whose parameter files the composed process reads."""
+    return ("estimator", "controller")

@@ -47,6 +47,7 @@ from .kinematics import world_force
 from .laws import ARCHITECTURES
 from .retune import TUNABLE, retune
 from .scenario import load_scenario
+from .shaped_reference import ShapedReference
 from .trajectory import Reference
 
 POSE_KEEP = 8  # tip poses kept for matching their estimates (real-time mode)
@@ -56,49 +57,15 @@ LIMITS = ("tip_speed", "force_ceiling", "joint_q1", "joint_q2", "joint_q3", "sin
           "estimate_invalid", "bad_input", "hold", "stale_input", "other")
 
 
-class ShapedReference:
-    """The scenario's reference (callable tau -> Reference) with an override and a ramp-in.
-
-    ``force`` / ``position``: (value, rate) replacing the scenario's, or None. ``ramp``:
-    (tau0, duration, force0, position0): from tau0 the result blends linearly from (force0,
-    position0) to the (overridden) reference over ``duration`` s; rates follow the blend.
-    """
-
-    def __init__(self, base):
-        self.base = base
-        self.force = None
-        self.position = None
-        self.ramp = None
-
-    def __call__(self, tau):
-        reference = self.base(tau)
-        if self.force is None and self.position is None and self.ramp is None:
-            return reference
-        force, force_rate = self.force or (reference.desired_force,
-                                           reference.desired_force_rate)
-        position, velocity = self.position or (reference.desired_position,
-                                               reference.desired_velocity)
-        if self.ramp is not None:
-            tau0, duration, force0, position0 = self.ramp
-            progress = (tau - tau0) / duration
-            if progress >= 1.0:
-                self.ramp = None
-            else:
-                weight, weight_rate = (0.0, 0.0) if progress <= 0.0 else (progress,
-                                                                          1.0 / duration)
-                force_rate = weight * force_rate + weight_rate * (force - force0)
-                force = force0 + weight * (force - force0)
-                velocity = weight * velocity + weight_rate * (position - position0)
-                position = position0 + weight * (position - position0)
-        return Reference(force, force_rate, position, velocity)
-
-
 class ControllerNode(Node):
     """Hybrid force/position control on the graph; see the module docstring."""
 
     NODE_NAME = "controller"
 
-    def __init__(self, **kwargs):
+    def __init__(self, subscribe_inputs=True, **kwargs):
+        """``subscribe_inputs`` False: the loop's inputs come by call (``on_joints``,
+        ``on_pose``, ``on_estimate``) from an estimator in the same process
+        (``ctr_bringup.composed``), not from the graph. ``kwargs`` go to ``Node``."""
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
         declare = lambda *a, **k: runtime.declare(self, *a, **k)  # noqa: E731
         scenario_name = declare("scenario", "", "scenario YAML path or shipped name")
@@ -150,11 +117,14 @@ class ControllerNode(Node):
             self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, stream),
             always=self.mode == "lockstep")
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
-        self.estimate_sub = self.create_subscription(WrenchEstimate, topics.WRENCH_ESTIMATE,
-                                                     self.on_estimate, stream, raw=True)
-        self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
-                                 raw=True)
+        self.estimate_sub = None
+        if subscribe_inputs:
+            self.estimate_sub = self.create_subscription(
+                WrenchEstimate, topics.WRENCH_ESTIMATE, self.on_estimate, stream, raw=True)
+            self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream,
+                                     raw=True)
+            self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
+                                     raw=True)
         self.joint_wire = wire.joint_state_layout(topics.run_of(self.get_namespace()))
         self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
         self.estimate_wire = wire.wrench_estimate_layout(
@@ -237,7 +207,7 @@ class ControllerNode(Node):
     def _estimator_gone(self):
         """In lockstep, a tick whose estimate cannot come (no estimator) is held at once rather
         than after the simulator's lockstep timeout."""
-        return self.mode == "lockstep" and self.started and \
+        return self.mode == "lockstep" and self.started and self.estimate_sub is not None and \
             self.estimate_sub.get_publisher_count() == 0
 
     def _try_step(self):

@@ -191,7 +191,8 @@ def declare(node, name, default, description, *, low=None, high=None, unit="", c
 
 
 def spin(node):
-    """Spin ``node`` until shutdown (or its ``done`` flag) with the lightest executor available.
+    """Spin ``node`` (or the ``nodes`` of a group) until shutdown (or its ``done`` flag) with
+    the lightest executor available.
 
     rclpy's EventsExecutor dispatches a callback in ~70 us against ~200 us for the
     SingleThreadedExecutor (measured on this machine). Its ``spin()`` busy-waits and starves
@@ -206,7 +207,8 @@ def spin(node):
     except ImportError:  # an rclpy without it
         from rclpy.executors import SingleThreadedExecutor
         executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+    for member in getattr(node, "nodes", (node,)):   # a group of nodes in one process
+        executor.add_node(member)
     try:
         while rclpy.ok(context=node.context) and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)

@@ -87,6 +87,8 @@ LOOP_OUTPUTS = (WRENCH_ESTIMATE, JOINT_SETPOINT, CONTROLLER_STATUS)
 #: Every topic of a run: what the nodes publish and what users send in (recorded by --record).
 GRAPH_TOPICS = tuple(dict.fromkeys(
     [topic for name in NODE_NAMES for topic in PUBLISHES[name]] + [REFERENCE, "/rosout"]))
+#: What a controller composed with the estimator gets from it in-process, not from the graph.
+COMPOSED_INPUTS = (JOINT_STATES, TIP_POSE, WRENCH_ESTIMATE)
 #: Slow topics the launcher's monitor listens to.
 MONITORED = (LOOP_TIMING, CONTACT_TIME)
 
@@ -115,16 +117,19 @@ def is_foreign(namespace: str, own_namespace: str) -> bool:
     return ctr and namespace != own_namespace
 
 
-def required_subscriptions(mode: str, recording: bool, monitored: bool) -> dict:
+def required_subscriptions(mode: str, recording: bool, monitored: bool,
+                           composed: bool = False) -> dict:
     """{topic: subscriptions} that must be matched before a run starts, from the wiring.
 
     ``recording``: a recorder subscribes to every published topic; ``monitored``: the launcher
-    listens to :data:`MONITORED`.
+    listens to :data:`MONITORED`; ``composed``: the controller shares the estimator's process
+    and takes :data:`COMPOSED_INPUTS` from it (``ctr_bringup.composed``), not from the graph.
     """
     counts = {topic: 0 for name in NODE_NAMES for topic in PUBLISHES[name]}
     for name in NODE_NAMES:
         for topic in SUBSCRIBES[name]:
-            if topic in counts:
+            if topic in counts and not (composed and name == "controller" and
+                                        topic in COMPOSED_INPUTS):
                 counts[topic] += 1
     if check_mode(mode) == "lockstep":
         counts[CLOCK] += len(SIM_TIME_NODES)

@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-id", default=None, metavar="ID",
                         help="identity of the run, given to every node (default: a fresh one; "
                              "required with --nodes)")
+    parser.add_argument("--compose", action="store_true",
+                        help="run the estimator and the controller in one process (one hop less "
+                             "in the loop, a third less middleware CPU; a death ends the run)")
     parser.add_argument("--respawn", action="store_true",
                         help="restart a dead estimator or controller instead of stopping "
                              f"(at most {MAX_RESTARTS} times each)")
