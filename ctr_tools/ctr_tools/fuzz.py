@@ -60,7 +60,7 @@ SEED_STRIDE = 1_000_000
 #: ``Budget.hang_slack_s`` of wall time is taken as hung (a busy machine slows a run by a
 #: factor, not forever).
 HANG_FACTOR = 4.0
-MAX_LISTED = 50                     # failures and rejections listed in the report at most
+MAX_LISTED = 500                    # failures and rejections listed in the report at most
 WARM_UP_SCENARIO = "case1-soft-a"
 ROOT = Path(__file__).resolve().parents[2]
 
