@@ -386,8 +386,8 @@ def invalid_case(rng, seed):
     path, values = rng.choice([m for m in MUTATIONS if _exists(m[0])])
     value = rng.choice(values)
     _mutate(data, path, value)
-    if path[0] == "safety":   # a ceiling above the retinal limit is invalid without the opt-in
-        data["safety"].pop("above_retinal_limit", None)
+    if path == ("safety", "force_ceiling"):   # above the retinal limit: invalid without the
+        data["safety"].pop("above_retinal_limit", None)   # opt-in
     shown = "<deleted>" if value is DELETE else repr(value)
     # most through a YAML file as `ctr sim run` reads it; some straight to Scenario (YAML
     # cannot carry every Python value, e.g. a NaN read back is still NaN but a dict key order is)
