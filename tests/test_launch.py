@@ -89,3 +89,22 @@ def test_launch_refuses_bad_arguments(tmp_path):
         run = subprocess.run(launch + extra, capture_output=True, text=True, timeout=60)
         assert run.returncode == 2, run.stderr
         assert field in run.stderr and run.stderr.count("\n") == 1, run.stderr
+
+
+def test_composed_estimator_and_controller_reproduce_ctr_sim_run(tmp_path):
+    """--compose: one process for sensing and control, the estimate handed over in-process;
+    lockstep still equals ctr sim run."""
+    duration = 0.3
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "launch.py"), "case1-soft-a", "--lockstep",
+         "--compose", "--duration", str(duration), "--json",
+         "--domain-id", str(fresh_domain_id()), "--run-dir", str(tmp_path / "run")],
+        capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr[-3000:]
+    report = json.loads(run.stdout)
+    offline = run_scenario("case1-soft-a", duration).summary
+    assert set(report["nodes"]) == {"simulator", "estimator+controller"}
+    assert report["steps"] == offline["steps"] and report["deaths"] == []
+    for key in ("max_force_error", "contact_time", "max_true_force", "rms_position_error"):
+        assert report[key] == pytest.approx(offline[key], rel=1e-6, abs=1e-12), key
+    assert "[estimator+controller]" in run.stderr
