@@ -23,6 +23,9 @@ A scenario file (SI units; relative paths are relative to the file)::
       motion: {amplitude: 0.0, frequency: 0.0}   # m, Hz: the plant's wall moves
       normal_angle: 0.0              # rad: the plant's wall is tilted
     plant: {ei_scale: 1.0, curvature_scale: 1.0}  # plant EI, precurvature / the model's
+                                     # model: spatial (ctr_sim.spatial_plant) with
+                                     # rotation_error, wall_tilt (rad): one tube, its rotation
+                                     # joint off, the wall tilted out of the plane
     controller:
       working_mode: case1            # case1 (q1, q2) | case2 (q2, q3) | redundant (all three)
       architecture: hybrid           # hybrid | partial_hybrid | parallel | external_loop
@@ -185,11 +188,13 @@ class Scenario(ScenarioSections):
                     name=f"{tube.name} (plant)")
 
     def wall(self):
-        """The plant's wall (:class:`ctr_sim.wall.Wall`)."""
+        """The plant's wall (:class:`ctr_sim.wall.Wall`, or a spatial one: ``plant.model``)."""
+        from ctr_sim.spatial_plant import plant_wall
         from ctr_sim.wall import Wall
 
-        return Wall(self.wall_x, self.ke, self.friction, *self.wall_motion, self.normal_angle,
-                    float(self.free_tip()[1]))
+        return plant_wall(Wall(self.wall_x, self.ke, self.friction, *self.wall_motion,
+                               self.normal_angle, float(self.free_tip()[1])),
+                          self.plant_model, self.rotation_error, self.wall_tilt)
 
     def make_plant(self):
         """The simulated robot (continuum interaction BVP, servos, tracker) at the start.

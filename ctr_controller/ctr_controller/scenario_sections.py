@@ -11,10 +11,12 @@ import numpy as np
 from ctr_estimator.estimator import ALL_METHODS
 from ctr_estimator.prb_io import resolve_prb
 from ctr_sim.robot import KE_RANGE
+from ctr_sim.spatial_plant import MAX_ROTATION_ERROR, PLANT_MODELS
 from ctr_sim.tracker import FIELDS as TRACKER_FIELDS
 from ctr_sim.tracker import tracker_model
 from ctr_sim.tube import Tube, load_tube
 from ctr_sim.validate import InputError, choice, number
+from ctr_sim.wall import MAX_TILT
 
 from .controller import WORKING_MODES
 from .laws import ARCHITECTURES, Gains
@@ -35,7 +37,7 @@ SECTIONS = {
     "safety": {"force_ceiling", "tip_speed", "above_retinal_limit"},
     "joints": {"initial", "limits", "servo_time_constant"},
     "tracker": set(TRACKER_FIELDS),
-    "plant": {"ei_scale", "curvature_scale"},
+    "plant": {"ei_scale", "curvature_scale", "model", "rotation_error", "wall_tilt"},
     "evaluation": {"settle_time"},
 }
 
@@ -296,3 +298,18 @@ class ScenarioSections:
                                *PLANT_SCALE_RANGE)
         self.curvature_scale = number(plant.get("curvature_scale", 1.0),
                                       "plant.curvature_scale", *PLANT_SCALE_RANGE)
+        # the spatial plant: the planar assumptions (rotation joint, upright wall) broken
+        self.plant_model = choice(plant.get("model", "planar"), "plant.model", PLANT_MODELS)
+        self.rotation_error = number(plant.get("rotation_error", 0.0), "plant.rotation_error",
+                                     -MAX_ROTATION_ERROR, MAX_ROTATION_ERROR, unit="rad")
+        self.wall_tilt = number(plant.get("wall_tilt", 0.0), "plant.wall_tilt", -MAX_TILT,
+                                MAX_TILT, unit="rad")
+        if self.plant_model == "planar" and (self.rotation_error or self.wall_tilt):
+            raise InputError("plant.rotation_error, plant.wall_tilt: expected 0 with "
+                             "plant.model: planar (they need model: spatial)")
+        if self.plant_model == "spatial":
+            if self.friction != 0.0:
+                raise InputError("environment.friction: expected 0 with plant.model: spatial "
+                                 "(its wall is frictionless)")
+            if self.tube.flexural_rigidity_base != self.tube.flexural_rigidity_tip:
+                raise InputError("tube: plant.model: spatial takes a tube of constant EI")

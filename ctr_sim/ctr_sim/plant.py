@@ -96,7 +96,10 @@ class SimulatedRobot:
     steps : int
         Least RK4 steps over the whole tube of the contact solve (the hardware's resolution).
     wall : ctr_sim.wall.Wall, optional
-        A moving, tilted or rough wall (default: the plate ``wall_x`` on the spring ``ke``).
+        A moving, tilted or rough wall (default: the plate ``wall_x`` on the spring ``ke``), or
+        a :class:`ctr_sim.spatial_plant.SpatialWall`: the contact solved with the spatial
+        model (rotation-joint error, wall tilted out of the plane), the tip projected into
+        the plane.
     refuse_initial_contact : bool
         Raise InputError when the tip starts pressed into the wall (a scenario's start must be
         in free space: the force there is not controlled).

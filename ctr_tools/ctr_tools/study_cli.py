@@ -23,6 +23,20 @@ def register(subparsers):
     tracker.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(tracker)
     tracker.set_defaults(func=_tracker)
+    planar = commands.add_parser(
+        "planar", help="the planar estimator and controller against a spatial plant",
+        description="Run case1-soft-a and case1-hard with the planar estimator and controller "
+                    "against the spatial plant (rotation joint off by 0, 1, 2, 5 deg; a wall "
+                    "tilted out of the plane); write DIR/planar_study.md and "
+                    "DIR/planar_study.json.")
+    planar.add_argument("--out", required=True, help="output directory")
+    planar.add_argument("--duration", type=finite_float, default=None,
+                        help="simulated seconds per run (default: the study's, 3)")
+    planar.add_argument("--quick", action="store_true",
+                        help="the small grid of the tests (one scenario, 0 and 1 deg)")
+    planar.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_json_flag(planar)
+    planar.set_defaults(func=_planar)
 
 
 def _tracker(args):
@@ -54,3 +68,26 @@ def _tracker(args):
                 "max_true_force": tables["max_true_force"]},
          f"wrote {out / 'tracker_study.md'}, {out / 'tracker_study.json'} and "
          f"{out / tables['plot']}")
+
+
+def _planar(args):
+    import json
+    from dataclasses import replace
+
+    from ctr_tools.reproduce import study_planar
+    from ctr_tools.reproduce.common import json_safe
+
+    size = study_planar.QUICK if args.quick else study_planar.FULL
+    if args.duration is not None:
+        if not 0.0 < args.duration <= 3600.0:
+            raise InputError(f"--duration: expected a time in (0, 3600] s, got "
+                             f"{args.duration!r}")
+        size = replace(size, duration=args.duration)
+    out = output_dir(args.out, "--out")
+    out.mkdir(parents=True, exist_ok=True)
+    tables = study_planar.run_study(size, progress=not args.no_progress)
+    (out / "planar_study.md").write_text(study_planar.markdown(tables))
+    (out / "planar_study.json").write_text(json.dumps(json_safe(tables), indent=1) + "\n")
+    emit(args, {"markdown": str(out / "planar_study.md"),
+                "tables": str(out / "planar_study.json")},
+         f"wrote {out / 'planar_study.md'} and {out / 'planar_study.json'}")
