@@ -1,4 +1,4 @@
-"""The planar assumptions of the studies, tested with the spatial model (issue item 7, offline).
+"""The planar assumptions of the studies, tested with the spatial model (static, one contact).
 
 The robot of Fig. 4.1 (rigid shaft through the entry port at angle q2 in the world X-Y plane,
 tube exposed by q3) is put into 3-D with one tube (:mod:`ctr_sim.ctr3d`): its rotation joint off
@@ -17,15 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ctr3d import solve_ctr3d
-from .ctr3d_robot import SpatialRobot, SpatialTube
 from .robot import Robot, world_to_base
 from .rod import solve_rod
-from .validate import InputError
+from .spatial_plant import solve_spatial, spatial_tube
 
 MAX_ITERATIONS = 30
 FORCE_TOLERANCE = 1e-12  # N
-POISSONS_RATIO = 0.33
 ANGLES_DEG = (1.0, 2.0, 5.0)
 
 
@@ -39,54 +36,19 @@ class SpatialContact:
     message: str = ""
 
 
-def _spatial_tube(tube, q3):
-    exposed = tube.exposed(q3)
-    if exposed.flexural_rigidity_base != exposed.flexural_rigidity_tip:
-        raise InputError("tube: the spatial check takes a tube of constant EI")
-    ei = exposed.flexural_rigidity_base
-    return SpatialRobot((SpatialTube(exposed.length, 0.0, ei, ei / (1.0 + POISSONS_RATIO),
-                                     exposed.radius_base, exposed.radius_tip),), "exposed tube")
-
-
-def _base_rotation(q2):
-    """Columns: x_s, y_s, z_s of the spatial base frame in the world frame."""
-    c, s = math.cos(q2), math.sin(q2)
-    return np.array([[-s, 0.0, c], [c, 0.0, s], [0.0, 1.0, 0.0]])
-
-
 def solve_spatial_contact(tube, q1: float, q2: float, q3: float, wall_x: float, ke: float,
                           joint_error: float = 0.0, wall_tilt: float = 0.0) -> SpatialContact:
     """Frictionless contact of the spatial robot with the spring wall n . P = wall_x cos(tilt).
 
     n = (cos tilt, 0, sin tilt): the wall is turned about its own line X = wall_x in the plane,
     so its trace in the robot's plane stays where the planar model has it. The force on the tip
-    is -f n with f = ke (n . P - wall_x cos tilt) >= 0 (Eq. 4.1 with the wall's own normal).
-    Newton on f with the 6 x 6 compliance of the rod.
+    is -f n with f = ke (n . P - wall_x cos tilt) >= 0 (Eq. 4.1 with the wall's own normal),
+    solved as the spatial plant does (:func:`ctr_sim.spatial_plant.solve_spatial`).
     """
-    robot = _spatial_tube(tube, q3)
-    rotation = _base_rotation(q2)
-    origin = q1 * np.array([math.cos(q2), math.sin(q2), 0.0])
     normal = np.array([math.cos(wall_tilt), 0.0, math.sin(wall_tilt)])
-    surface = wall_x * math.cos(wall_tilt)
-    local_normal = rotation.T @ normal
-    force, guess = 0.0, None
-    for _ in range(MAX_ITERATIONS):
-        wrench = np.concatenate((-force * local_normal, np.zeros(3)))
-        solution = solve_ctr3d(robot, [joint_error], [0.0], wrench, compliance=True,
-                               stability=False, guess=guess)
-        if not solution.converged:
-            return SpatialContact(False, math.nan, np.full(3, math.nan), solution.message)
-        guess = solution.unknowns
-        tip = origin + rotation @ solution.tip_position
-        residual = ke * (normal @ tip - surface) - force
-        if force == 0.0 and residual <= 0.0:
-            return SpatialContact(True, 0.0, tip, "not in contact")
-        slope = -ke * local_normal @ solution.compliance[:3, :3] @ local_normal - 1.0
-        step = -residual / slope
-        force = max(0.0, force + step)
-        if abs(step) <= FORCE_TOLERANCE:
-            return SpatialContact(True, force, tip, "in contact")
-    return SpatialContact(False, math.nan, np.full(3, math.nan), "contact Newton did not converge")
+    result = solve_spatial(spatial_tube(tube, q3), q1, q2, joint_error, normal,
+                           wall_x * math.cos(wall_tilt), ke)
+    return SpatialContact(result.converged, result.force, result.tip, result.message)
 
 
 def planar_force_estimate(tube, q1: float, q2: float, q3: float, tip_xy) -> float:
