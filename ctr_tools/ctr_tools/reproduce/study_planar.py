@@ -18,13 +18,14 @@ from dataclasses import dataclass
 from .common import fmt, progress_bar, table
 
 SCENARIOS = ("case1-soft-a", "case1-hard")
-ROTATION_ERRORS_DEG = (0.0, 1.0, 2.0, 5.0)
+ROTATION_ERRORS_DEG = (0.0, 0.1, 0.25, 1.0, 2.0, 5.0)
 WALL_TILT = 0.05           # rad (2.9 deg) out of the plane
 KEYS = ("max_force_error", "rms_force_error", "max_estimation_error", "rms_estimate_error",
         "max_true_force", "max_commanded_force", "contact_time", "saturated",
         "force_ceiling_held", "solver_failures", "wall_time_s")
 #: A force error this many times the planar plant's counts as "the planar loop broke down".
 BREAKDOWN_FACTOR = 10.0
+START_TIME = 1e-9          # s: contact "declared at the start"
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,14 @@ def _prose(name: str, rows: list) -> str:
     else:
         prose.append(f"No plant raised the RMS force error above {BREAKDOWN_FACTOR:g}x the "
                   f"planar plant's.")
+    at_start = [row for row in spatial if row["contact_time"] is not None and
+                row["contact_time"] <= START_TIME and row["max_true_force"] == 0.0]
+    if at_start:
+        prose.append(f"With {', '.join(row['plant'] for row in at_start)} the controller "
+                     f"declared contact at the start, in free space (true force 0 throughout): "
+                     f"the estimate error there is the force read from the free tip alone, "
+                     f"{fmt(_um(at_start[0]['max_estimation_error']))} uN at the smallest of "
+                     f"them.")
     failed = [row["plant"] for row in spatial if not row["force_ceiling_held"]]
     if failed:
         prose.append(f"The force ceiling did not hold with: {', '.join(failed)}.")
