@@ -175,6 +175,7 @@ def soak(minutes, scenario, out, interval=2.0, progress=True, extra_args=()):
         "scenario": scenario, "minutes": minutes, "interval_s": interval,
         "warm_up_s": warm_up, "launcher_exit_code": launcher.returncode,
         "completed": summary.get("completed"),
+        "rate_ok": summary.get("rate_ok"), "ticks": summary.get("steps"),
         "missed_cycles": timing.get("missed_cycles"), "late": timing.get("late"),
         "rate_hz": timing.get("rate"), "rate_requested_hz": timing.get("rate_requested"),
         "latency_p99_s": timing.get("latency_p99"), "latency_max_s": timing.get("latency_max"),
@@ -190,7 +191,8 @@ def soak(minutes, scenario, out, interval=2.0, progress=True, extra_args=()):
 def _human(report):
     lines = [f"soak {report['scenario']} {report['minutes']:g} min: launcher exit "
              f"{report['launcher_exit_code']}, completed {report['completed']}, missed cycles "
-             f"{report['missed_cycles']}, rate {report['rate_hz']} Hz"]
+             f"{report['missed_cycles']} of {report['ticks']}, rate {report['rate_hz']} Hz "
+             f"(rate_ok {report['rate_ok']})"]
     for name, node in report["nodes"].items():
         slope = node["slope_mib_per_min"]
         lines.append(f"  {name:12s} RSS {node['rss_settled_mib']:7.1f} -> "
