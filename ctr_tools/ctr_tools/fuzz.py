@@ -407,9 +407,21 @@ def fuzz(runs, seed=0, jobs=2, budget=Budget(), progress=False):
     report = summarize(outcomes)
     elapsed = time.monotonic() - started
     report.update({"seed": seed, "first_case_seed": seeds[0], "jobs": jobs,
+                   "commit": _commit(),
                    "elapsed_s": elapsed, "budget": {"load_s": budget.load_s,
                                                     "tick_s": budget.tick_s}})
     return report
+
+
+def _commit():
+    """The git commit of the code fuzzed (a case seed replays on the same generator and reader)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def replay(case_seed, budget=Budget()):
