@@ -148,6 +148,7 @@ class SpatialWall:
         number(self.rotation_error, "plant.rotation_error", -MAX_ROTATION_ERROR,
                MAX_ROTATION_ERROR, unit="rad")
         number(self.wall_tilt, "plant.wall_tilt", -MAX_TILT, MAX_TILT, unit="rad")
+        number(self.wall.ke, "environment.ke", *KE_RANGE, unit="N/m")
         if self.wall.friction != 0.0:
             raise InputError("plant.model: spatial takes a frictionless wall; expected "
                              "environment.friction: 0")
@@ -177,7 +178,7 @@ class SpatialWall:
         ``slip_velocity`` is ignored (no friction); ``warm_start`` is the last tick's solution.
         """
         q1, q2, q3 = (float(v) for v in joints)
-        ke = number(self.wall.ke, "ke", *KE_RANGE, unit="N/m")
+        ke = self.wall.ke
         force, guess = 0.0, None
         if isinstance(warm_start, SpatialContactSolution) and warm_start.converged:
             force, guess = warm_start.force, np.array(warm_start.unknowns)
