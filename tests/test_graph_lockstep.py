@@ -1,11 +1,15 @@
 """The whole graph in one process: lockstep reproduces ``ctr sim run``; real time closes the
 loop."""
 
+import numpy as np
 import pytest
 
 from ctr_bringup.inprocess import InProcessGraph
 from ctr_controller.closed_loop import run_scenario
-from ctr_graph import rowlog
+from ctr_controller.scenario import load_scenario
+from ctr_graph import rowlog, topics
+from ctr_graph.pairing import TrackerSchedule
+from ctr_sim.tracker import Tracker
 
 pytestmark = [pytest.mark.ros, pytest.mark.integration]
 
@@ -13,6 +17,8 @@ DURATION = 0.3   # s: the approach, first contact at ~0.12 s, and errors counted
 SUMMARY_KEYS = ("max_force_error", "rms_force_error", "max_position_error",
                 "rms_position_error", "max_estimated_force_error", "max_true_force",
                 "max_commanded_force", "contact_time", "errors_from")
+#: The uncertainty keys of the summary (null in a graph run without the estimate's sigma).
+SENSING_KEYS = ("rms_estimate_error", "coverage_2sigma", "crlb_rms_force", "mismatch_flagged")
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +52,47 @@ def test_lockstep_graph_reproduces_ctr_sim_run(tmp_path, rclpy_context, offline)
     assert log["commanded_force"] == pytest.approx(series["commanded_force_N"], rel=1e-6,
                                                    abs=1e-12)
     assert graph.parameters["simulator"]["mode"] == "lockstep"
+
+
+#: A tracker slower than the loop, late and noisy (with orientation), and the OCT preset
+#: (position only, 200 Hz, 5 ms) with the model-based estimator (its EKF, wall and sigma).
+SLOW_TRACKERS = {
+    "250Hz-proposed": ["tracker.rate=250", "tracker.latency=0.002", "tracker.noise=1e-9",
+                       "tracker.angle_noise=1e-7", "tracker.seed=3"],
+    "oct-model": ["tracker=oct", "estimator.method=model"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(SLOW_TRACKERS))
+def test_lockstep_graph_reproduces_ctr_sim_run_with_a_slow_noisy_tracker(tmp_path,
+                                                                          rclpy_context, name):
+    """Poses only at the tracker's rate: every tick is still answered once, as in ctr sim run,
+    with the estimate's sigma, bound and mismatch flag in the launcher's summary."""
+    scenario = load_scenario("case1-soft-a", SLOW_TRACKERS[name])
+    offline = run_scenario(scenario, DURATION)
+    graph = InProcessGraph(scenario, "lockstep", DURATION, tmp_path, context=rclpy_context)
+    try:
+        assert graph.run(timeout=300), "the lockstep graph did not finish"
+        published = graph.simulator.published
+    finally:
+        graph.close()
+    ticks = int(round(DURATION * scenario.rate))
+    tracker = Tracker(scenario.tracker, 1.0 / scenario.rate)
+    assert published[topics.TIP_POSE] == sum(
+        TrackerSchedule(tracker.period_ticks, tracker.latency_ticks).due(k) for k in range(ticks))
+    assert published[topics.TIP_POSE] < ticks / 3
+    summary = graph.summary()
+    assert summary["steps"] == offline.summary["steps"] == ticks
+    for key in SUMMARY_KEYS + SENSING_KEYS:
+        assert offline.summary[key] is not None, key
+        assert summary[key] == pytest.approx(offline.summary[key], rel=1e-6, abs=1e-12), key
+    log = rowlog.read_row_log(graph.parameters["controller"]["status_log"])
+    series = offline.timeseries
+    for column, offline_column in (("estimated_force", "estimated_force_N"),
+                                   ("commanded_force", "commanded_force_N"),
+                                   ("force_sigma", "force_sigma_N")):
+        assert log[column] == pytest.approx(series[offline_column], rel=1e-6, abs=1e-12), column
+    assert np.any(series["force_sigma_N"] > 0.0)
 
 
 def test_realtime_graph_closes_the_loop(tmp_path, rclpy_context):

@@ -147,7 +147,7 @@ def test_tracker_latency_and_contact_truth(tmp_path, rclpy_context, executor, ma
     plant = scenario.make_plant()           # the simulator's robot (its finer grid)
     free = plant.robot.free_tip(*scenario.initial_joints)
     wall_x = free[0] - 5e-5                 # the tip starts pressed 50 um into the wall
-    _, values = sim_parameters(tmp_path, wall_x=wall_x, tracker_latency=0.003)
+    _, values = sim_parameters(tmp_path, wall_x=wall_x, tracker='{"latency": 0.003}')
     sim, probe = start(rclpy_context, executor, make_node, values)
     try:
         _run_lockstep(executor, probe, spin_until, 6)

@@ -9,10 +9,6 @@
     initial_joints: [0.01, -0.3, 0.02]               # q1 m, q2 rad, q3 m
     joint_limits: [0.0, 0.02, -1.0, 0.5, 0.01, 0.027]  # (low, high) of q1, q2, q3
     servo_time_constant: 0.001      # s, first-order lag of the joint servos
-    tracker_noise: 0.0              # m, std dev of the tracked tip's X and Y
-    tracker_angle_noise: 0.0        # rad
-    tracker_latency: 0.0            # s
-    seed: 0
     rate: 1000.0                    # Hz, tick rate
     mode: realtime                  # realtime | lockstep
     duration: 0.0                   # s of simulated time, 0: until stopped

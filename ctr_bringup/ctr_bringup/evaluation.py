@@ -20,6 +20,10 @@ from ctr_graph import rowlog
 TRUTH_FIELDS = ("stamp_ns", "true_force", "true_tip_y", "plant_in_contact")
 STATUS_FIELDS = ("stamp_ns", "desired_force", "estimated_force", "commanded_force",
                  "desired_position", "phase", "limits", "ke_estimate", "architecture")
+#: Optional status fields -> series columns: the estimate's uncertainty (a source without them,
+#: e.g. an older bag, gives a series without them: their summary keys are then None).
+SENSING_FIELDS = {"force_sigma": "force_sigma_N", "force_bound": "force_bound_N",
+                  "mismatch": "mismatch"}
 
 
 @dataclass
@@ -57,9 +61,9 @@ def join_ticks(truth: dict, status: dict, contact_time: float | None = None
     """The :class:`Evaluation` of the ticks that have both a truth row and a status.
 
     ``truth`` and ``status`` map the names of :data:`TRUTH_FIELDS` and :data:`STATUS_FIELDS`
-    to one value per row. ``contact_time``: the first contact as the controller announced it
-    (``/ctr/contact_time``); default the first status in the ``contact`` phase. None when no
-    tick has both.
+    (and of :data:`SENSING_FIELDS`, optional) to one value per row. ``contact_time``: the
+    first contact as the controller announced it (``/ctr/contact_time``); default the first
+    status in the ``contact`` phase. None when no tick has both.
     """
     truth_stamps = np.asarray(truth["stamp_ns"], dtype=np.int64)
     truth_row = {int(stamp): i for i, stamp in enumerate(truth_stamps)}
@@ -80,6 +84,8 @@ def join_ticks(truth: dict, status: dict, contact_time: float | None = None
               "desired_position_m": column("desired_position"),
               "position_m": np.asarray(truth["true_tip_y"], dtype=float)[at],
               "plant_in_contact": np.asarray(truth["plant_in_contact"], dtype=float)[at]}
+    series.update({name: column(field) for field, name in SENSING_FIELDS.items()
+                   if field in status})
     phases = [status["phase"][i] for i in rows]
     if contact_time is None:
         first = next((k for k, phase in enumerate(phases) if phase == "contact"), None)
@@ -97,7 +103,8 @@ def from_logs(truth_file, status_files, contact_time: float | None = None) -> Ev
     logs = [rowlog.read_row_log(path) for path in status_files if Path(path).exists()]
     if not logs:
         return None
-    status = {field: [value for log in logs for value in log[field]] for field in STATUS_FIELDS}
+    fields = STATUS_FIELDS + tuple(f for f in SENSING_FIELDS if all(f in log for log in logs))
+    status = {field: [value for log in logs for value in log[field]] for field in fields}
     status["stamp_ns"] = np.asarray(status["stamp_ns"], dtype=np.int64)
     return join_ticks(truth, status, contact_time)
 

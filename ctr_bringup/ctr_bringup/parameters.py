@@ -1,11 +1,13 @@
 """The parameters of a launched run: one ROS parameter file per node, from the scenario.
 
-The simulator gets the plant's physics, the estimator the PRB file and method, the controller the
-scenario itself (written out with absolute paths); the start gate's counts come from the graph's
+The simulator gets the plant's physics (tube, wall, tracker), the estimator the PRB file, method,
+estimator options and the tracker's timing, the controller the scenario itself (written out
+with absolute paths); the start gate's counts come from the graph's
 wiring (``ctr_graph.topics``).
 """
 from __future__ import annotations
 
+import json
 import random
 import socket
 import sys
@@ -83,8 +85,11 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
     from ctr_estimator.prb_io import save_prb
 
     run_dir = Path(run_dir)
-    tube_file = run_dir / "tube.yaml"
+    tube_file = run_dir / "tube.yaml"               # the model's tube
     _dump_yaml(tube_file, scenario.tube.to_dict())
+    plant_tube_file = run_dir / "plant_tube.yaml"   # EI and precurvature scaled (``plant``)
+    _dump_yaml(plant_tube_file, scenario.plant_tube().to_dict())
+    tracker = json.dumps(scenario.tracker.as_dict())
     prb_file = scenario.prb_file
     if prb_file is None:  # fitted on load: save it so both nodes use the same model
         prb_file = run_dir / "prb.yaml"
@@ -98,12 +103,10 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
     subscriptions = topics.required_subscriptions(mode, recording, monitored, composed)
     limits = [float(v) for v in scenario.joint_limits.ravel()]
     simulator = {
-        "tube_file": str(tube_file), "wall_x": float(scenario.wall_x), "ke": float(scenario.ke),
+        "tube_file": str(plant_tube_file), "wall_x": float(scenario.wall_x),
+        "ke": float(scenario.ke), "tracker": tracker, "wall": json.dumps(wall_options(scenario)),
         "initial_joints": [float(v) for v in scenario.initial_joints],
         "servo_time_constant": float(scenario.servo_time_constant), "joint_limits": limits,
-        "tracker_noise": float(scenario.tracker_noise),
-        "tracker_angle_noise": float(scenario.tracker_angle_noise),
-        "tracker_latency": float(scenario.tracker_latency), "seed": int(scenario.seed),
         "rate": float(scenario.rate), "mode": mode, "duration": float(duration),
         "required_subscriptions": [f"{t}={n}" for t, n in subscriptions.items()],
         "required_publishers": [f"{t}=1" for t in topics.LOOP_OUTPUTS],
@@ -111,7 +114,9 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "truth_log": str(run_dir / "truth.log")}
     estimator = {
         "prb_file": str(Path(prb_file).resolve()), "method": scenario.estimator_method,
-        "eta": float(scenario.eta), "mode": mode,
+        "eta": float(scenario.eta), "mode": mode, "tracker": tracker,
+        "rate": float(scenario.rate), "tube_file": str(tube_file),
+        "estimator_options": json.dumps(estimator_options(scenario)),
         "warmup_q3": float(scenario.initial_joints[2]), "use_sim_time": lockstep,
         "stats_file": str(run_dir / "estimator.json")}
     controller = {
@@ -121,6 +126,39 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "status_log": str(run_dir / "controller.0.log")}
     derived = {"simulator": simulator, "estimator": estimator, "controller": controller}
     return {name: {**config_parameters(name), **values} for name, values in derived.items()}
+
+
+def wall_options(scenario) -> dict:
+    """The fields of the scenario's wall besides its position and stiffness (ctr_sim.wall.Wall,
+    as ``Scenario.wall`` builds it), for the simulator's ``wall`` parameter."""
+    amplitude, frequency = (float(v) for v in scenario.wall_motion)
+    return {"friction": float(scenario.friction), "amplitude": amplitude,
+            "frequency": frequency, "normal_angle": float(scenario.normal_angle),
+            "reference_y": float(scenario.free_tip()[1])}
+
+
+def estimator_options(scenario) -> dict:
+    """Keyword arguments of the scenario's estimator besides its model and method
+    (``Scenario.make_estimator``), for the estimator node: a lower package than the scenario's,
+    it builds the estimator from them (``EstimatorNode``, parameter ``estimator_options``)."""
+    noise = [float(scenario.noise[0]), scenario.noise[1]]
+    if scenario.estimator_method == "model":
+        tracker_rate = scenario.tracker.rate
+        known = scenario.ke_guess is None
+        return {"ke": float(scenario.ke if known else scenario.ke_guess), "ke_known": known,
+                "noise": noise, "contact_threshold": float(scenario.contact_threshold),
+                "touchdown_confidence": float(scenario.touchdown_confidence),
+                "sample_rate": float(scenario.rate if tracker_rate is None else
+                                     min(tracker_rate, scenario.rate)),
+                "mismatch_window": float(scenario.mismatch_window),
+                "wall_drift": float(scenario.wall_drift)}
+    options = {"noise": noise, "bandwidth": scenario.bandwidth, "rate": float(scenario.rate)}
+    if scenario.point_contact:
+        options["point_contact"] = True
+        if scenario.tracker_noise > 0.0 and scenario.tracker_angle_noise > 0.0:
+            options["tracker_noise"] = [float(scenario.tracker_noise),
+                                        float(scenario.tracker_angle_noise)]
+    return options
 
 
 def write_parameter_files(parameters, run_dir, run_id: str = ""):

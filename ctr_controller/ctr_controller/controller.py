@@ -282,7 +282,7 @@ class HybridController:
         if isinstance(sensed, ControlStep):
             return sensed
         self._update_phase(time, sensed.tip_world[0], sensed.normal_force, sensed.sigma,
-                           tracked_fresh or estimate is not None)
+                           tracked_fresh)
         in_contact = self.phase == "contact"
         self._update_environment(sensed, in_contact)
         active_limits = []

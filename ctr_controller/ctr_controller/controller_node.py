@@ -4,12 +4,14 @@ Inputs: ``/ctr/wrench_estimate`` (the estimator's wrench and stiffness), ``/ctr/
 ``/ctr/joint_states`` and ``/ctr/reference``; never the evaluation-only truth. Outputs:
 ``/ctr/joint_setpoint`` (stamped with the tick it answers) and ``/ctr/controller_status``.
 
-A control step answers the newest joint reading's tick T once, when the estimate of the pose
-tracked at T has arrived with that pose (paired by tick, ``ctr_graph.pairing``: the estimate's
-stamp s must satisfy s <= T <= s + tracker latency; never the latest of anything), and calls
-``HybridController.step(tick time, joints, tracked tip, estimate, tracked_time=pose stamp)``,
-exactly as ``ctr_controller.closed_loop`` does. In lockstep mode, a tick whose estimate cannot
-come (no estimator publishes) is answered with a hold at once.
+A control step answers the newest joint reading's tick T once, when the estimate answering T
+has arrived (the estimator sends one per tick with the pose it read, its stamp and whether the
+tracker delivered it at T; paired by ``WrenchEstimate.tick``, ``ctr_graph.pairing``, never the
+latest of anything), and calls ``HybridController.step(tick time, joints, tracked tip,
+estimate, tracked_time=pose stamp, tracked_fresh=fresh)`` with the estimate's uncertainty,
+bound, mismatch flag and (``model``) identified wall, exactly as ``ctr_controller.closed_loop``
+does; a tick without a new tracker sample is answered as that loop answers it. In lockstep
+mode, a tick whose estimate cannot come (no estimator publishes) is answered with a hold at once.
 
 Safety on the graph:
 
@@ -23,7 +25,8 @@ Safety on the graph:
   (given by the launcher when it restarts a controller) keeps the scenario's time base.
 - ``/ctr/reference`` and ``/ctr/set_reference`` override the scenario: ``desired_force`` (NaN:
   the scenario's) always, the position fields only with ``header.frame_id: world`` (a position
-  needs a frame). A reference outside the limits is refused with the reason.
+  needs a frame). A reference outside the limits or, for a position, outside the free tip's
+  reachable Y range (``HybridController.reachable_y``) is refused with the reason.
 """
 import json
 import math
@@ -93,11 +96,11 @@ class ControllerNode(Node):
         self.rate = self.scenario.rate
 
         self.joints = None          # (stamp s, ndarray (3,), arrival perf_counter)
-        self.poses = {}             # stamp ns -> (stamp s, ndarray (3,))
-        self.pose_limit = POSE_KEEP if self.mode == "realtime" else topics.LOCKSTEP_DEPTH
         self.newest_pose = -math.inf
         self.newest_estimate = -math.inf
-        self.pairing = TickPairing(self.scenario.tracker_latency, keep=self.pose_limit)
+        # an estimate carries the tick it answers: paired exactly (no latency window)
+        self.pairing = TickPairing(0.0, keep=POSE_KEEP if self.mode == "realtime" else
+                                   topics.LOCKSTEP_DEPTH)
         self.last_answer = -math.inf
         self.last_setpoint = None   # the last answer, as sent
         self.started = False
@@ -107,6 +110,7 @@ class ControllerNode(Node):
         self.bad_input = runtime.BadInputGuard(self, self.counts)
         self.foreign = ForeignWatch(self, (topics.WRENCH_ESTIMATE, topics.TIP_POSE))
         self.latencies = runtime.LatencyHistogram()   # joint reading in -> setpoint out
+        self.position_only = self.scenario.tracker.position_only
         self.log = rowlog.RowLog(rowlog.STATUS_LOG, status_file,
                                  names={"phase": PHASES, "limits": LIMITS,
                                         "architecture": ARCHITECTURES})
@@ -173,34 +177,29 @@ class ControllerNode(Node):
         self._try_step()
 
     def on_pose(self, data):
+        """Only the age of the tracked pose (stale-input holds): the step takes the pose its
+        estimate was made from, which comes with the estimate."""
         decoded = self.bad_input.decode("a tip pose", wire.decode_planar_pose,
-                                        self.pose_wire, data, topics.WORLD_FRAME)
+                                        self.pose_wire, data, topics.WORLD_FRAME,
+                                        self.position_only)
         if decoded is None:
             return
-        sec, nanosec, x, y, theta = decoded
-        seconds = wire.stamp_seconds(sec, nanosec)
-        self.newest_pose = max(self.newest_pose, seconds)
-        self.poses[wire.stamp_ns(sec, nanosec)] = (seconds, np.array([x, y, theta]))
-        if len(self.poses) > self.pose_limit:
-            del self.poses[min(self.poses)]
-        self._try_step()
+        self.newest_pose = max(self.newest_pose, wire.stamp_seconds(*decoded[:2]))
 
     def on_estimate(self, data):
         values = self.estimate_wire.unpack(data)
         if values is None:   # another layout (e.g. another method's name): the slow way
             from rclpy.serialization import deserialize_message
 
-            msg = deserialize_message(data, WrenchEstimate)
-            values = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.force_x, msg.force_y,
-                      msg.torque_z, *msg.stiffness, msg.dx, msg.dy, msg.dtheta, msg.q3,
-                      msg.iterations)
-        numbers = np.array(values[2:-1])
-        if not np.all(np.isfinite(numbers)):
+            values = wire.wrench_estimate_values(deserialize_message(data, WrenchEstimate))
+        decoded = estimate_of(values, self.scenario.estimator_method)
+        if decoded is None:
             self.bad_input.drop("a non-finite wrench estimate")
             return
         sec, nanosec = values[0], values[1]
         self.newest_estimate = max(self.newest_estimate, wire.stamp_seconds(sec, nanosec))
-        self.pairing.add_estimate(wire.stamp_ns(sec, nanosec), (numbers, values[-1]))
+        tick = wire.WRENCH_ESTIMATE_FIELDS.index("tick.sec")
+        self.pairing.add_estimate(wire.stamp_ns(values[tick], values[tick + 1]), decoded)
         self._try_step()
 
     # -- the step -------------------------------------------------------------------------------
@@ -214,38 +213,32 @@ class ControllerNode(Node):
         """Answer the newest tick once its estimate and that estimate's pose are here."""
         if not self.started:
             return
-        if self.pairing.take_repeat(usable=self._has_pose):   # a start-up repeat: same answer
+        if self.pairing.take_repeat():   # a start-up repeat: same answer
             self.setpoint_pub.publish(self.last_setpoint)
             return
-        match = self.pairing.match(usable=self._has_pose)
+        match = self.pairing.match()
         if match is None:
             return
-        tick_ns, (tick, joints, arrival), key, (numbers, iterations) = match
-        pose = self.poses[key]
-        for old in [k for k in self.poses if k < key]:
-            del self.poses[old]
-        estimate = Estimate(numbers[0:3], numbers[3:12].reshape(3, 3), numbers[12:15], True, "",
-                            self.scenario.estimator_method, iterations)
+        _, (tick, joints, arrival), _, (estimate, pose_time, pose, fresh) = match
         if self.holding or self.counts["steps"] == 0:
-            self._ramp_in(tick, joints, pose[1], estimate)
+            self._ramp_in(tick, joints, pose, estimate)
         had_contact = self.controller.contact_time is not None
-        step = self.controller.step(tick, joints, pose[1], estimate=estimate,
-                                    tracked_time=pose[0])
+        step = self.controller.step(tick, joints, pose, estimate=estimate,
+                                    tracked_time=pose_time, tracked_fresh=fresh)
         self.counts["steps"] += 1
         if not had_contact and self.controller.contact_time is not None:
             sec, nanosec = wire.split_time(self.controller.contact_time)
             self.contact_pub.publish(Time(sec=sec, nanosec=nanosec))
         self._publish(step, tick, arrival, stale=False)
 
-    def _has_pose(self, stamp_ns):
-        return stamp_ns in self.poses
-
     def _ramp_in(self, tick, joints, tip, estimate):
         """Start a ramp from the present force and position (after a (re)start or a hold)."""
         force = float(-world_force(joints[1], estimate.wrench)[0])
         how = "resumed after a hold" if self.holding else "started"
         self.holding = False
-        if force < self.controller.contact_threshold:
+        # in contact only when noise cannot explain the force (the touch-down test's z)
+        doubt = self.controller.touchdown.confidence * estimate.normal_force_sigma(joints[1])
+        if force - doubt < self.controller.contact_threshold:
             self.get_logger().info(f"t = {tick:.4f} s: {how}, not in contact")
             return      # before contact the approach phase holds the reference anyway
         contact_time = self.controller.contact_time
@@ -283,7 +276,8 @@ class ControllerNode(Node):
                      estimated_force=step.estimated_force, commanded_force=step.commanded_force,
                      desired_position=step.desired_position, phase=step.phase,
                      limits=step.active_limits, ke_estimate=step.ke_estimate,
-                     architecture=self.controller.architecture)
+                     architecture=self.controller.architecture, force_sigma=step.force_sigma,
+                     force_bound=step.force_bound, mismatch=step.mismatch)
 
     def _publish_status(self, step, sec, nanosec, stale, latency):
         status = self.status_msg
@@ -325,6 +319,11 @@ class ControllerNode(Node):
             position = None
             if frame == topics.WORLD_FRAME and not math.isnan(msg.desired_position):
                 checked = Reference.checked(0.0, 0.0, msg.desired_position, msg.desired_velocity)
+                low, high = self.controller.reachable_y()
+                if not low <= checked.desired_position <= high:
+                    raise InputError(f"desired_position: expected inside the reachable "
+                                     f"workspace [{low:.6g}, {high:.6g}] m (world Y), got "
+                                     f"{checked.desired_position!r}")
                 position = (checked.desired_position, checked.desired_velocity)
         except InputError as err:
             self.counts["references_refused"] += 1
@@ -406,6 +405,36 @@ class ControllerNode(Node):
                 json.dump(stats, stream, indent=1)
         self.log.close()
         self.destroy_node()
+
+
+#: Fields of a WrenchEstimate that must be finite, as for HybridController.step (angles may be
+#: NaN: a position-only tracker; a NaN sigma is the controller's "uncertain" hold).
+FINITE_FIELDS = ("force_x", "force_y", "torque_z", *(f"stiffness[{i}]" for i in range(9)),
+                 "q3", "tip_x", "tip_y")
+
+
+def estimate_of(values, method):
+    """(Estimate, pose time s, tracked pose, fresh) of WrenchEstimate values
+    (``ctr_graph.wire.WRENCH_ESTIMATE_FIELDS``), or None when a number is not finite."""
+    field = dict(zip(wire.WRENCH_ESTIMATE_FIELDS, values))
+    if not np.all(np.isfinite([field[name] for name in FINITE_FIELDS])):
+        return None
+
+    def array(*names):
+        return np.array([field[name] for name in names], dtype=float)
+
+    model, bound = field["model_state"], field["force_bound"]
+    estimate = Estimate(
+        array("force_x", "force_y", "torque_z"),
+        array(*(f"stiffness[{i}]" for i in range(9))).reshape(3, 3),
+        array("dx", "dy", "dtheta"), True, "", method, int(field["iterations"]),
+        covariance=array(*(f"covariance[{i}]" for i in range(9))).reshape(3, 3),
+        normal_sigma=float(field["force_sigma"]), bound=None if bound < 0.0 else float(bound),
+        mismatch=bool(field["mismatch"]),
+        tip_world=array("model_tip_x", "model_tip_y", "model_tip_theta") if model else None,
+        wall=(float(field["wall_x"]), float(field["wall_compliance"])) if model else None)
+    pose_time = wire.stamp_seconds(field["header.stamp.sec"], field["header.stamp.nanosec"])
+    return estimate, pose_time, array("tip_x", "tip_y", "tip_theta"), bool(field["fresh"])
 
 
 def main(args=None):

@@ -1,11 +1,16 @@
 """The estimator node: the tip wrench from the tracked tip pose (``ctr_estimator.ForceEstimator``).
 
-For every ``/ctr/tip_pose`` it takes the joint reading at the time the pose was true (the tracker
-is late: the joints of that tick, as the controller pairs them), puts the pose into the tube base
-frame, and publishes the estimate three ways, all stamped with the pose's stamp:
+For every control tick (``/ctr/joint_states``) it calls ``ForceEstimator.observe`` as the closed
+loop of ``ctr sim run`` does: the newest tracked pose (``/ctr/tip_pose``) with the joint reading
+of the time that pose was true (the tracker is late), put into the tube base frame, and
+``fresh`` when the tracker delivered that pose at this tick. ``ctr launch`` gives it the
+scenario's estimator (``estimator_options``: noise model, bandwidth, ``model``'s wall filter) and
+the tracker's timing (``ctr_graph.pairing.TrackerSchedule``): a tick on which a frame is due
+waits for it; the other ticks re-read the last pose. Each estimate goes out three ways:
 
-- ``/ctr/wrench_estimate`` (ctr_interfaces/WrenchEstimate): wrench, stiffness, deflection, for
-  the controller;
+- ``/ctr/wrench_estimate`` (ctr_interfaces/WrenchEstimate): wrench, stiffness, deflection, the
+  covariance, normal-force sigma, bound and mismatch flag, the pose used and the tick it
+  answers, for the controller (stamped with the pose's time; ``tick``: the joint reading's);
 - ``/ctr/estimated_wrench`` (geometry_msgs/WrenchStamped, ``tube_base``): force x, y, torque z;
 - ``/ctr/tip_deflection`` (ctr_interfaces/TipDeflection, ``tube_base``).
 
@@ -13,7 +18,8 @@ A pose waits until the joint reading of its time has arrived, so the pairing doe
 which message the middleware delivers first. An invalid estimate (a solver that did not converge,
 an exposed length outside the PRB model) is not published: it is counted and warned about once.
 ``/ctr/estimator/rezero`` (std_srvs/Trigger) takes the current deflection as the new zero (a
-tare). The node holds no other state: a restarted estimator picks up where the old one stopped.
+tare). A deflection method holds no other state (a restarted estimator picks up where the old
+one stopped); ``model`` and a ``bandwidth`` filter start over.
 """
 import json
 import time
@@ -27,11 +33,17 @@ from std_srvs.srv import Trigger
 
 from ctr_graph import diagnostics, runtime, topics, wire
 from ctr_graph.isolation import ForeignWatch
+from ctr_graph.pairing import TrackerSchedule
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
+from ctr_sim.plant_spec import named_or_mapping
 from ctr_sim.robot import world_to_base
+from ctr_sim.tracker import Tracker, tracker_model
+from ctr_sim.tube import load_tube
 from ctr_sim.validate import InputError
 
 from .estimator import METHODS, ForceEstimator
+from .model_based import ModelBasedEstimator
+from .prb_io import load_prb
 
 JOINT_HISTORY = 256  # joint readings kept for pairing with delayed poses (0.26 s at 1 kHz)
 
@@ -47,18 +59,21 @@ class EstimatorNode(Node):
         prb_file = declare("prb_file", "", "PRB model YAML (ctr prb fit -o)")
         if not prb_file:
             raise InputError("parameter prb_file: required (a PRB model YAML, ctr prb fit -o)")
-        self.method = declare("method", "proposed", "estimation method", choices=METHODS)
+        self.method = declare("method", "proposed", "estimation method",
+                              choices=METHODS + ("model",))
         eta = declare("eta", 0.5, "tuning variable of Eq. (3.6)", low=-10.0, high=10.0)
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
         warmup_q3 = declare("warmup_q3", 0.0, "exposed length to prepare at start, 0: none",
                             low=0.0, high=1.0, unit="m")
         self.stats_file = declare("stats_file", "", "write run statistics (JSON) here on exit")
-        self.estimator = ForceEstimator.from_yaml(prb_file, method=self.method, eta=eta)
-        if warmup_q3 > 0.0:  # per-length caches and compiled kernels before the first tick
+        self._build_estimator(declare, prb_file, eta)
+        if warmup_q3 > 0.0 and self.method != "model":  # caches and kernels before tick 0
             self.estimator.estimate(self.estimator.unloaded_tip(warmup_q3), warmup_q3)
 
         self.joints = deque(maxlen=JOINT_HISTORY)   # (stamp s, ndarray (3,))
+        self.ticks = deque(maxlen=JOINT_HISTORY)    # (stamp, stamp s, joints) to estimate
         self.poses = deque(maxlen=1 if self.mode == "realtime" else topics.LOCKSTEP_DEPTH)
+        self.pose = None                            # the last frame taken: (s, stamp, pose)
         self.last_estimate = None
         self.offset = np.zeros(3)                   # deflection taken as zero (rezero)
         self.last_deflection = None
@@ -93,6 +108,33 @@ class EstimatorNode(Node):
         self.get_logger().info(f"{self.method} estimator (eta = {eta:g}) on {prb_file}, "
                                f"{self.mode}")
 
+    def _build_estimator(self, declare, prb_file, eta):
+        """The estimator (``estimator_options``: the scenario's, as ``ctr launch`` writes them)
+        and the tracker's timing (``tracker``, ``rate``)."""
+        options = declare("estimator_options", "{}", "JSON keyword arguments of the estimator "
+                          "(ForceEstimator, or ModelBasedEstimator for method model)")
+        tracker = declare("tracker", "", "the tracker (ctr_sim.tracker): a preset name or JSON "
+                          "mapping of its fields; empty: a sample every tick, no latency")
+        self.rate = declare("rate", 1000.0, "control tick rate", low=1.0, high=10000.0,
+                            unit="Hz")
+        tube_file = declare("tube_file", "", "the model's tube (method model)")
+        try:
+            options = json.loads(options)
+        except ValueError as err:
+            raise InputError(f"parameter estimator_options: not JSON ({err})") from None
+        if self.method == "model":
+            if not tube_file:
+                raise InputError("parameter tube_file: required for method model")
+            self.estimator = ModelBasedEstimator(load_tube(tube_file), **options)
+        else:
+            self.estimator = ForceEstimator(load_prb(prb_file), method=self.method, eta=eta,
+                                            **options)
+        model = tracker_model(named_or_mapping(tracker, "tracker"))
+        schedule = Tracker(model, 1.0 / self.rate)
+        self.schedule = TrackerSchedule(schedule.period_ticks, schedule.latency_ticks,
+                                        model.dropout > 0.0)
+        self.position_only = model.position_only
+
     # -- inputs ---------------------------------------------------------------------------------
     def on_joints(self, data):
         decoded = self.bad_input.decode("a joint state", wire.decode_joint_state,
@@ -103,9 +145,11 @@ class EstimatorNode(Node):
         seconds = wire.stamp_seconds(sec, nanosec)
         if self.joints and seconds < self.joints[-1][0]:  # time went back: a new run
             self.joints.clear()
+            self.ticks.clear()
             self.poses.clear()
-            self.last_estimate = None
+            self.pose = self.last_estimate = None
         self.joints.append((seconds, values))
+        self.ticks.append(((sec, nanosec), seconds, values))
         self._process()
 
     def on_pose(self, data):
@@ -113,13 +157,13 @@ class EstimatorNode(Node):
             self.counts["foreign"] += 1
             return
         decoded = self.bad_input.decode("a tip pose", wire.decode_planar_pose,
-                                        self.pose_wire, data, topics.WORLD_FRAME)
+                                        self.pose_wire, data, topics.WORLD_FRAME,
+                                        self.position_only)
         if decoded is None:
             return
         sec, nanosec, x, y, theta = decoded
         self.counts["poses"] += 1
-        self.poses.append((wire.stamp_seconds(sec, nanosec), (sec, nanosec),
-                           np.array([x, y, theta])))
+        self.poses.append((wire.stamp_seconds(sec, nanosec), (sec, nanosec), (x, y, theta)))
         self._process()
 
     def _joints_at(self, stamp):
@@ -132,20 +176,47 @@ class EstimatorNode(Node):
         return None
 
     def _process(self):
-        """Estimate every waiting pose whose joint reading has arrived."""
-        while self.poses and self.joints and self.joints[-1][0] >= self.poses[0][0] - 1e-9:
-            seconds, stamp, pose = self.poses.popleft()
-            joints = self._joints_at(seconds)
-            if joints is not None:
-                self._estimate(stamp, pose, joints)
+        """Estimate every waiting tick whose frame (if one is due) and its joints are here.
+
+        In real time a tick whose frame has not come when the next tick's joints arrive re-reads
+        the last pose (the frame is late or lost); in lockstep it waits (nothing else comes)."""
+        while self.ticks:
+            stamp, seconds, joints = self.ticks[0]
+            fresh = False
+            index = 0 if self.rate is None else int(round(seconds * self.rate))
+            if self.schedule.due(index):
+                frame = self._take_frame()
+                if frame is None and (self.mode == "lockstep" or len(self.ticks) == 1):
+                    return
+                if frame is not None:
+                    fresh = self.schedule.fresh(frame, self.pose)
+                    self.pose = frame
+            self.ticks.popleft()
+            if self.pose is None:
+                continue        # no pose yet: nothing to estimate from
+            paired = self._joints_at(self.pose[0])
+            if paired is not None:
+                self._estimate(stamp, joints, paired, fresh)
+
+    def _take_frame(self):
+        """The next tracker frame whose joint reading has arrived, or None."""
+        if not self.poses or self.joints[-1][0] < self.poses[0][0] - 1e-9:
+            return None
+        if self.mode == "realtime":     # only the newest frame matters
+            frame = self.poses[-1]
+            self.poses.clear()
+            return frame
+        return self.poses.popleft()
 
     # -- the estimate ---------------------------------------------------------------------------
-    def _estimate(self, stamp, tip_world, joints):
+    def _estimate(self, tick, joints, paired, fresh):
         started = time.perf_counter()
-        q3 = float(joints[2])
-        tip_base = world_to_base(joints, tip_world) - self.offset
+        _, stamp, tip_world = self.pose
+        q3 = float(paired[2])
+        tip_base = world_to_base(paired, np.array(tip_world)) - self.offset
         try:
-            estimate = self.estimator.estimate(tip_base, q3, warm_start=self.last_estimate)
+            estimate = self.estimator.observe(joints, paired, tip_base, fresh,
+                                              warm_start=self.last_estimate)
         except InputError as err:  # e.g. q3 outside the PRB model's lengths
             self.counts["invalid"] += 1
             self.get_logger().warning(f"no estimate: {err} (said once)", once=True)
@@ -160,7 +231,8 @@ class EstimatorNode(Node):
         dx, dy, dtheta = (float(v) for v in estimate.deflection)
         self.estimate_pub.publish(self.estimate_wire.pack(   # the controller's input first
             *stamp, fx, fy, torque, *(float(k) for k in estimate.stiffness.ravel()), dx, dy,
-            dtheta, q3, int(estimate.iterations)))
+            dtheta, q3, int(estimate.iterations), *tick, bool(fresh), *tip_world,
+            *uncertainty_values(estimate, float(paired[1]))))
         self.wrench_pub.publish(self.wrench_wire.pack(*stamp, fx, fy, torque))
         self.deflection_pub.publish(self.deflection_wire.pack(*stamp, dx, dy, dtheta))
         self.counts["estimates"] += 1
@@ -194,6 +266,17 @@ class EstimatorNode(Node):
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)
         self.destroy_node()
+
+
+def uncertainty_values(estimate, q2):
+    """The WrenchEstimate fields after the pose (ctr_graph.wire.WRENCH_ESTIMATE_FIELDS) of an
+    estimate at shaft angle ``q2``: covariance, sigma, bound (-1: none), mismatch, model state."""
+    bound = -1.0 if estimate.bound is None else float(estimate.bound)
+    model = estimate.tip_world is not None and estimate.wall is not None
+    tip, wall = (estimate.tip_world, estimate.wall) if model else ((0.0,) * 3, (0.0, 0.0))
+    return (*(float(v) for v in np.ravel(estimate.covariance)),
+            estimate.normal_force_sigma(q2), bound, bool(estimate.mismatch), model,
+            *(float(v) for v in tip), *(float(v) for v in wall))
 
 
 def main(args=None):

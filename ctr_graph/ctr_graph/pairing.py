@@ -7,6 +7,10 @@ answered with an estimate of stamp s only when s <= T <= s + latency: :class:`Ti
 the joint readings and estimates that arrived and gives, for the newest joint reading not
 answered yet, the newest estimate inside that window. Each tick is answered at most once, each
 estimate used at most once; estimates too old for any tick still to come are dropped and counted.
+
+A tracker slower than the loop delivers a pose only on some ticks (:class:`TrackerSchedule`);
+the estimator then publishes one estimate per tick, stamped with the tick it answers
+(``WrenchEstimate.tick``), and the controller pairs by that stamp exactly (a zero latency).
 """
 from __future__ import annotations
 
@@ -94,3 +98,33 @@ class TickPairing:
                 if entry[0] + self.latency_ns + STAMP_SLACK_NS >= tick_ns]
         self.dropped += len(self.estimates) - len(keep)
         self.estimates = deque(keep, maxlen=self.estimates.maxlen)
+
+
+class TrackerSchedule:
+    """The ticks on which the simulated tracker sends a frame (``ctr_sim.tracker.Tracker``).
+
+    A sample is taken every ``period_ticks`` ticks and sent ``latency_ticks`` later; tick 0
+    always brings one (the robot rests before the start: the first reading is its pose). A
+    lost sample (``lossy``) goes out as the tracker's last frame again (same stamp and pose),
+    so a consumer knows on which ticks a frame is due without waiting on a timeout.
+    """
+
+    def __init__(self, period_ticks: int = 1, latency_ticks: int = 0, lossy: bool = False):
+        if period_ticks < 1 or latency_ticks < 0:
+            raise ValueError(f"period_ticks >= 1 and latency_ticks >= 0 expected, got "
+                             f"{period_ticks!r}, {latency_ticks!r}")
+        self.period_ticks = int(period_ticks)
+        self.latency_ticks = int(latency_ticks)
+        self.lossy = bool(lossy)
+
+    def due(self, tick_index: int) -> bool:
+        """True when a frame goes out at tick ``tick_index`` (0, 1, ...)."""
+        late = tick_index - self.latency_ticks
+        return tick_index == 0 or (late >= 0 and late % self.period_ticks == 0)
+
+    def fresh(self, frame, last_frame) -> bool:
+        """True when ``frame`` (stamp and pose) is a new sample, not a lost one's repeat.
+
+        A noise-free lossy tracker's sample equal to the last (same stamp, same pose: only the
+        first sample, sent again after the latency) counts as a repeat."""
+        return not self.lossy or last_frame is None or frame != last_frame

@@ -31,8 +31,11 @@ TRUTH_LOG = LogSchema(("stamp_ns", "true_force", "true_tip_x", "true_tip_y", "pl
                        "solver_ok", "q1", "q2", "q3", "setpoint_q1", "setpoint_q2",
                        "setpoint_q3"))
 #: The controller's log: its reference, estimate and command for each tick it answered.
+#: ``force_sigma`` and ``force_bound`` (N; NaN: no bound) and ``mismatch`` (0/1) are the
+#: estimate's uncertainty as the controller used it.
 STATUS_LOG = LogSchema(("stamp_ns", "desired_force", "estimated_force", "commanded_force",
-                        "desired_position", "phase", "limits", "ke_estimate", "architecture"),
+                        "desired_position", "phase", "limits", "ke_estimate", "architecture",
+                        "force_sigma", "force_bound", "mismatch"),
                        coded=("phase", "architecture"), flags=("limits",))
 
 

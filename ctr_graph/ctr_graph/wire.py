@@ -18,7 +18,15 @@ import sys
 
 from rclpy.serialization import deserialize_message, serialize_message
 
-_KINDS = {float: "<d", int: "<I"}
+_KINDS = {float: "<d", int: "<I", bool: "<?"}
+
+
+def _sentinel(kind, i):
+    """A value of field ``i`` whose byte pattern occurs nowhere else in the message (None for a
+    bool: one byte cannot be told apart, it is found by flipping it)."""
+    if kind is bool:
+        return None
+    return 1234567.0 + 0.001 * (i + 1) if kind is float else 0x5A3C0000 + i
 
 
 @contextlib.contextmanager
@@ -69,8 +77,9 @@ class Layout:
     template : message
         A message with the constant parts (frame, names, sequence lengths) set.
     fields : sequence of str
-        Dotted paths of float64, int32 or uint32 fields (``header.stamp.sec`` is int32 but holds
-        non-negative times here and is packed as unsigned), in the order of pack/unpack values.
+        Dotted paths of float64, int32, uint32 or bool fields (``header.stamp.sec`` is int32 but
+        holds non-negative times here and is packed as unsigned), in the order of pack/unpack
+        values.
     readable : bool
         False for a layout only ever packed: skips finding the padding, which :meth:`unpack`
         needs (costly for big messages).
@@ -84,24 +93,17 @@ class Layout:
         for i, path in enumerate(self.fields):
             parent, key = _resolve(template, path)
             current = parent[key] if isinstance(key, int) else getattr(parent, key)
-            kind = float if isinstance(current, float) else int
+            kind = bool if isinstance(current, bool) else \
+                float if isinstance(current, float) else int
             kinds.append(kind)
             # distinct values whose 4/8-byte patterns occur nowhere else in the message
-            _set(template, path, 1234567.0 + 0.001 * (i + 1) if kind is float
-                 else 0x5A3C0000 + i)
+            _set(template, path, False if kind is bool else _sentinel(kind, i))
         data = serialize_message(template)
-        self.offsets = []
-        for i, (path, kind) in enumerate(zip(self.fields, kinds)):
-            pattern = struct.pack(_KINDS[kind], 1234567.0 + 0.001 * (i + 1) if kind is float
-                                  else 0x5A3C0000 + i)
-            offset = data.find(pattern)
-            if offset < 0 or data.find(pattern, offset + 1) >= 0:
-                raise ValueError(f"{self.msg_type.__name__}.{path}: cannot locate it in the "
-                                 "serialized template")
-            self.offsets.append(offset)
+        self.offsets = [self._locate(template, data, path, kind, _sentinel(kind, i))
+                        for i, (path, kind) in enumerate(zip(self.fields, kinds))]
         self.structs = [struct.Struct(_KINDS[kind]) for kind in kinds]
         for path, kind in zip(self.fields, kinds):
-            _set(template, path, 0.0 if kind is float else 0)
+            _set(template, path, kind(0))
         data = bytearray(serialize_message(template))
         self.size = len(data)
         fields = set()
@@ -127,6 +129,24 @@ class Layout:
         self.readable = readable
         self._buffer = bytearray(self.template)
         self._pack = tuple(zip(self.structs, self.offsets))
+
+    def _locate(self, template, data, path, kind, sentinel):
+        """Byte offset of field ``path`` in ``data`` (the template serialized with sentinels)."""
+        if kind is bool:     # the one byte that changes when the flag is set
+            _set(template, path, True)
+            flipped = serialize_message(template)
+            _set(template, path, False)
+            changed = [i for i, (a, b) in enumerate(zip(data, flipped)) if a != b]
+            offset = changed[0] if len(changed) == 1 and len(flipped) == len(data) else -1
+        else:
+            pattern = struct.pack(_KINDS[kind], sentinel)
+            offset = data.find(pattern)
+            if data.find(pattern, offset + 1) >= 0:
+                offset = -1
+        if offset < 0:
+            raise ValueError(f"{self.msg_type.__name__}.{path}: cannot locate it in the "
+                             "serialized template")
+        return offset
 
     def _padding(self, data, candidates, reference):
         """The bytes among ``candidates`` that the deserializer ignores (alignment padding).
@@ -255,18 +275,36 @@ def clock_layout():
     return Layout(Clock(), ("clock.sec", "clock.nanosec"))
 
 
+#: The fields of :func:`wrench_estimate_layout`, in pack/unpack order.
+WRENCH_ESTIMATE_FIELDS = STAMP + (
+    "force_x", "force_y", "torque_z", *(f"stiffness[{i}]" for i in range(9)), "dx", "dy",
+    "dtheta", "q3", "iterations", "tick.sec", "tick.nanosec", "fresh", "tip_x", "tip_y",
+    "tip_theta", *(f"covariance[{i}]" for i in range(9)), "force_sigma", "force_bound",
+    "mismatch", "model_state", "model_tip_x", "model_tip_y", "model_tip_theta", "wall_x",
+    "wall_compliance")
+
+
 def wrench_estimate_layout(method):
-    """ctr_interfaces/WrenchEstimate of ``method`` in tube_base: (sec, nanosec, fx, fy, mz,
-    k00..k22, dx, dy, dtheta, q3, iterations)."""
+    """ctr_interfaces/WrenchEstimate of ``method`` in tube_base: the values of
+    :data:`WRENCH_ESTIMATE_FIELDS` (sec, nanosec, fx, fy, mz, k00..k22, dx, dy, dtheta, q3,
+    iterations, tick sec, tick nanosec, fresh, tip x, y, theta, covariance 00..22, force sigma,
+    force bound, mismatch, model state, model tip x, y, theta, wall x, wall compliance)."""
     from ctr_interfaces.msg import WrenchEstimate
 
     from .topics import TUBE_BASE_FRAME
 
     msg = WrenchEstimate(method=method)
     msg.header.frame_id = TUBE_BASE_FRAME
-    return Layout(msg, STAMP + ("force_x", "force_y", "torque_z",
-                                *(f"stiffness[{i}]" for i in range(9)),
-                                "dx", "dy", "dtheta", "q3", "iterations"))
+    return Layout(msg, WRENCH_ESTIMATE_FIELDS)
+
+
+def wrench_estimate_values(msg):
+    """The :data:`WRENCH_ESTIMATE_FIELDS` values of a deserialized WrenchEstimate (any method)."""
+    values = []
+    for path in WRENCH_ESTIMATE_FIELDS:
+        parent, key = _resolve(msg, path)
+        values.append(parent[key] if isinstance(key, int) else getattr(parent, key))
+    return tuple(values)
 
 
 def tip_deflection_layout():
@@ -312,8 +350,11 @@ def decode_joint_state(layout, data):
     return values[0], values[1], joints
 
 
-def decode_planar_pose(layout, data, frame_id):
-    """(sec, nanosec, x, y, theta) of PoseStamped bytes of a planar pose in ``frame_id``."""
+def decode_planar_pose(layout, data, frame_id, position_only=False):
+    """(sec, nanosec, x, y, theta) of PoseStamped bytes of a planar pose in ``frame_id``.
+
+    ``position_only``: a zero quaternion means "no orientation measured" (theta NaN), as the
+    simulator sends the pose of a position-only tracker (:func:`planar_orientation`)."""
     import math
 
     values = layout.unpack(data)
@@ -330,6 +371,10 @@ def decode_planar_pose(layout, data, frame_id):
                              f"{q.x!r}, {q.y!r}; expected 0)")
         values = (msg.header.stamp.sec, msg.header.stamp.nanosec, p.x, p.y, q.z, q.w)
     sec, nanosec, x, y, qz, qw = values
+    if position_only and qz == 0.0 and qw == 0.0:
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise BadMessage(f"a non-finite position (x, y) = ({x!r}, {y!r})")
+        return sec, nanosec, x, y, math.nan
     theta = 2.0 * math.atan2(qz, qw)
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
         raise BadMessage(f"a non-finite pose (x, y, theta) = ({x!r}, {y!r}, {theta!r})")
@@ -337,9 +382,12 @@ def decode_planar_pose(layout, data, frame_id):
 
 
 def planar_orientation(theta):
-    """(qz, qw) of a rotation by ``theta`` about z."""
+    """(qz, qw) of a rotation by ``theta`` about z; (0, 0), not a rotation, for theta NaN (a
+    position-only tracker measured no orientation)."""
     import math
 
+    if math.isnan(theta):
+        return 0.0, 0.0
     return math.sin(0.5 * theta), math.cos(0.5 * theta)
 
 

@@ -2,8 +2,10 @@
 
 Each tick it applies the newest joint setpoint through the servo lag and limits, solves the
 contact BVP (warm-started), and publishes, in this order, the measurements the controller may use
-(``/ctr/joint_states``, ``/ctr/tip_pose``: noisy, delayed, stamped with the time the pose was
-true), then the evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and
+(``/ctr/joint_states`` every tick; ``/ctr/tip_pose`` when the tracker delivers a sample: noisy,
+delayed, stamped with the time the pose was true, a zero quaternion for a position-only tracker;
+a lost sample goes out as the last frame again, ``ctr_graph.pairing.TrackerSchedule``), then the
+evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and
 ``/clock``; the tube shape at ``shape_rate`` and the loop timing at 10 Hz.
 
 Modes (parameter ``mode``):
@@ -35,10 +37,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ctr_graph import diagnostics, rowlog, runtime, topics, wire
+from ctr_graph.pairing import TrackerSchedule
 from ctr_graph.startgate import StartGate
 from ctr_interfaces.msg import LoopTiming
 
 from .plant import SimulatedRobot
+from .plant_spec import plant_options
+from .tracker import tracker_model
 from .tube import load_tube
 
 #: Ticks after which an unanswered tick counts as missed.
@@ -61,8 +66,11 @@ class SimulatorNode(Node):
         self.plant = SimulatedRobot(
             self.tube, self.wall_x, self.ke, self.initial_joints,
             servo_time_constant=self.servo_time_constant, joint_limits=self.joint_limits,
-            tracker_noise=self.tracker_noise, tracker_angle_noise=self.tracker_angle_noise,
-            tracker_latency=self.tracker_latency, dt=self.dt, seed=self.seed)
+            tracker=tracker_model(self.tracker), dt=self.dt, wall=self.wall)
+        tracker = self.plant.tracker
+        self.schedule = TrackerSchedule(tracker.period_ticks, tracker.latency_ticks,
+                                        tracker.model.dropout > 0.0)
+        self.poses_sent = 0
         self.setpoint = self.plant.setpoint.copy()
         self.total_ticks = int(round(self.duration * self.rate)) if self.duration > 0 else None
 
@@ -149,14 +157,13 @@ class SimulatorNode(Node):
                          "m); empty: unbounded q1, |q2| <= pi, 0 < q3 <= tube length",
                          length=(0, 6))
         self.joint_limits = np.reshape(limits, (3, 2)) if limits else None
-        self.tracker_noise = declare("tracker_noise", 0.0, "tracker noise (std dev of X, Y)",
-                                     low=0.0, high=0.01, unit="m")
-        self.tracker_angle_noise = declare("tracker_angle_noise", 0.0,
-                                           "tracker noise (std dev of theta)", low=0.0, high=1.0,
-                                           unit="rad")
-        self.tracker_latency = declare("tracker_latency", 0.0, "tracker delay", low=0.0,
-                                       high=1.0, unit="s")
-        self.seed = declare("seed", 0, "seed of the tracker noise", low=0, high=2**31 - 1)
+        self.tracker, self.wall = plant_options(declare(
+            "tracker", "", "the tracker (ctr_sim.tracker): a preset name or JSON mapping of its "
+            "fields (noise, angle_noise, rate, latency, dropout, outliers, seed); empty: ideal"),
+            declare("wall", "", "JSON mapping of the wall's other fields "
+                                   "(ctr_sim.wall.Wall: friction, amplitude, frequency, "
+                                   "normal_angle, reference_y); empty: a still plate"),
+            self.wall_x, self.ke)
         self.rate = declare("rate", 1000.0, "tick rate", low=1.0, high=10000.0, unit="Hz")
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
         self.duration = declare("duration", 0.0, "simulated time to run, 0: until stopped",
@@ -258,9 +265,11 @@ class SimulatorNode(Node):
         self.tick += 1
         sec, nanosec = wire.split_time(state.time)
         x, y, theta = state.tracked_tip
+        frame = state.tracked_fresh or self.schedule.due(self.tick)
         self.measurement = (self.joint_wire.pack(sec, nanosec, *state.joints),
                             self.pose_wire.pack(*wire.split_time(state.tracked_time), x, y,
-                                                *wire.planar_orientation(theta)))
+                                                *wire.planar_orientation(theta))
+                            if frame else None)
         self._publish_measurement()
         now = time.perf_counter()
         self._last_publish_wall = now
@@ -287,7 +296,9 @@ class SimulatorNode(Node):
 
     def _publish_measurement(self):
         self.joint_pub.publish(self.measurement[0])
-        self.pose_pub.publish(self.measurement[1])
+        if self.measurement[1] is not None:
+            self.pose_pub.publish(self.measurement[1])
+            self.poses_sent += 1
 
     def _expire(self, before):
         for tick in [t for t in self.outstanding if t < before]:
@@ -407,8 +418,8 @@ class SimulatorNode(Node):
     @property
     def published(self):
         """Messages published so far, per topic."""
-        ticks = self.tick + 1
-        return {**dict.fromkeys((topics.JOINT_STATES, topics.TIP_POSE), ticks + self.repeats),
+        return {topics.JOINT_STATES: self.tick + 1 + self.repeats,
+                topics.TIP_POSE: self.poses_sent,
                 topics.TRUE_WRENCH: self.wrench_pub.count,
                 topics.TRUE_TIP_POSE: self.true_pose_pub.count, topics.CLOCK: self.clock_pub.count,
                 **self.slow_published}
