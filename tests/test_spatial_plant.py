@@ -103,3 +103,24 @@ def test_the_spatial_wall_checks_its_arguments():
         SpatialWall(wall, math.nan)
     with pytest.raises(InputError, match="environment.friction"):
         SpatialWall(Wall(0.03, 5.0, friction=0.1))
+
+
+def test_ctr_study_planar_writes_its_table(tmp_path, capsys):
+    import json
+
+    from ctr_tools.cli import main
+
+    assert main(["study", "planar", "--quick", "--duration", "0.2", "--no-progress",
+                 "--out", str(tmp_path), "--json"]) in (0, None)
+    paths = json.loads(capsys.readouterr().out)
+    tables = json.loads(open(paths["tables"]).read())
+    rows = tables["cases"]["case1-soft-a"]
+    assert [row["plant"] for row in rows][:3] == ["planar plant", "spatial, joint 0 deg",
+                                                  "spatial, joint 1 deg"]
+    # the 1 deg joint error reads as a force in free space: contact declared at the start
+    assert rows[2]["contact_time"] == 0.0 and rows[2]["max_true_force"] == 0.0
+    # the spatial model's in-plane tip angle (~1e-10 rad) through the estimator: < 0.2 uN
+    assert rows[1]["max_true_force"] == pytest.approx(rows[0]["max_true_force"], abs=2e-7)
+    text = open(paths["markdown"]).read()
+    assert "| spatial, joint 1 deg |" in text and "declared contact at the start" in text
+    assert main(["study", "planar", "--out", str(tmp_path), "--duration", "-1"]) == 2
