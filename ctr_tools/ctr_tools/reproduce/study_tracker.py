@@ -163,7 +163,8 @@ def markdown(tables: dict) -> tuple:
     """(markdown, Prose) of the study from its tables."""
     prose = Prose(tables)
     lines = ["## Force control with a real tracker (beyond the thesis)", "",
-             f"Runs of {prose.num('settings/duration', 'g')} s, angle noise sigma / 20 mm. "
+             f"Runs of {prose.num('settings/duration', 'g')} s, angle noise sigma / "
+             f"{prose.given(TUBE_Q3 * 1e3)} mm (the exposed length). "
              "RMS true normal-force error (uN) after the settle time, with the causal "
              "Cramer-Rao bound each run reports (uN) in brackets; '-' where the controller held "
              "(the estimate's uncertainty was above its limit) or never touched the wall.", "",
@@ -213,4 +214,4 @@ def run(out_dir, grid=None, progress: bool = True) -> Section:
     size = replace(QUICK, duration=grid.duration) if quick else FULL
     tables = run_study(out_dir, size, progress)
     text, prose = markdown(tables)
-    return Section(text, {"tracker_study": tables}, prose)
+    return Section(text, tables, prose)
