@@ -54,12 +54,13 @@ def test_lockstep_graph_reproduces_ctr_sim_run(tmp_path, rclpy_context, offline)
     assert graph.parameters["simulator"]["mode"] == "lockstep"
 
 
-#: A tracker slower than the loop, late and noisy (with orientation), and the OCT preset
-#: (position only, 200 Hz, 5 ms) with the model-based estimator (its EKF, wall and sigma).
+#: (overrides, duration s): a tracker slower than the loop, late and noisy (with orientation),
+#: and the OCT preset's timing (position only, 200 Hz, 5 ms; 1 um jitter so that the tip
+#: touches down in time) with the model-based estimator (its EKF, wall and sigma).
 SLOW_TRACKERS = {
-    "250Hz-proposed": ["tracker.rate=250", "tracker.latency=0.002", "tracker.noise=1e-9",
-                       "tracker.angle_noise=1e-7", "tracker.seed=3"],
-    "oct-model": ["tracker=oct", "estimator.method=model"],
+    "250Hz-proposed": (["tracker.rate=250", "tracker.latency=0.002", "tracker.noise=1e-9",
+                        "tracker.angle_noise=1e-7", "tracker.seed=3"], DURATION),
+    "oct-model": (["tracker=oct", "tracker.noise=1e-6", "estimator.method=model"], 0.5),
 }
 
 
@@ -68,15 +69,16 @@ def test_lockstep_graph_reproduces_ctr_sim_run_with_a_slow_noisy_tracker(tmp_pat
                                                                           rclpy_context, name):
     """Poses only at the tracker's rate: every tick is still answered once, as in ctr sim run,
     with the estimate's sigma, bound and mismatch flag in the launcher's summary."""
-    scenario = load_scenario("case1-soft-a", SLOW_TRACKERS[name])
-    offline = run_scenario(scenario, DURATION)
-    graph = InProcessGraph(scenario, "lockstep", DURATION, tmp_path, context=rclpy_context)
+    overrides, duration = SLOW_TRACKERS[name]
+    scenario = load_scenario("case1-soft-a", overrides)
+    offline = run_scenario(scenario, duration)
+    graph = InProcessGraph(scenario, "lockstep", duration, tmp_path, context=rclpy_context)
     try:
         assert graph.run(timeout=300), "the lockstep graph did not finish"
         published = graph.simulator.published
     finally:
         graph.close()
-    ticks = int(round(DURATION * scenario.rate))
+    ticks = int(round(duration * scenario.rate))
     tracker = Tracker(scenario.tracker, 1.0 / scenario.rate)
     assert published[topics.TIP_POSE] == sum(
         TrackerSchedule(tracker.period_ticks, tracker.latency_ticks).due(k) for k in range(ticks))
