@@ -19,8 +19,10 @@ RNG = np.random.default_rng(7)
 def _values(layout):
     """Random values of the right kinds for a layout's fields."""
     values = []
-    for path in layout.fields:
-        if path.endswith(("sec", "nanosec", "iterations")):
+    for path, packer in zip(layout.fields, layout.structs):
+        if packer.format == "<?":
+            values.append(bool(RNG.integers(0, 2)))
+        elif path.endswith(("sec", "nanosec", "iterations")):
             values.append(int(RNG.integers(0, 10**9)))
         else:
             values.append(float(RNG.normal()))
@@ -220,3 +222,45 @@ def test_run_namespaces_and_who_is_foreign():
     own = topics.run_namespace("ab12")
     assert topics.is_foreign("/ctr/run_cd34", own) and topics.is_foreign("/ctr", own)
     assert not topics.is_foreign(own, own) and not topics.is_foreign("/", own)
+
+
+def test_estimate_fields_read_the_slow_way_equal_the_fast_way():
+    """A WrenchEstimate of another method's name goes the ordinary way: same values."""
+    fast = wire.wrench_estimate_layout("proposed")
+    values = _values(fast)
+    msg = deserialize_message(fast.pack(*values), WrenchEstimate)
+    msg.method = "model"
+    other = serialize_message(msg)
+    assert fast.unpack(other) is None
+    assert wire.wrench_estimate_values(deserialize_message(other, WrenchEstimate)) == values
+    assert "covariance[8]" in fast.fields and "mismatch" in fast.fields
+
+
+def test_a_position_only_pose_keeps_no_orientation():
+    layout = wire.planar_pose_layout("world")
+    data = layout.pack(1, 2, 0.01, -0.002, *wire.planar_orientation(math.nan))
+    msg = deserialize_message(data, PoseStamped)
+    assert (msg.pose.orientation.z, msg.pose.orientation.w) == (0.0, 0.0)
+    sec, nanosec, x, y, theta = wire.decode_planar_pose(layout, data, "world",
+                                                       position_only=True)
+    assert (sec, nanosec, x, y) == (1, 2, 0.01, -0.002) and math.isnan(theta)
+    with pytest.raises(wire.BadMessage, match="zero quaternion"):   # not from a full pose tracker
+        wire.decode_planar_pose(layout, data, "world")
+
+
+def test_tracker_schedule_is_the_trackers():
+    """The ticks with a frame are the ticks ctr_sim's tracker delivers a sample on."""
+    from ctr_graph.pairing import TrackerSchedule
+    from ctr_sim.tracker import Tracker, TrackerModel
+
+    for rate, latency in ((None, 0.0), (250.0, 0.0), (200.0, 0.005), (60.0, 0.02)):
+        tracker = Tracker(TrackerModel(rate=rate, latency=latency), 1e-3)
+        schedule = TrackerSchedule(tracker.period_ticks, tracker.latency_ticks)
+        delivered = [tracker.observe(1e-3 * k, np.zeros(3)).fresh for k in range(200)]
+        assert delivered == [schedule.due(k) for k in range(200)], (rate, latency)
+    lossy = TrackerSchedule(5, 2, lossy=True)
+    frame = (0.001, (0.01, 0.0, 0.1))
+    assert lossy.fresh(frame, None) and not lossy.fresh(frame, frame)
+    assert TrackerSchedule(5, 2).fresh(frame, frame)   # lossless: every frame is new
+    with pytest.raises(ValueError, match="period_ticks"):
+        TrackerSchedule(0)

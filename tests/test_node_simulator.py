@@ -152,11 +152,13 @@ def test_tracker_latency_and_contact_truth(tmp_path, rclpy_context, executor, ma
     try:
         _run_lockstep(executor, probe, spin_until, 6)
         assert spin_until(executor, lambda: min(len(probe.got[k]) for k in
-                                                ("pose", "wrench", "true_pose")) >= 6,
-                          timeout=10)
+                                                ("wrench", "true_pose")) >= 6 and
+                          len(probe.got["pose"]) >= 4, timeout=10)
         stamp = lambda m: wire.from_stamp(m.header.stamp)  # noqa: E731
         assert stamp(probe.got["joints"][5]) == pytest.approx(0.005, abs=1e-12)
-        assert stamp(probe.got["pose"][5]) == pytest.approx(0.002, abs=1e-12)  # 3 ticks late
+        # a pose on tick 0 (the resting robot's), none on ticks 1-2, then each tick 3 ticks late
+        assert [stamp(m) for m in probe.got["pose"][:4]] == pytest.approx(
+            [0.0, 0.0, 0.001, 0.002], abs=1e-12)
         assert stamp(probe.got["true_pose"][5]) == pytest.approx(0.005, abs=1e-12)
         contact = plant.robot.solve_contact(*scenario.initial_joints, wall_x, scenario.ke)
         assert contact.in_contact and contact.force > 0
@@ -164,7 +166,7 @@ def test_tracker_latency_and_contact_truth(tmp_path, rclpy_context, executor, ma
         assert wrench.force.x == pytest.approx(-contact.force, rel=1e-9)   # wall pushes -X
         assert (wrench.force.y, wrench.force.z, wrench.torque.z) == (0.0, 0.0, 0.0)
         # the tracked pose at 5 ms is the true pose at 2 ms (no noise here)
-        tracked, true = probe.got["pose"][5].pose.position, probe.got["true_pose"][2].pose.position
+        tracked, true = probe.got["pose"][3].pose.position, probe.got["true_pose"][2].pose.position
         assert (tracked.x, tracked.y) == (true.x, true.y)
     finally:
         sim.close()

@@ -371,7 +371,10 @@ def decode_planar_pose(layout, data, frame_id, position_only=False):
                              f"{q.x!r}, {q.y!r}; expected 0)")
         values = (msg.header.stamp.sec, msg.header.stamp.nanosec, p.x, p.y, q.z, q.w)
     sec, nanosec, x, y, qz, qw = values
-    if position_only and qz == 0.0 and qw == 0.0:
+    if qz == 0.0 and qw == 0.0:
+        if not position_only:
+            raise BadMessage("a pose without orientation (zero quaternion) where the tracker "
+                             "measures the angle")
         if not (math.isfinite(x) and math.isfinite(y)):
             raise BadMessage(f"a non-finite position (x, y) = ({x!r}, {y!r})")
         return sec, nanosec, x, y, math.nan
