@@ -74,6 +74,12 @@ class Feed:
             msg.force_x, msg.force_y, msg.torque_z = (float(v) for v in estimate.wrench)
             msg.stiffness = [float(v) for v in estimate.stiffness.ravel()]
             msg.dx, msg.dy, msg.dtheta = (float(v) for v in estimate.deflection)
+            wire.to_stamp(state.time, msg.tick)      # the tick this estimate answers
+            msg.fresh = bool(state.tracked_fresh)
+            msg.tip_x, msg.tip_y, msg.tip_theta = (float(v) for v in state.tracked_tip)
+            msg.covariance = [float(v) for v in estimate.covariance.ravel()]
+            msg.force_sigma = estimate.normal_force_sigma(float(state.joints[1]))
+            msg.force_bound = -1.0
             self.estimate_pub.publish(msg)
         return estimate
 
@@ -204,6 +210,12 @@ def test_reference_overrides_and_architecture(setup, spin_until):
         result = _call(feed.set_reference, SetReference.Request(reference=bad), executor,
                        spin_until)
         assert not result.accepted and field in result.message
+    low, high = node.controller.reachable_y()     # the free tip's Y over the joint limits
+    outside = TaskReference(desired_force=1e-3, desired_position=high + 1e-3)
+    outside.header.frame_id = "world"
+    result = _call(feed.set_reference, SetReference.Request(reference=outside), executor,
+                   spin_until)
+    assert not result.accepted and "reachable workspace" in result.message
     other = TaskReference(desired_force=1e-3)
     other.header.frame_id = "tube_base"
     result = _call(feed.set_reference, SetReference.Request(reference=other), executor,
