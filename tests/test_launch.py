@@ -108,3 +108,27 @@ def test_composed_estimator_and_controller_reproduce_ctr_sim_run(tmp_path):
     for key in ("max_force_error", "contact_time", "max_true_force", "rms_position_error"):
         assert report[key] == pytest.approx(offline[key], rel=1e-6, abs=1e-12), key
     assert "[estimator+controller]" in run.stderr
+
+
+def test_launch_with_a_slow_noisy_tracker_reports_the_uncertainty(tmp_path):
+    """--set a 250 Hz, late, noisy tracker: lockstep still equals ctr sim run, and the
+    summary's uncertainty keys are numbers (from the controller's status log), the same."""
+    from ctr_controller.scenario import load_scenario
+
+    overrides = ["tracker.rate=250", "tracker.latency=0.002", "tracker.noise=1e-9",
+                 "tracker.angle_noise=1e-7", "tracker.seed=3"]
+    duration = 0.3
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "launch.py"), "case1-soft-a", "--lockstep",
+         "--duration", str(duration), "--json", "--domain-id", str(fresh_domain_id()),
+         "--run-dir", str(tmp_path / "run"), *(a for o in overrides for a in ("--set", o))],
+        capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr[-3000:]
+    report = json.loads(run.stdout)
+    offline = run_scenario(load_scenario("case1-soft-a", overrides), duration).summary
+    assert report["steps"] == offline["steps"] == 300 and report["deaths"] == []
+    assert report["topics"]["/ctr/tip_pose"]["published"] == 1 + 75   # tick 0, then 250 Hz
+    for key in ("max_force_error", "contact_time", "rms_estimate_error", "coverage_2sigma",
+                "crlb_rms_force", "mismatch_flagged"):
+        assert offline[key] is not None, key
+        assert report[key] == pytest.approx(offline[key], rel=1e-6, abs=1e-12), key
