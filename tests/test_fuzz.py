@@ -20,15 +20,8 @@ from ctr_tools.fuzz_cases import Case, make_case, scenario_bytes
 #: Failures the library shows today (/work/notes/fuzz-findings.md), by a fragment of their
 #: reason. A short fuzz run may show these and nothing else; remove a line when it is fixed.
 KNOWN_FINDINGS = (
-    "LinAlgError: Singular matrix (at ctr_estimator/ctr_estimator/stiffness.py",   # F1
-    "math domain error (at ctr_estimator/ctr_estimator/bounds.py",                  # F2
-    "cannot convert float NaN to integer (at ctr_sim/ctr_sim/rod.py",               # F3
-    "(the exposed lengths the model was fitted over)",                              # F4
-    "during the run: InputError: fx, fy: expected a tip force",                     # F5
-    "LinAlgError: Singular matrix (at ctr_sim/ctr_sim/wall.py",                     # F6
     "over_ceiling: max_true_force",                     # F7: the ceiling does not hold
     "of CPU per tick",                                  # F8: continuum and a few slow ticks
-    "reference.position.start=",                        # F9: outside the workspace, accepted
 )
 SHORT_SEED = 15   # 20 cases in about 10 s of two workers
 

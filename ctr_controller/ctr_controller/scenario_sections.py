@@ -18,7 +18,8 @@ from ctr_sim.tube import Tube, load_tube
 from ctr_sim.validate import InputError, choice, number
 from ctr_sim.wall import MAX_TILT
 
-from .controller import WORKING_MODES
+from .controller import WORKING_MODES, working_mode_joints
+from .kinematics import reachable_y
 from .laws import ARCHITECTURES, Gains
 from .safety import FORCE_CEILING, RETINAL_LIMIT_OPT_IN_MAX, TIP_SPEED, SafetyLimits
 from .trajectory import ReferenceTrajectories, trajectory_from_dict
@@ -257,6 +258,24 @@ class ScenarioSections:
         force = trajectory_from_dict(reference["force"], "reference.force")
         position = trajectory_from_dict(reference["position"], "reference.position")
         self.reference = ReferenceTrajectories(force, position, self.free_tip()[1])
+        self._check_reachable(position, self.free_tip()[1])
+
+    def _check_reachable(self, position, origin):
+        """Refuse a position reference the working mode's joints cannot reach (world Y)."""
+        low, high = reachable_y(self.tube, self.joint_limits,
+                                working_mode_joints(self.working_mode), self.initial_joints)
+        for key in ("start", "final"):
+            value = getattr(position, key, None)
+            if value is not None and not low <= origin + value <= high:
+                raise InputError(
+                    f"reference.position.{key}: expected an offset in [{low - origin:.6g}, "
+                    f"{high - origin:.6g}] m (the reachable workspace of "
+                    f"{self.working_mode}), got {value!r}")
+        amplitude = getattr(position, "amplitude", None)
+        if amplitude is not None and not low <= origin + position.start + 2 * amplitude <= high:
+            raise InputError(f"reference.position.amplitude: the peak start + 2 amplitude "
+                             f"leaves the reachable workspace [{low - origin:.6g}, "
+                             f"{high - origin:.6g}] m (offset), got {amplitude!r}")
 
     def _read_safety(self, data):
         safety = read_section(data, "safety", required=False)

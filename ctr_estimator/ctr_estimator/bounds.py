@@ -54,19 +54,34 @@ def single_sample_bound(compliance, information, q2: float, model: str = "full")
     q2 : float
         Shaft angle, rad.
     model : {"full", "point", "normal"}
+
+    Returns
+    -------
+    float
+        ``math.inf`` (no bound) when the Fisher information is singular or too ill-conditioned
+        for its inverse to be positive definite in floating point.
     """
     compliance = np.asarray(compliance, dtype=float)
     information = np.asarray(information, dtype=float)
     normal = normal_row(q2)
     if model == "normal":
         direction = compliance @ normal
-        return 1.0 / math.sqrt(float(direction @ (information * direction)))
+        return _sqrt_or_inf(1.0 / float(direction @ (information * direction))
+                            if np.any(direction != 0.0) else math.inf)
     columns = compliance if model == "full" else compliance[:, :2]
     fisher = columns.T @ (information[:, None] * columns)
-    covariance = np.linalg.inv(fisher)
+    try:
+        covariance = np.linalg.inv(fisher)
+    except np.linalg.LinAlgError:
+        return math.inf
     # F on the wall = -(world X force on the tip) = normal . w (normal has unit length)
     row = normal[:columns.shape[1]]
-    return math.sqrt(float(row @ covariance @ row))
+    return _sqrt_or_inf(float(row @ covariance @ row))
+
+
+def _sqrt_or_inf(variance: float) -> float:
+    """The standard deviation of a variance; inf for one that round-off made <= 0 or NaN."""
+    return math.sqrt(variance) if variance > 0.0 and math.isfinite(variance) else math.inf
 
 
 def averaged_bound(single: float, samples: int) -> float:

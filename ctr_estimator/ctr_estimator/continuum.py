@@ -18,7 +18,7 @@ import numpy as np
 
 from ctr_sim import _kernels
 from ctr_sim.robot import exposed_steps
-from ctr_sim.rod import DEFAULT_STEPS, integration_grid, solve_rod
+from ctr_sim.rod import DEFAULT_STEPS, integration_grid, load_limits, solve_rod
 from ctr_sim.validate import InputError, number
 
 #: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
@@ -102,7 +102,12 @@ class ContinuumInverse:
         return entry
 
     def grid(self, exposed, wrench):
-        """The RK4 grid ctr_sim's Robot uses for this exposed length and tip load."""
+        """The RK4 grid ctr_sim's Robot uses for this exposed length and tip load (None: none).
+
+        None for a load past :data:`MAX_STEPS` or not finite (a failed previous estimate).
+        """
+        if not np.all(np.isfinite(wrench)):
+            return None
         steps = exposed_steps(self.tube, exposed, math.hypot(wrench[0], wrench[1]), wrench[2],
                               self.steps)
         if not steps <= MAX_STEPS:
@@ -239,9 +244,16 @@ class ContinuumInverse:
         m0 = None
         converged, shots, cost = False, 0, math.inf
         compliance = np.full((3, 3), np.nan)
+        max_force = load_limits(exposed)[0]
+        beyond = ""
         for _ in range(max_iter):
             grid = self.grid(exposed, (force[0], force[1], 0.0))
             if grid is None:
+                break
+            if not math.hypot(force[0], force[1]) <= max_force:
+                # a Newton step past what the rod model accepts (a hard wall): no estimate
+                beyond = (f", a force of {math.hypot(force[0], force[1]):.6g} N beyond the "
+                          f"rod's load limit {max_force:.6g} N")
                 break
             solution = solve_rod(exposed, force[0], force[1], 0.0, compliance=True,
                                  steps=grid.size - 1, xtol=self.xtol, m0_guess=m0)
@@ -267,7 +279,7 @@ class ContinuumInverse:
         converged = converged and bool(np.all(np.isfinite(stiffness)))
         message = (f"point-contact fit converged ({shots} shots, weighted residual "
                    f"{math.sqrt(cost):.2g})" if converged else
-                   f"point-contact fit did not converge ({shots} shots)")
+                   f"point-contact fit did not converge ({shots} shots{beyond})")
         return ContinuumSolution(wrench, compliance, stiffness, converged, shots,
                                  math.sqrt(cost), message)
 

@@ -151,9 +151,10 @@ class ForceEstimator:
         """q3 on the ``length_resolution`` grid, for the PRB-derived cache entries."""
         if not isinstance(self.model, VariableLengthPRB) or self.length_resolution == 0.0:
             return q3
+        low, high = self.model.length_range
         q3 = self.model.check_length(q3)
-        return self.model.check_length(round(q3 / self.length_resolution)
-                                       * self.length_resolution)
+        # rounded first, then clipped: rounding may step up to half a resolution past the range
+        return min(max(round(q3 / self.length_resolution) * self.length_resolution, low), high)
 
     def _at(self, q3):
         key = self._model_length(q3)
@@ -289,10 +290,19 @@ class ForceEstimator:
             if self.position_only:
                 residual[2] = 0.0
             information = float(direction @ (weights * direction))
+            if not (np.all(np.isfinite(compliance)) and information > 0.0):
+                # a failed shot, or a normal the tracked pose does not see: no estimate
+                return invalid_estimate(deflection, self.method,
+                                        "known_normal: the rod shot failed or the normal "
+                                        "force is not observable")
             force += float(direction @ (weights * residual)) / information
-        if not np.all(np.isfinite(compliance)):
-            return invalid_estimate(deflection, self.method, "known_normal: the rod shot failed")
-        estimate = self._checked(force * normal, np.linalg.inv(compliance), deflection, 2,
+            if not math.isfinite(force):
+                return invalid_estimate(deflection, self.method,
+                                        "known_normal: non-finite force; dropped")
+        stiffness = inverse_or_none(compliance)
+        if stiffness is None:
+            return invalid_estimate(deflection, self.method, "known_normal: singular compliance")
+        estimate = self._checked(force * normal, stiffness, deflection, 2,
                                  joint_deflection, "known normal, weighted Gauss-Newton on the "
                                  "continuum deflection")
         if estimate.valid and self._information is not None:
@@ -373,7 +383,7 @@ class ForceEstimator:
 
         The physics, not the method's approximation: the exact rod compliance at the estimated
         wrench (one RK4 shot), with the unknowns this method assumes (three, or two for a point
-        contact); see :mod:`ctr_estimator.bounds`.
+        contact); see :mod:`ctr_estimator.bounds`. None: no bound (ill-conditioned).
         """
         wrench = estimate.wrench
         pose = np.asarray(tip_pose_base, dtype=float)
@@ -381,11 +391,9 @@ class ForceEstimator:
                                              - wrench[0] * pose[1])
         if not np.all(np.isfinite(compliance)):
             return None
-        try:
-            return single_sample_bound(compliance, self._information, joints[1],
-                                       "point" if self.point_contact else "full")
-        except np.linalg.LinAlgError:
-            return None
+        bound = single_sample_bound(compliance, self._information, joints[1],
+                                    "point" if self.point_contact else "full")
+        return bound if math.isfinite(bound) else None
 
 
 def inverse_or_none(matrix):

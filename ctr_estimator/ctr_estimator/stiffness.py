@@ -116,9 +116,17 @@ class ProposedModel:
         return jac_d
 
     def _gain(self, jac_d):
-        """J_d^T (J_d K^-1 J_d^T)^-1, shape (..., n, 3)."""
+        """J_d^T (J_d K^-1 J_d^T)^-1, shape (..., n, 3).
+
+        A rank-deficient J_d (a straight tube at rest moves its tip only across its axis) has
+        a singular (J_d K^-1 J_d^T): its pseudo-inverse then gives the least-squares answer.
+        """
         jac_d_t = np.swapaxes(jac_d, -1, -2)
-        return jac_d_t @ np.linalg.inv((jac_d * self.compliance_joint) @ jac_d_t)
+        gram = (jac_d * self.compliance_joint) @ jac_d_t
+        try:
+            return jac_d_t @ np.linalg.inv(gram)
+        except np.linalg.LinAlgError:
+            return jac_d_t @ np.linalg.pinv(gram)
 
     def solve(self, tip_deflection):
         """Stiffness (Eq. 3.14) and joint deflection (Eq. 3.11) for tip deflections (..., 3).

@@ -58,7 +58,11 @@ def required_steps(tube, force: float = 0.0, moment: float = 0.0) -> int:
     """RK4 steps that resolve the tube's precurvature and a load of this size (N, N m).
 
     Rounded up to a multiple of 4, so that a load changing slowly (a 1 kHz loop) keeps its grid.
+    A non-finite force or moment is refused with an InputError naming it.
     """
+    for name, value in (("force", force), ("moment", moment)):
+        if not math.isfinite(value):
+            raise InputError(f"{name}: expected a finite tip load (N or N m), got {value!r}")
     ei_min = min(tube.flexural_rigidity_base, tube.flexural_rigidity_tip)
     precurvature = 0.0 if tube.is_straight else 1.0 / min(tube.radius_base, tube.radius_tip)
     curvature = precurvature + abs(moment) / ei_min + math.sqrt(abs(force) / ei_min)

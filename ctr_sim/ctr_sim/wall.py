@@ -116,14 +116,17 @@ def _friction_contact(robot, q1, q2, q3, wall_x, ke, tangential, warm_start, xto
                              (q1 + tip[1]) * c - tip[2] * s - wall_x - force / ke])
         jacobian = np.array([[tip[7] * scale, tip[11] * scale],
                              [tip[5] * c - tip[6] * s, tip[9] * c - tip[10] * s - 1.0 / ke]])
-        step = np.linalg.solve(jacobian, -residual)
+        try:
+            step = np.linalg.solve(jacobian, -residual)
+        except np.linalg.LinAlgError:
+            return _not_converged("friction contact: singular Newton system", shots)
         m0, force = m0 + step[0], force + step[1]
         if abs(step[1]) / ke + abs(step[0]) * abs(tip[5]) <= xtol:
             break
     else:
-        return ContactSolution(False, "friction contact did not converge", True, math.nan,
-                               (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,
-                               shots, math.nan)
+        return _not_converged("friction contact did not converge", shots)
+    if not (math.isfinite(m0) and math.isfinite(force)):
+        return _not_converged("friction contact: non-finite Newton step", shots)
     if force <= 0.0:
         return start
     fx, fy = force * direction
@@ -131,3 +134,9 @@ def _friction_contact(robot, q1, q2, q3, wall_x, ke, tangential, warm_start, xto
     return ContactSolution(True, "in contact (sliding, Coulomb friction)", True, float(force),
                            world, (tip[1], tip[2], tip[0]), (fx, fy, 0.0), float(m0), shots,
                            float(force) / ke)
+
+
+def _not_converged(message, shots):
+    """A friction contact that failed: flagged, its numbers NaN (the plant holds its state)."""
+    return ContactSolution(False, message, True, math.nan, (math.nan,) * 3, (math.nan,) * 3,
+                           (math.nan,) * 3, math.nan, shots, math.nan)

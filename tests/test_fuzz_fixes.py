@@ -1,0 +1,128 @@
+"""Regression tests of the fuzz findings F1-F6 and F9 (/work/notes/fuzz-findings.md)."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from ctr_sim import wall as wall_module
+from ctr_sim.robot import Robot
+from ctr_sim.tube import inner_tube
+from ctr_sim.wall import Wall
+
+JOINTS = [0.010, 0.0, 0.027]
+
+
+def test_f6_a_singular_friction_contact_is_not_converged(monkeypatch):
+    robot = Robot(inner_tube(), steps=64)
+    free = robot.free_tip(*JOINTS)
+    wall = Wall(free[0] - 2e-4, 5.0, reference_y=free[1], friction=0.1)
+    # a shot with zero tangents makes the 2 x 2 Newton system singular
+    flat = SimpleNamespace(STATE=wall_module._kernels.STATE,
+                           shoot=lambda *args: np.zeros(4 * wall_module._kernels.STATE))
+    monkeypatch.setattr(wall_module, "_kernels", flat)
+    contact = wall.solve(robot, JOINTS, 0.0, slip_velocity=1e-3)
+    assert not contact.converged and "singular" in contact.message
+    assert math.isnan(contact.force)
+
+
+def _variable_prb(dof=4, lengths=(0.0256519, 0.0269836), tube=None):
+    """A variable-length PRB model with made-up stiffness laws (no fit needed)."""
+    from ctr_estimator.prb_variable import PowerLaw, VariableLengthPRB
+
+    return VariableLengthPRB(tube or inner_tube(), dof, PowerLaw(1e-4, 1.0),
+                             PowerLaw(1e-4, 1.0), lengths)
+
+
+def test_f4_q3_at_the_top_of_the_model_range_is_estimated():
+    from ctr_estimator.estimator import ForceEstimator
+
+    model = _variable_prb()
+    estimator = ForceEstimator(model, method="proposed")
+    high = model.length_range[1]      # rounds up to 0.026984, 0.4 um past the range
+    assert estimator._model_length(high) <= high
+    assert estimator._model_length(model.length_range[0]) >= model.length_range[0]
+    estimate = estimator.estimate(estimator.unloaded_tip(high), high)
+    assert estimate.valid
+
+
+@pytest.mark.parametrize("method", ["proposed", "prb_statics", "known_normal"])
+def test_f1_a_straight_low_dof_model_at_rest_estimates_no_force(method):
+    from ctr_estimator.estimator import ForceEstimator
+    from ctr_sim.tube import load_tube
+
+    # a straight tube at rest: J_0 has no axial row, J_0 K^-1 J_0^T is singular
+    model = _variable_prb(tube=load_tube("catheter_variable_stiffness"), lengths=(0.02, 0.03))
+    estimator = ForceEstimator(model, method=method)
+    q3 = 0.025
+    for q2 in (0.0, 0.3):     # at q2 = 0 the wall normal is the tube's axis
+        estimate = estimator.estimate(estimator.unloaded_tip(q3), q3, q2=q2)
+        # no LinAlgError; an estimate is zero force or invalid (the controller then holds)
+        if method == "proposed":
+            assert estimate.valid, estimate.message
+        if estimate.valid:
+            np.testing.assert_allclose(estimate.wrench, 0.0, atol=1e-12)
+
+
+def test_f3_known_normal_with_a_nan_start_is_invalid_not_a_crash():
+    from ctr_estimator.estimator import ForceEstimator
+
+    estimator = ForceEstimator(_variable_prb(), method="known_normal")
+    q3 = 0.026
+    estimator._at(q3)["proposed"].solve = lambda dp: (np.full((3, 3), np.nan), np.zeros(4))
+    pose = estimator.unloaded_tip(q3) + np.array([0.0, 1e-4, 0.0])
+    estimate = estimator.estimate(pose, q3, q2=0.1)
+    assert not estimate.valid and "known_normal" in estimate.message
+
+
+@pytest.mark.parametrize("field", ["force", "moment"])
+def test_f3_rod_refuses_a_non_finite_load_by_name(field):
+    from ctr_sim.rod import required_steps
+    from ctr_sim.validate import InputError
+
+    with pytest.raises(InputError, match=f"^{field}: expected a finite"):
+        required_steps(inner_tube(), **{field: math.nan})
+
+
+# an ill-conditioned compliance whose inverted Fisher matrix is not positive definite in floats
+ILL_CONDITIONED = [[0.0001257302210933933, 0.00010490011715303971, 0.00012573022239739334],
+                   [-0.00013210486329130188, -0.000535669373161111, -0.00013210486234422093],
+                   [0.0006404226504432821, 0.00036159505490948477, 0.0006404226497395469]]
+
+
+@pytest.mark.parametrize("compliance", [ILL_CONDITIONED, np.zeros((3, 3))])
+@pytest.mark.parametrize("model", ["full", "point", "normal"])
+def test_f2_an_ill_conditioned_information_gives_no_bound(compliance, model):
+    from ctr_estimator.bounds import noise_information, single_sample_bound
+
+    bound = single_sample_bound(compliance, noise_information(5e-6, 5e-4), 0.1, model)
+    assert bound > 0.0 and not math.isnan(bound)
+    if model == "full" or np.all(np.asarray(compliance) == 0.0):
+        assert bound == math.inf
+
+
+def test_f5_a_continuum_force_past_the_load_limit_is_invalid_not_raised():
+    from ctr_estimator.estimator import ForceEstimator
+    from ctr_sim.rod import load_limits
+
+    estimator = ForceEstimator(_variable_prb(), method="continuum", point_contact=True)
+    q3 = 0.026
+    limit = load_limits(inner_tube().exposed(q3))[0]
+    pose = estimator.unloaded_tip(q3) + np.array([0.0, 1e-4, 0.0])
+    # the Newton start (the last estimate on a hard wall) is past the rod's load range
+    estimate = estimator.estimate(pose, q3, warm_start=(-1.5 * limit, 0.0, 0.0))
+    assert not estimate.valid and "load limit" in estimate.message
+    assert estimator.estimate(pose, q3).valid
+
+
+@pytest.mark.parametrize("assignment, field", [
+    ("reference.position.start=-1.0", "reference.position.start"),
+    ("reference.position.start=0.1", "reference.position.start"),
+    ("reference.position.amplitude=0.5", "reference.position.amplitude")])
+def test_f9_a_reference_outside_the_workspace_is_refused_with_the_range(assignment, field):
+    from ctr_controller.scenario import load_scenario
+    from ctr_sim.validate import InputError
+
+    with pytest.raises(InputError, match=rf"{field}: .*\[-0\.0\d+, 0\.0\d+\] m"):
+        load_scenario("case1-soft-a", [assignment])
+    assert load_scenario("case1-soft-a", ["reference.position.start=1e-3"])
