@@ -27,6 +27,9 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 FRESH_DOMAINS = range(101, 233)
 
 
+#: Ticks between two Cramer-Rao bounds of a real-time estimator (each costs an RK4 shot, as much
+#: as the estimate: at 1 kHz on 2 cores the loop would not keep its rate).
+REALTIME_BOUND_EVERY = 20
 #: The process of the estimator and the controller composed (``ctr launch --compose``).
 COMPOSED = "estimator+controller"
 NODE_EXECUTABLES = {"simulator": ("ctr_simulator", "ctr_sim.simulator_node"),
@@ -117,6 +120,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "eta": float(scenario.eta), "mode": mode, "tracker": tracker,
         "rate": float(scenario.rate), "tube_file": str(tube_file),
         "estimator_options": json.dumps(estimator_options(scenario)),
+        "bound_every": 1 if lockstep else REALTIME_BOUND_EVERY,
         "warmup_q3": float(scenario.initial_joints[2]), "use_sim_time": lockstep,
         "stats_file": str(run_dir / "estimator.json")}
     controller = {

@@ -129,6 +129,11 @@ class EstimatorNode(Node):
         else:
             self.estimator = ForceEstimator(load_prb(prb_file), method=self.method, eta=eta,
                                             **options)
+        every = declare("bound_every", 1, "compute the Cramer-Rao bound every this many ticks, "
+                        "the last one between (real time: it costs an RK4 shot, as much as the "
+                        "estimate; lockstep: every tick)", low=1, high=100000)
+        if every > 1 and self.mode == "realtime" and hasattr(self.estimator, "bound"):
+            self.estimator.bound = EveryNth(self.estimator.bound, every)
         model = tracker_model(named_or_mapping(tracker, "tracker"))
         schedule = Tracker(model, 1.0 / self.rate)
         self.schedule = TrackerSchedule(schedule.period_ticks, schedule.latency_ticks,
@@ -266,6 +271,19 @@ class EstimatorNode(Node):
             with open(self.stats_file, "w", encoding="utf-8") as stream:
                 json.dump(stats, stream, indent=1)
         self.destroy_node()
+
+
+class EveryNth:
+    """A call made every ``n``-th time, its last result returned in between."""
+
+    def __init__(self, call, n):
+        self.call, self.n, self.count, self.last = call, int(n), 0, None
+
+    def __call__(self, *args):
+        if self.count % self.n == 0:
+            self.last = self.call(*args)
+        self.count += 1
+        return self.last
 
 
 def uncertainty_values(estimate, q2):
