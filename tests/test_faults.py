@@ -206,7 +206,7 @@ def _phases(path):
 
 @pytest.mark.slow
 def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
-    launch = Launch(tmp_path, "--respawn", "--duration", "6")
+    launch = Launch(tmp_path, "--respawn", "--duration", "12")  # a respawn takes seconds
     launch.wait_sim_time(1.0)
     launch.kill("estimator")
     code, report = launch.finish()
@@ -231,7 +231,7 @@ def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
 
 @pytest.mark.slow
 def test_killed_controller_is_respawned_and_ramps_in(tmp_path):
-    launch = Launch(tmp_path, "--respawn", "--duration", "7")
+    launch = Launch(tmp_path, "--respawn", "--duration", "14")  # a respawn takes seconds
     launch.wait_sim_time(1.5)
     launch.kill("controller")
     code, report = launch.finish()

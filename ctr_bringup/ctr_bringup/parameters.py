@@ -165,13 +165,13 @@ def estimator_options(scenario) -> dict:
     return options
 
 
-def write_parameter_files(parameters, run_dir, run_id: str = ""):
-    """One ROS params YAML per node, keyed by the node's name in run ``run_id``'s namespace;
-    returns {node: path}."""
+def write_parameter_files(parameters, run_dir, run_id: str = "", suffix: str = ""):
+    """One ROS params YAML per node (``<node><suffix>.params.yaml``), keyed by the node's name in
+    run ``run_id``'s namespace; returns {node: path}."""
     paths = {}
     namespace = topics.run_namespace(run_id)
     for name, values in parameters.items():
-        path = Path(run_dir) / f"{name}.params.yaml"
+        path = Path(run_dir) / f"{name}{suffix}.params.yaml"
         _dump_yaml(path, {f"{namespace}/{name}": {"ros__parameters": values}})
         paths[name] = path
     return paths

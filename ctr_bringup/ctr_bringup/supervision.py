@@ -255,8 +255,11 @@ class Launch:
             self.status_files.append(status)
             extra.append(("status_log", str(status)))
             if self.monitor.contact_time is not None:
-                extra.append(("contact_time", repr(self.monitor.contact_time)))
-        argv = node_command(process.name, self.run_dir / f"{process.name}.params.yaml", extra,
+                extra.append(("contact_time", float(self.monitor.contact_time)))
+        # a second file for this incarnation: a node-specific file entry outranks `-p` overrides
+        again = write_parameter_files({process.name: dict(extra)}, self.run_dir, self.run_id,
+                                      suffix=f".{process.restarts}")[process.name]
+        argv = node_command(process.name, [self.run_dir / f"{process.name}.params.yaml", again],
                             run_id=self.run_id)
         self.say(f"restarting '{process.name}' ({process.restarts}/{MAX_RESTARTS})")
         process.start(argv)
