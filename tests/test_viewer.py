@@ -234,7 +234,8 @@ def test_values_are_the_runs(live):
         k = _at(status, row["t"])
         assert row["desired"] == status["desired_force"][k]
         assert row["estimated"] == status["estimated_force"][k]
-        assert row["std"] is None     # the estimate carries no covariance (yet)
+        # the band is the estimate's sigma along the normal (its own q2: within 1 %)
+        assert row["std"] == pytest.approx(status["force_sigma"][k], rel=1e-2)
     joints = [r for r in _rows(live, vf.JOINTS_PLOT) if r["t"] is not None]
     for row in joints:
         k = _at(truth, row["t"])
