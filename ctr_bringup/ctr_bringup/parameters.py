@@ -119,7 +119,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "prb_file": str(Path(prb_file).resolve()), "method": scenario.estimator_method,
         "eta": float(scenario.eta), "mode": mode, "tracker": tracker,
         "rate": float(scenario.rate), "tube_file": str(tube_file),
-        "estimator_options": json.dumps(estimator_options(scenario)),
+        "estimator_options": json.dumps(scenario.estimator_options()),
         "bound_every": 1 if lockstep else REALTIME_BOUND_EVERY,
         "warmup_q3": float(scenario.initial_joints[2]), "use_sim_time": lockstep,
         "stats_file": str(run_dir / "estimator.json")}
@@ -139,30 +139,6 @@ def wall_options(scenario) -> dict:
     return {"friction": float(scenario.friction), "amplitude": amplitude,
             "frequency": frequency, "normal_angle": float(scenario.normal_angle),
             "reference_y": float(scenario.free_tip()[1])}
-
-
-def estimator_options(scenario) -> dict:
-    """Keyword arguments of the scenario's estimator besides its model and method
-    (``Scenario.make_estimator``), for the estimator node: a lower package than the scenario's,
-    it builds the estimator from them (``EstimatorNode``, parameter ``estimator_options``)."""
-    noise = [float(scenario.noise[0]), scenario.noise[1]]
-    if scenario.estimator_method == "model":
-        tracker_rate = scenario.tracker.rate
-        known = scenario.ke_guess is None
-        return {"ke": float(scenario.ke if known else scenario.ke_guess), "ke_known": known,
-                "noise": noise, "contact_threshold": float(scenario.contact_threshold),
-                "touchdown_confidence": float(scenario.touchdown_confidence),
-                "sample_rate": float(scenario.rate if tracker_rate is None else
-                                     min(tracker_rate, scenario.rate)),
-                "mismatch_window": float(scenario.mismatch_window),
-                "wall_drift": float(scenario.wall_drift)}
-    options = {"noise": noise, "bandwidth": scenario.bandwidth, "rate": float(scenario.rate)}
-    if scenario.point_contact:
-        options["point_contact"] = True
-        if scenario.tracker_noise > 0.0 and scenario.tracker_angle_noise > 0.0:
-            options["tracker_noise"] = [float(scenario.tracker_noise),
-                                        float(scenario.tracker_angle_noise)]
-    return options
 
 
 def write_parameter_files(parameters, run_dir, run_id: str = "", suffix: str = ""):

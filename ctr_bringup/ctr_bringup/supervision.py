@@ -41,6 +41,8 @@ DEFAULT_RT_PRIORITY = 20
 #: s a launch looks for another graph on its domain before it starts (the graph's participants
 #: announce every 0.25 s with the fast-discovery profile: seen within ~0.3 s on an idle machine).
 DISCOVERY_WAIT = 2.0
+#: The nodes the composed process runs (``--compose``), each with its own parameter file.
+COMPOSED_NODES = ("estimator", "controller")
 #: A real-time run keeps its rate when it ticks at >= RATE_OK_FRACTION of the asked rate and
 #: misses at most MISSED_OK_FRACTION of its ticks (``rate_ok`` in the report).
 RATE_OK_FRACTION = 0.99
@@ -132,7 +134,7 @@ class Launch:
         self.env.update(fast_discovery_env(self.env))
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET" if split else "LOCALHOST")
         composed = getattr(args, "compose", False) and \
-            {"estimator", "controller"} <= set(self.local)
+            set(COMPOSED_NODES) <= set(self.local)
         parameters = node_parameters(scenario, args.mode, self.duration, run_dir,
                                      args.record is not None, composed=composed)
         self.stats_files = {name: [Path(p["stats_file"])] for name, p in parameters.items()}
@@ -141,10 +143,10 @@ class Launch:
         files = write_parameter_files(parameters, run_dir, self.run_id)
         self.nodes = {name: Process(name, node_command(name, files[name], run_id=self.run_id),
                                     self.env, output)
-                      for name in self.local if not (composed and name in files_of_composed())}
+                      for name in self.local if not (composed and name in COMPOSED_NODES)}
         if composed:
             self.nodes[COMPOSED] = Process(COMPOSED, node_command(
-                COMPOSED, [files[n] for n in files_of_composed()], run_id=self.run_id),
+                COMPOSED, [files[n] for n in COMPOSED_NODES], run_id=self.run_id),
                 self.env, output)
         self.recorder = None
         if args.record is not None:
@@ -339,8 +341,3 @@ def rate_ok(timing: dict | None, mode: str) -> bool | None:
     rate = timing.get("rate") or 0.0
     return rate >= RATE_OK_FRACTION * timing["rate_requested"] and \
         timing["missed_cycles"] <= MISSED_OK_FRACTION * timing["ticks"]
-
-
-def files_of_composed() -> tuple:
-    """The nodes whose parameter files the composed process reads."""
-    return ("estimator", "controller")

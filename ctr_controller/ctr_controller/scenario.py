@@ -67,7 +67,7 @@ from pathlib import Path
 import numpy as np
 
 from ctr_sim.robot import Robot
-from ctr_sim.validate import InputError, number, read_yaml
+from ctr_sim.validate import InputError, number, read_yaml, shipped_names, shipped_or_path
 
 from .controller import HybridController
 from .scenario_sections import SECTIONS, ScenarioSections, read_section
@@ -79,7 +79,7 @@ STUDIES = ("case1-soft-a", "case1-soft-b", "case1-hard", "case2-soft", "case2-ha
 
 def shipped_scenarios():
     """Names of the scenario files shipped in ctr_controller/data/scenarios."""
-    return sorted(path.stem for path in SCENARIO_DIR.glob("*.yaml"))
+    return shipped_names(SCENARIO_DIR)
 
 
 class Scenario(ScenarioSections):
@@ -214,35 +214,42 @@ class Scenario(ScenarioSections):
         """(position m, angle rad or None) of the tracker, for the estimators' covariances."""
         return (self.tracker.noise, self.tracker.angle_noise)
 
-    def make_estimator(self, method=None, point_contact=None):
-        """A fresh ForceEstimator on the scenario's PRB model (arguments override the file).
+    def estimator_options(self, method=None, point_contact=None) -> dict:
+        """Keyword arguments of the scenario's estimator besides its model and method (JSON-ready:
+        the estimator node builds its estimator from them, ``ctr_bringup.parameters``).
 
         A point-contact estimator weighs the tracked position and angle by the scenario's
         tracker noise (the estimator's defaults when the tracker is noise-free).
         """
-        from ctr_estimator.estimator import ForceEstimator
-
-        method = method or self.estimator_method
-        if method == "model":
-            return self._make_model_estimator()
-        options = {}
+        noise = [float(self.noise[0]), self.noise[1]]
+        if (method or self.estimator_method) == "model":
+            known = self.ke_guess is None
+            rate = self.rate if self.tracker.rate is None else min(self.tracker.rate, self.rate)
+            return {"ke": float(self.ke if known else self.ke_guess), "ke_known": known,
+                    "noise": noise, "contact_threshold": float(self.contact_threshold),
+                    "touchdown_confidence": float(self.touchdown_confidence),
+                    "sample_rate": float(rate), "mismatch_window": float(self.mismatch_window),
+                    "wall_drift": float(self.wall_drift)}
+        options = {"noise": noise, "bandwidth": self.bandwidth, "rate": float(self.rate)}
         if self.point_contact if point_contact is None else point_contact:
             options["point_contact"] = True
             if self.tracker_noise > 0.0 and self.tracker_angle_noise > 0.0:
-                options["tracker_noise"] = (self.tracker_noise, self.tracker_angle_noise)
-        return ForceEstimator(self.prb_model(), method=method, eta=self.eta, noise=self.noise,
-                              bandwidth=self.bandwidth, rate=self.rate, **options)
+                options["tracker_noise"] = [float(self.tracker_noise),
+                                            float(self.tracker_angle_noise)]
+        return options
 
-    def _make_model_estimator(self):
-        from ctr_estimator.model_based import ModelBasedEstimator
+    def make_estimator(self, method=None, point_contact=None):
+        """A fresh estimator on the scenario's PRB model (arguments override the file), or the
+        model-based one on its tube, with :meth:`estimator_options`."""
+        method = method or self.estimator_method
+        options = self.estimator_options(method, point_contact)
+        if method == "model":
+            from ctr_estimator.model_based import ModelBasedEstimator
 
-        rate = self.rate if self.tracker.rate is None else min(self.tracker.rate, self.rate)
-        return ModelBasedEstimator(
-            self.tube, ke=self.ke if self.ke_guess is None else self.ke_guess,
-            ke_known=self.ke_guess is None, noise=self.noise,
-            contact_threshold=self.contact_threshold,
-            touchdown_confidence=self.touchdown_confidence, sample_rate=rate,
-            mismatch_window=self.mismatch_window, wall_drift=self.wall_drift)
+            return ModelBasedEstimator(self.tube, **options)
+        from ctr_estimator.estimator import ForceEstimator
+
+        return ForceEstimator(self.prb_model(), method=method, eta=self.eta, **options)
 
     def make_controller(self, estimator):
         """A HybridController for this scenario, reset to the initial joints."""
@@ -361,12 +368,7 @@ def load_scenario(name_or_path, overrides=None):
             except InputError as err:
                 raise InputError(f"--set: {err}") from None
         return name_or_path
-    path = Path(name_or_path)
-    if not path.exists() and (SCENARIO_DIR / f"{name_or_path}.yaml").exists():
-        path = SCENARIO_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise InputError(f"scenario: no file {str(name_or_path)!r} and no shipped scenario of "
-                         f"that name (shipped: {', '.join(shipped_scenarios())})")
+    path = shipped_or_path(name_or_path, SCENARIO_DIR, "scenario", "scenario")
     try:
         return read_yaml(path, lambda data: Scenario(apply_overrides(data, overrides),
                                                      base_dir=path.parent, source=str(path)))

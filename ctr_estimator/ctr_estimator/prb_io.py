@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ctr_sim.tube import Tube
-from ctr_sim.validate import InputError, number, read_yaml
+from ctr_sim.validate import InputError, number, read_yaml, shipped_names, shipped_or_path
 
 from .prb import PowerLaw, PRBModel, VariableLengthPRB, check_dof
 
@@ -33,20 +33,12 @@ PRB_DIR = Path(__file__).parent / "data" / "prb"
 
 def shipped_prb_models() -> list:
     """Names of the shipped PRB model files."""
-    return sorted(path.stem for path in PRB_DIR.glob("*.yaml"))
+    return shipped_names(PRB_DIR)
 
 
 def resolve_prb(name_or_path) -> Path:
     """The file of a PRB model given by path or by the name of a shipped one."""
-    path = Path(name_or_path)
-    if path.is_file():
-        return path
-    if (PRB_DIR / f"{name_or_path}.yaml").is_file():
-        return PRB_DIR / f"{name_or_path}.yaml"
-    if path.is_dir():
-        raise InputError(f"prb file: {str(path)!r} is a directory, expected a PRB model file")
-    raise InputError(f"prb file: no file {str(name_or_path)!r} and no shipped model of that name "
-                     f"(shipped: {', '.join(shipped_prb_models())})")
+    return shipped_or_path(name_or_path, PRB_DIR, "prb file", "model")
 
 FORMAT = "ctr-prb/1"
 

@@ -2,6 +2,7 @@
 the bad-input policy and the loop statistics."""
 import os
 import threading
+import time
 
 from .errors import GraphInputError
 from .wire import BadMessage
@@ -336,8 +337,6 @@ class Metronome:
         self.thread.start()
 
     def _run(self):
-        import time
-
         while not self.stopped:
             wait = self._deadline - time.perf_counter()
             if wait > 0.0:
@@ -370,17 +369,13 @@ class ListenedPublisher:
     LISTEN_CHECK = 0.05
 
     def __init__(self, publisher, always: bool = False):
-        import math
-
         self.publisher = publisher
         self.always = always
         self.count = 0
         self._listened = always
-        self._checked = -math.inf
+        self._checked = -float("inf")
 
     def listened(self) -> bool:
-        import time
-
         if not self.always:
             now = time.monotonic()
             if now - self._checked > self.LISTEN_CHECK:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ._ctr3d_kernels import CURVE_START, CURVED, EI, END, GJ, RADIUS, RADIUS_SLOPE
 from .tube import Tube
-from .validate import InputError, number, read_yaml
+from .validate import InputError, number, read_yaml, shipped_names, shipped_or_path
 
 DEFAULT_POISSONS_RATIO = 0.33
 _ROBOT_KEYS = {"name", "tubes"}
@@ -201,15 +201,9 @@ class SpatialRobot:
 
 def shipped_robots() -> list:
     """Names of the robot files shipped with ctr_sim."""
-    return sorted(path.stem for path in ROBOT_DIR.glob("*.yaml"))
+    return shipped_names(ROBOT_DIR)
 
 
 def load_robot(name_or_path) -> SpatialRobot:
     """A robot from a YAML path, or by the name of a shipped file (e.g. ``two_tube``)."""
-    path = Path(name_or_path)
-    if not path.exists() and (ROBOT_DIR / f"{name_or_path}.yaml").exists():
-        path = ROBOT_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise InputError(f"robot: no file {str(name_or_path)!r} and no shipped robot of that name "
-                         f"(shipped: {', '.join(shipped_robots())})")
-    return SpatialRobot.from_yaml(path)
+    return SpatialRobot.from_yaml(shipped_or_path(name_or_path, ROBOT_DIR, "robot", "robot"))

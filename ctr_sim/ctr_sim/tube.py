@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .validate import InputError, number, read_yaml
+from .validate import InputError, number, read_yaml, shipped_names, shipped_or_path
 
 #: Arc lengths accepted, in m: up to a 2 m catheter, down to the shortest exposed part (1 um).
 LENGTH_RANGE = (1e-6, 2.0)
@@ -184,18 +184,12 @@ TUBE_DIR = Path(__file__).parent / "data" / "tubes"
 
 def shipped_tubes() -> list[str]:
     """Names of the tube files shipped with ctr_sim (the case studies of Ch. 2.4)."""
-    return sorted(path.stem for path in TUBE_DIR.glob("*.yaml"))
+    return shipped_names(TUBE_DIR)
 
 
 def load_tube(name_or_path) -> Tube:
     """A tube from a YAML path, or by the name of a shipped file (e.g. ``ctr_inner``)."""
-    path = Path(name_or_path)
-    if not path.exists() and (TUBE_DIR / f"{name_or_path}.yaml").exists():
-        path = TUBE_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise InputError(f"tube: no file {str(name_or_path)!r} and no shipped tube of that name "
-                         f"(shipped: {', '.join(shipped_tubes())})")
-    return Tube.from_yaml(path)
+    return Tube.from_yaml(shipped_or_path(name_or_path, TUBE_DIR, "tube", "tube"))
 
 
 def inner_tube() -> Tube:

@@ -40,6 +40,33 @@ def choice(value, field: str, choices):
     return value
 
 
+def shipped_names(directory) -> list:
+    """Names (file stems) of the YAML files shipped in ``directory``."""
+    from pathlib import Path
+
+    return sorted(path.stem for path in Path(directory).glob("*.yaml"))
+
+
+def shipped_or_path(name_or_path, directory, field: str, kind: str):
+    """The file ``name_or_path``, else the shipped ``directory/<name>.yaml``, as a Path.
+
+    InputError naming ``field`` for a directory, or for neither a file nor a shipped ``kind``
+    (with the shipped names).
+    """
+    from pathlib import Path
+
+    path = Path(name_or_path)
+    shipped = Path(directory) / f"{name_or_path}.yaml"
+    if not path.exists() and shipped.is_file():
+        return shipped
+    if path.is_dir():
+        raise InputError(f"{field}: {str(path)!r} is a directory, expected a YAML file")
+    if not path.exists():
+        raise InputError(f"{field}: no file {str(name_or_path)!r} and no shipped {kind} of that "
+                         f"name (shipped: {', '.join(shipped_names(directory))})")
+    return path
+
+
 def read_yaml(path, build):
     """Load the YAML file at ``path`` and return ``build(data)``; errors start with the path.
 
