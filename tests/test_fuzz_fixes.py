@@ -126,3 +126,76 @@ def test_f9_a_reference_outside_the_workspace_is_refused_with_the_range(assignme
     with pytest.raises(InputError, match=rf"{field}: .*\[-0\.0\d+, 0\.0\d+\] m"):
         load_scenario("case1-soft-a", [assignment])
     assert load_scenario("case1-soft-a", ["reference.position.start=1e-3"])
+
+
+# F8: a straight catheter at rest and near rest, with the starts the closed loop gave them
+# (fuzz seeds 1000039 and 1000069 of the run with --seed 1): 52 000 and 376 000 RK4 steps
+# (13 and 90 ms of CPU) before the solve had a work budget
+HOPELESS_CONTINUUM = [
+    (0.0383905786727711, [0.0383905786727711, -3.469446951953614e-18, 0.0],
+     [0.0, 0.4640075638053322, -0.007422299534595851]),
+    (0.03483902185022621,
+     [0.034839019206898594, -1.3379988664550396e-05, -0.0005835759587147216],
+     [8.838573563036953e-19, -0.00010972261593722225, 1.4999277450899026e-06])]
+
+
+def _counted_rk4_steps(monkeypatch):
+    """A list whose one entry counts the RK4 steps the continuum inverse's shots take."""
+    from ctr_estimator import continuum
+
+    steps = [0]
+    kernels = continuum._kernels
+
+    def shoot(grid, *args):
+        steps[0] += grid.size - 1
+        return kernels.shoot(grid, *args)
+
+    monkeypatch.setattr(continuum, "_kernels", SimpleNamespace(STATE=kernels.STATE, shoot=shoot))
+    return steps
+
+
+@pytest.mark.parametrize("q3, pose, guess", HOPELESS_CONTINUUM)
+def test_f8_a_hopeless_continuum_solve_stops_at_its_work_budget(monkeypatch, q3, pose, guess):
+    from ctr_estimator import continuum
+    from ctr_sim.tube import load_tube
+
+    inverse = continuum.ContinuumInverse(load_tube("catheter_variable_stiffness"))
+    inverse.unloaded_tip(q3)          # the per-q3 unloaded shot, done once, is not the solve's
+    steps = _counted_rk4_steps(monkeypatch)
+    solution = inverse.solve(pose, q3, guess)
+    assert steps[0] <= continuum.MAX_WORK
+    assert not solution.converged and solution.exhausted
+    assert "work budget of 8192 RK4 steps" in solution.message
+    assert solution.work == steps[0] and np.all(np.isfinite(solution.wrench))
+
+
+@pytest.mark.parametrize("q3, pose, guess", HOPELESS_CONTINUUM)
+def test_f8_a_continuum_estimate_over_budget_is_invalid_and_bounded(monkeypatch, q3, pose,
+                                                                       guess):
+    from ctr_estimator import continuum
+    from ctr_estimator.estimator import ForceEstimator
+    from ctr_sim.tube import load_tube
+
+    tube = load_tube("catheter_variable_stiffness")
+    estimator = ForceEstimator(_variable_prb(tube=tube, lengths=(0.02, 0.05)),
+                               method="continuum")
+    steps = _counted_rk4_steps(monkeypatch)
+    estimate = estimator.estimate(pose, q3, warm_start=guess)
+    # the estimator's retry from no load is a second solve: two budgets per tick at most
+    assert steps[0] <= 2 * continuum.MAX_WORK
+    assert not estimate.valid and "continuum" in estimate.message
+
+
+def test_f8_the_budget_does_not_touch_a_warm_started_surgical_solve(monkeypatch):
+    from ctr_estimator import continuum
+    from ctr_sim.rod import solve_rod
+
+    q3 = JOINTS[2]
+    inverse = continuum.ContinuumInverse(inner_tube())
+    load = np.array([-7.5e-3, 2e-3, 0.0])      # the retinal limit, and a tangential part
+    pose = solve_rod(inner_tube().exposed(q3), *load).tip
+    steps = _counted_rk4_steps(monkeypatch)
+    solution = inverse.solve(pose, q3, 0.9 * load)
+    assert solution.converged and not solution.exhausted, solution.message
+    np.testing.assert_allclose(solution.wrench[:2], load[:2], rtol=1e-3)
+    assert steps[0] <= continuum.MAX_WORK / 50

@@ -10,6 +10,12 @@ m - fx y + fy x constant and RK4 keeps linear invariants exactly, so once the sh
 (x*, y*) the tip moment equals m_t: the free-end condition holds without being a residual.
 Newton then has three residuals (tip pose minus measured pose) and exact sensitivities from one
 shot with three tangent columns.
+
+Every solve has a work budget, ``max_work`` RK4 steps summed over its shots (the cost of a shot
+is its grid size): a warm-started solve on a surgical load takes a few shots of a few dozen
+steps, so the budget only stops the hopeless ones (a pose the rod cannot reach, a straight tube
+at rest whose axial force the pose does not show, an absurd start). Such a solve comes back
+``converged: false`` saying that it stopped at its budget, with the best finite wrench so far.
 """
 import math
 from dataclasses import dataclass
@@ -23,6 +29,10 @@ from ctr_sim.validate import InputError, number
 
 #: Finest RK4 grid tried; a wrench that needs more (far beyond any surgical load) is refused.
 MAX_STEPS = 4096
+#: RK4 steps one solve may take over all its shots (~2 ms of CPU at ~0.25 us per step with its
+#: three tangent columns): ~200 times what a warm-started solve at the retinal force limit
+#: takes, so that an estimator calling it at most twice per tick stays within a few ms.
+MAX_WORK = 8192
 _COLUMNS = np.eye(3)            # tangent columns: d/dm0, d/dfx, d/dfy
 _NO_PATH = np.empty((0, _kernels.STATE))
 
@@ -45,6 +55,10 @@ class ContinuumSolution:
     residual : float
         Final tip mismatch max(|dx|, |dy|, q3 |dtheta|) in m.
     message : str
+    work : int
+        RK4 steps taken over all shots (at most the solver's ``max_work``).
+    exhausted : bool
+        The solve stopped at its work budget.
     """
 
     wrench: np.ndarray
@@ -54,6 +68,8 @@ class ContinuumSolution:
     iterations: int
     residual: float
     message: str
+    work: int = 0
+    exhausted: bool = False
 
 
 class ContinuumInverse:
@@ -69,17 +85,25 @@ class ContinuumInverse:
     xtol : float
         Stop when the tip matches to this many metres (angle scaled by q3).
     max_iter : int
+    max_work : int
+        Work budget of one solve in RK4 steps over all its shots, at least one shot on the
+        finest grid (:data:`MAX_STEPS`).
     """
 
-    def __init__(self, tube, steps=DEFAULT_STEPS, xtol=1e-12, max_iter=20):
+    def __init__(self, tube, steps=DEFAULT_STEPS, xtol=1e-12, max_iter=20, max_work=MAX_WORK):
         if not isinstance(steps, (int, np.integer)) or steps < 4:
             raise InputError(f"steps: expected an integer >= 4, got {steps!r}")
         if not (math.isfinite(xtol) and xtol > 0.0):
             raise InputError(f"xtol: expected a tolerance > 0 in m, got {xtol!r}")
+        if isinstance(max_work, bool) or not isinstance(max_work, (int, np.integer)) or \
+                not MAX_STEPS <= max_work <= 1000 * MAX_WORK:
+            raise InputError(f"max_work: expected an integer in [{MAX_STEPS}, "
+                             f"{1000 * MAX_WORK}] RK4 steps, got {max_work!r}")
         self.tube = tube
         self.steps = int(steps)
         self.xtol = float(xtol)
         self.max_iter = int(max_iter)
+        self.max_work = int(max_work)
         self._cache = {}
 
     def check_q3(self, q3):
@@ -140,7 +164,8 @@ class ContinuumInverse:
 
         ``wrench_guess`` warm-starts Newton (the last estimate in a loop, or a PRB estimate);
         default zero. It changes the cost, not the answer. The RK4 grid follows the load as in
-        ctr_sim, so a pose simulated there is inverted to round-off.
+        ctr_sim, so a pose simulated there is inverted to round-off. At most ``max_work`` RK4
+        steps are taken; a solve that needs more is not converged (``exhausted``).
         """
         exposed, params, _ = self.exposed(q3)
         target = np.asarray(tip_pose, dtype=float)
@@ -151,10 +176,19 @@ class ContinuumInverse:
         if grid is None:                      # an absurd guess: start from no load instead
             wrench = np.zeros(3)
             grid = self.grid(exposed, wrench)
-        total = 0
+        total = work = 0
+        exhausted = False
         for _ in range(3):
-            wrench, tip, final, shots = self._newton(grid, params, target, wrench)
+            max_shots = (self.max_work - work) // (grid.size - 1)
+            if max_shots < 1:
+                exhausted = True
+                break
+            wrench, tip, final, shots, exhausted = self._newton(grid, params, target, wrench,
+                                                                 max_shots)
             total += shots
+            work += shots * (grid.size - 1)
+            if exhausted:
+                break
             finer = self.grid(exposed, wrench) if np.all(np.isfinite(wrench)) else grid
             if finer is None:
                 final = math.inf
@@ -162,7 +196,7 @@ class ContinuumInverse:
             if finer.size == grid.size:
                 break
             grid = finer          # the answer needs another grid: polish on it
-        converged = final <= self.xtol
+        converged = final <= self.xtol and not exhausted
         compliance = _tip_compliance(tip)
         try:
             stiffness = np.linalg.inv(compliance)
@@ -171,12 +205,19 @@ class ContinuumInverse:
             converged = False
         if converged and not (np.all(np.isfinite(wrench)) and np.all(np.isfinite(stiffness))):
             converged = False
-        message = (f"converged in {total} shots (tip mismatch {final:.1e} m)" if converged else
-                   f"did not converge in {total} shots (tip mismatch {final:.1e} m)")
-        return ContinuumSolution(wrench, compliance, stiffness, converged, total, final, message)
+        if converged:
+            message = f"converged in {total} shots (tip mismatch {final:.1e} m)"
+        elif exhausted:
+            message = (f"stopped at its work budget of {self.max_work} RK4 steps after {total} "
+                       f"shots (tip mismatch {final:.1e} m)")
+        else:
+            message = f"did not converge in {total} shots (tip mismatch {final:.1e} m)"
+        return ContinuumSolution(wrench, compliance, stiffness, converged, total, final, message,
+                                 work, exhausted)
 
-    def _newton(self, grid, params, target, wrench):
-        """Damped Newton on one grid; returns (wrench, tip state, tip mismatch, shots)."""
+    def _newton(self, grid, params, target, wrench, max_shots):
+        """Damped Newton on one grid in at most ``max_shots`` shots; returns (wrench, tip state,
+        tip mismatch, shots, whether it stopped at ``max_shots`` short of convergence)."""
         length = params[0]
         tx, ty, ttheta = target
 
@@ -197,6 +238,8 @@ class ContinuumInverse:
             merit = size(residual)
             if merit == math.inf:
                 break
+            if shots >= max_shots:
+                return wrench, tip, merit, shots, merit > self.xtol
             # columns of d(x, y, theta)/d(m0, fx, fy); m0 depends on w through the balance
             d_m0 = tip[[5, 6, 4]]
             jac = np.column_stack([tip[[9, 10, 8]] - ty * d_m0, tip[[13, 14, 12]] + tx * d_m0,
@@ -207,7 +250,7 @@ class ContinuumInverse:
                 break
             if merit <= self.xtol:
                 # one more full step takes a quadratically converging Newton to round-off
-                if polished:
+                if polished or shots >= max_shots:
                     break
                 polished = True
                 trial_tip, trial_residual = shoot(wrench + step)
@@ -217,6 +260,8 @@ class ContinuumInverse:
                 break
             damping = 1.0
             for _ in range(8):
+                if shots >= max_shots:
+                    return wrench, tip, merit, shots, True
                 trial = wrench + damping * step
                 trial_tip, trial_residual = shoot(trial)
                 shots += 1
@@ -226,8 +271,7 @@ class ContinuumInverse:
             else:
                 break
             wrench, tip, residual = trial, trial_tip, trial_residual
-        return wrench, tip, size(residual), shots
-
+        return wrench, tip, size(residual), shots, False
 
     def solve_point_contact(self, tip_pose, q3, weights, force_guess=None, max_iter=20):
         """Tip force (fx, fy) with m_t = 0 that best explains a noisy tip pose.
@@ -235,7 +279,8 @@ class ContinuumInverse:
         Gauss-Newton on the weighted residual diag(weights) (tip(f) - tip_pose), with the exact
         compliance columns d tip / d(fx, fy). For a point contact (Ch. 4) this uses the known
         m_t = 0 instead of reading it from the (noisy) deflection, which damps the noise the
-        stiff directions of the tube amplify.
+        stiff directions of the tube amplify. Within the same ``max_work`` budget as
+        :meth:`solve` (the rod solves' RK4 steps).
         """
         exposed, _, _ = self.exposed(q3)
         target = np.asarray(tip_pose, dtype=float)
@@ -246,9 +291,13 @@ class ContinuumInverse:
         compliance = np.full((3, 3), np.nan)
         max_force = load_limits(exposed)[0]
         beyond = ""
+        work = 0
         for _ in range(max_iter):
             grid = self.grid(exposed, (force[0], force[1], 0.0))
             if grid is None:
+                break
+            if work >= self.max_work:
+                beyond = f", stopped at its work budget of {self.max_work} RK4 steps"
                 break
             if not math.hypot(force[0], force[1]) <= max_force:
                 # a Newton step past what the rod model accepts (a hard wall): no estimate
@@ -258,6 +307,7 @@ class ContinuumInverse:
             solution = solve_rod(exposed, force[0], force[1], 0.0, compliance=True,
                                  steps=grid.size - 1, xtol=self.xtol, m0_guess=m0)
             shots += int(solution.iterations)
+            work += int(solution.iterations) * (grid.size - 1)
             if not solution.success:
                 break
             m0 = solution.base_moment
@@ -281,7 +331,7 @@ class ContinuumInverse:
                    f"{math.sqrt(cost):.2g})" if converged else
                    f"point-contact fit did not converge ({shots} shots{beyond})")
         return ContinuumSolution(wrench, compliance, stiffness, converged, shots,
-                                 math.sqrt(cost), message)
+                                 math.sqrt(cost), message, work, "work budget" in beyond)
 
 
 def _tip_compliance(tip):
