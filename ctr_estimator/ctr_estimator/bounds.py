@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from ctr_sim.validate import InputError
+
 #: Floors of the noise standard deviations (m, and rad per m of tube) so that a noise-free or
 #: angle-perfect tracker still gives a finite information (1 pm: far below any model accuracy).
 NOISE_FLOOR = 1e-12
@@ -87,3 +89,16 @@ def _sqrt_or_inf(variance: float) -> float:
 def averaged_bound(single: float, samples: int) -> float:
     """The bound on a constant force from ``samples`` independent samples: single / sqrt(n)."""
     return single / math.sqrt(max(int(samples), 1))
+
+
+def rms_causal_bound(single: float, rate: float, start: float, end: float) -> float:
+    """RMS over t in [start, end] of the causal bound single / sqrt(rate t), N.
+
+    t is the time since the information began to accumulate (the touch-down): the bound a
+    recursive estimator of a still wall can at best report each tick, averaged as a run's
+    ``crlb_rms_force`` is (from the settle time after contact to the end of the run):
+    single sqrt(ln(end / start) / (rate (end - start))).
+    """
+    if not 0.0 < start < end:
+        raise InputError(f"start, end: expected 0 < start < end in s, got {start!r}, {end!r}")
+    return single * math.sqrt(math.log(end / start) / (rate * (end - start)))

@@ -23,20 +23,28 @@ linear Gaussian measurement). Per tracker sample:
    linearisation holds over the prior; each update moves ln c_e by at most
    :data:`MAX_LOG_STEP` (a trust region for the first samples, when the prior is wide: the
    whole step is shortened), and a shortened step leaves the covariance as it was;
-4. a residual test: NIS = nu^2 / S plus the pose residual that no normal force explains, chi^2
-   with as many degrees of freedom as the tracker measures; a gate drops outliers, and a
-   window of NIS whose mean is far above its degrees of freedom flags a model mismatch (a
-   moving, tilted or rough wall, a wrong EI or precurvature). The window restarts after a
-   trust-region step (the linearisation did not hold yet).
+4. the measurement is unilateral: z = max(F, 0) + noise (a wall pulls nothing, and a tip off the
+   wall tells nothing about where the wall is). The update's gradient is linearised
+   statistically over the prior (Stein's lemma): P(F > 0) dF/dtheta, with P(F > 0) from the gap
+   X_tip - X_w and X_w's variance. Deep in contact this is the plain EKF; with the model's tip
+   off the wall by many sigma the sample moves nothing, and the covariance does not shrink on
+   samples that carry no information about X_w (an EKF with the bilateral gradient there
+   claimed a 50 uN sigma after a lift-off on a hard wall while its force was 400 uN off);
+5. the residual tests of :mod:`ctr_estimator.residual_test` (an outlier gate, and a mismatch
+   flag on the window's mean innovation and mean NIS: a moving, tilted or rough wall, a wrong
+   EI or precurvature). The windows restart after a trust-region step (the linearisation did
+   not hold yet).
 
 Every tick the force is the model's at the current joints (no tracker latency), with variance
-dF/dtheta P dF/dtheta^T. Before contact the wall is unknown: the estimate is the known-normal
-innovation about the free tip, and :class:`~ctr_estimator.touchdown.Touchdown` decides when the
-wall is touched; its window initialises X_w (and the prior, through the c_e guess).
+dF/dtheta P dF/dtheta^T (the bilateral gradient: off the wall that is the force the wall would
+need, a conservative sigma). Optionally a free-space tare
+(:mod:`ctr_estimator.tare`) first learns the tracked pose's zero-force offset. Before contact
+the wall is unknown: the estimate is the known-normal innovation about the free tip, and
+:class:`~ctr_estimator.touchdown.Touchdown` decides when the wall is touched; its window
+initialises X_w (and the prior, through the c_e guess).
 The estimator never reads the plant's environment.
 """
 import math
-from collections import deque
 
 import numpy as np
 
@@ -46,6 +54,8 @@ from ctr_sim.validate import InputError, number
 
 from .bounds import noise_information, normal_row
 from .continuum import ContinuumInverse
+from .residual_test import ResidualTest
+from .tare import FreeSpaceTare
 from .touchdown import Touchdown
 from .wrench import WrenchEstimate
 
@@ -54,13 +64,15 @@ COMPLIANCE_RANGE = (1.0 / KE_RANGE[1], 1.0 / KE_RANGE[0])
 #: hardware's (ctr_sim.plant.PLANT_STEPS) differs by up to ~2.5e-8 m; the filter adds it to
 #: the tracker noise so that a nearly noise-free tracker does not make it over-confident.
 MODEL_RESOLUTION = 3e-8
-#: chi^2 gates at 1 - 1e-4 for 2 and 3 degrees of freedom (outlier rejection).
-GATE = {2: 18.42, 3: 21.11}
-#: A window's mean NIS this many of its standard deviations above the mean flags a mismatch.
-MISMATCH_SIGMAS = 5.0
-MIN_WINDOW = 20
 #: Largest change of ln c_e per sample (trust region of the linearised update).
 MAX_LOG_STEP = 0.05
+
+
+def contact_probability(gap: float, variance: float) -> float:
+    """P(gap > 0) for gap ~ N(``gap``, ``variance``): the chance the tip is on the wall."""
+    if not variance > 0.0:
+        return 1.0 if gap > 0.0 else 0.0
+    return 0.5 * (1.0 + math.erf(gap / math.sqrt(2.0 * variance)))
 
 
 class ModelBasedEstimator:
@@ -85,6 +97,9 @@ class ModelBasedEstimator:
         Prior spread of c_e: a factor (the standard deviation of ln c_e is its log).
     wall_drift : float
         Random-walk standard deviation of X_w per sample, m (0: a still wall).
+    tare : float
+        Free-space tare before contact, s of tracker samples (0: none; see
+        :mod:`ctr_estimator.tare`).
     steps : int
         RK4 steps over the tube of the model's contact BVP.
     """
@@ -95,7 +110,7 @@ class ModelBasedEstimator:
                  contact_threshold: float = 2e-5, touchdown_confidence: float = 3.0,
                  sample_rate: float = 1000.0, mismatch_window: float = 0.25,
                  compliance_spread: float = 30.0, wall_drift: float = 0.0,
-                 steps: int = DEFAULT_STEPS):
+                 tare: float = 0.0, steps: int = DEFAULT_STEPS):
         ke = number(ke, "ke", *KE_RANGE, unit="N/m")
         self.tube = tube
         self.robot = Robot(tube, steps=steps)
@@ -110,7 +125,8 @@ class ModelBasedEstimator:
             math.hypot(float(angle_sigma), MODEL_RESOLUTION / tube.length)
         self.information = noise_information(effective, effective_angle, tube.length)
         self.touchdown = Touchdown(contact_threshold, touchdown_confidence)
-        self.window_samples = max(MIN_WINDOW, int(round(mismatch_window * sample_rate)))
+        self.window_samples = int(round(mismatch_window * sample_rate))
+        self.tare = FreeSpaceTare.over(tare, sample_rate, self.position_only)
         self.compliance_spread = number(compliance_spread, "compliance_spread", 1.0,
                                         low_open=True)
         self.wall_drift = number(wall_drift, "wall_drift", 0.0, unit="m")
@@ -121,9 +137,8 @@ class ModelBasedEstimator:
         self.theta = None           # (X_w, c_e)
         self.covariance = None
         self.touchdown.reset()
-        self.nis = deque(maxlen=self.window_samples)
-        self.rejected = deque(maxlen=self.window_samples)
-        self.mismatch = False
+        self.tare.reset()
+        self.residuals = ResidualTest(self.window_samples, self.dof)
         self.samples = 0
         self._warm = {}
         self._free = {}
@@ -133,6 +148,11 @@ class ModelBasedEstimator:
     @property
     def started(self) -> bool:
         return self.theta is not None
+
+    @property
+    def mismatch(self) -> bool:
+        """The residual test says the model does not explain the tracker's samples."""
+        return self.residuals.mismatch
 
     # -- the model -------------------------------------------------------------------------------
     def _free_state(self, q3):
@@ -176,6 +196,22 @@ class ModelBasedEstimator:
         gradient = -np.array([1.0, force * self.theta[1]]) / denominator
         return gradient if not self.ke_known else gradient[:1]
 
+    def _measurement(self, force, compliance, q2):
+        """The predicted unilateral force max(F, 0) and its gradient in (X_w, ln c_e).
+
+        Statistically linearised (Stein's lemma: E d max(F, 0)/dtheta = P(F > 0) dF/dtheta),
+        P(F > 0) from the gap X_tip - X_w = F (c_e + c_n) with X_w's variance given ln c_e (a
+        wrong c_e scales the force, it cannot take the tip off the wall; a wide c_e prior maps
+        linearly to gaps of either sign that the nonlinear model never has).
+        """
+        normal = normal_row(q2)
+        total = self.theta[1] + float(normal @ compliance @ normal)
+        wall_variance = float(self.covariance[0, 0])
+        if not self.ke_known:
+            wall_variance -= float(self.covariance[0, 1]) ** 2 / float(self.covariance[1, 1])
+        touching = contact_probability(force * total, wall_variance)
+        return max(force, 0.0), touching * self._gradient(force, compliance, q2)
+
     def _move(self, step):
         """theta after a filter step in (X_w, ln c_e)."""
         wall_x = self.theta[0] + step[0]
@@ -194,7 +230,13 @@ class ModelBasedEstimator:
         pose = np.asarray(tip_pose_base, dtype=float)
         try:
             self._shared = None
-            if fresh and np.all(np.isfinite(pose[:2])):
+            usable = fresh and np.all(np.isfinite(pose[:2]))
+            if self.tare.learning:
+                if usable:
+                    self.tare.add(pose - self._free_state(float(paired[2]))[0])
+                return self._taring(joints, pose)
+            pose = self.tare.apply(pose)
+            if usable:
                 self._sample(paired, pose)
                 if not np.array_equal(joints, paired):
                     self._shared = None
@@ -221,36 +263,38 @@ class ModelBasedEstimator:
         unexplained = max(float(residual @ (self.information * residual))
                           - innovation ** 2 * information, 0.0)
         variance = 1.0 / information
-        self._last_innovation = (force + innovation, math.sqrt(variance))
+        measured = max(force, 0.0) + innovation      # the model tip is free when force <= 0
+        self._last_innovation = (measured, math.sqrt(variance))
         if not self.started:
-            if self.touchdown.update(force + innovation, math.sqrt(variance)):
-                self._start(paired, compliance, force + innovation, math.sqrt(variance))
+            if self.touchdown.update(measured, math.sqrt(variance)):
+                self._start(paired, compliance, measured, math.sqrt(variance))
             return
-        gradient = self._gradient(force, compliance, paired[1])
         if self.wall_drift > 0.0:
             self.covariance[0, 0] += self.wall_drift ** 2
+        mean, gradient = self._measurement(force, compliance, paired[1])
         spread = float(gradient @ self.covariance @ gradient) + variance
-        nis = innovation ** 2 / spread + unexplained
-        if nis > GATE[self.dof]:
-            self.rejected.append(1)
-            self._check_mismatch()
-            return
-        self.rejected.append(0)
-        self.nis.append(nis)
+        surprise = measured - mean
+        # d(surprise)/d(force scale): the scale's force less what theta has absorbed of it;
+        # with k_e unknown a scale is (on a soft wall) a c_e the filter identifies: no test
+        scale_sensitivity = mean - float(gradient @ self._scale_absorbed) \
+            if self.ke_known else 0.0
+        if not self.residuals.add(surprise / math.sqrt(spread),
+                                  surprise ** 2 / spread + unexplained,
+                                  scale_sensitivity / math.sqrt(spread)):
+            return                  # an outlier
         gain = self.covariance @ gradient / spread
-        step = gain * innovation
+        self._scale_absorbed = self._scale_absorbed + gain * scale_sensitivity
+        step = gain * surprise
         if not self.ke_known and abs(step[1]) > MAX_LOG_STEP:
             # trust region: the whole step shortened (its direction kept); a shortened step
             # has not used the sample's information, so the covariance stays
             self.theta = self._move(step * (MAX_LOG_STEP / abs(step[1])))
             self.samples += 1
-            self.nis.clear()        # the residual test waits until the linearisation holds
-            self.rejected.clear()
+            self.residuals.restart()    # the tests wait until the linearisation holds
             return
         self.theta = self._move(step)
         self.covariance = self.covariance - np.outer(gain, gain) * spread
         self.samples += 1
-        self._check_mismatch()
 
     def _start(self, paired, compliance, force, sigma):
         """X_w from the touch-down sample: the free tip's X minus the travel its force needs.
@@ -273,17 +317,16 @@ class ModelBasedEstimator:
         prior = np.diag([max(mean_sigma, 1e-9) ** 2, math.log(self.compliance_spread) ** 2])
         covariance = mapping @ prior @ mapping.T
         self.covariance = covariance[:1, :1] if self.ke_known else covariance
+        # d theta / d(force scale) of the filter so far, for the residual test's scale score
+        self._scale_absorbed = np.zeros(len(self.covariance))
 
-    def _check_mismatch(self):
-        if self.mismatch or len(self.rejected) < self.window_samples:
-            return
-        if sum(self.rejected) > 0.2 * len(self.rejected):
-            self.mismatch = True
-            return
-        if len(self.nis) >= MIN_WINDOW:
-            mean = sum(self.nis) / len(self.nis)
-            limit = self.dof + MISMATCH_SIGMAS * math.sqrt(2.0 * self.dof / len(self.nis))
-            self.mismatch = mean > limit
+    def _taring(self, joints, pose):
+        """While the tare learns: no force known yet (sigma unbounded, the controller holds)."""
+        unloaded = self._free_state(float(joints[2]))
+        return WrenchEstimate(
+            np.zeros(3), np.linalg.inv(unloaded[1]), pose - unloaded[0], True,
+            "model: free-space tare, learning the zero-force offset", self.method,
+            covariance=np.diag([math.inf, math.inf, 0.0]), normal_sigma=math.inf)
 
     def _estimate(self, joints, pose):
         normal = normal_row(joints[1])
