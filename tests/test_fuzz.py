@@ -18,11 +18,9 @@ from ctr_tools.cli import main as ctr_main
 from ctr_tools.fuzz_cases import Case, make_case, scenario_bytes
 
 #: Failures the library shows today (/work/notes/fuzz-findings.md), by a fragment of their
-#: reason. A short fuzz run may show these and nothing else; remove a line when it is fixed.
-KNOWN_FINDINGS = (
-    "over_ceiling: max_true_force",                     # F7: the ceiling does not hold
-    "of CPU per tick",                                  # F8: continuum and a few slow ticks
-)
+#: reason. A short fuzz run may show these and nothing else; remove a line when it is fixed
+#: (F1-F9 are fixed: tests/test_fuzz_fixes.py).
+KNOWN_FINDINGS = ()
 SHORT_SEED = 15   # 20 cases in about 10 s of two workers
 
 

@@ -199,3 +199,72 @@ def test_f8_the_budget_does_not_touch_a_warm_started_surgical_solve(monkeypatch)
     assert solution.converged and not solution.exhausted, solution.message
     np.testing.assert_allclose(solution.wrench[:2], load[:2], rtol=1e-3)
     assert steps[0] <= continuum.MAX_WORK / 50
+
+
+# F7: the ceiling acts on the estimate; a run sees the true force. The 2 mN ceiling binds on a
+# ramp to 3 mN in 0.5 s; before the fix a plant 10 % stiffer than the model (the estimate reads
+# ~10 % low) reached 2.14 mN against a bound of 2.0025 mN, and a 5-DoF PRB model 2.17 mN.
+CEILING_RUN = ["safety.force_ceiling=2e-3",
+               'reference.force={"type": "ramp", "start": 2e-5, "final": 3e-3, "duration": 0.5}']
+
+
+def test_f7_the_ceiling_holds_when_the_estimate_reads_low():
+    from ctr_controller.closed_loop import run_scenario
+    from ctr_controller.scenario import load_scenario
+
+    scenario = load_scenario("case1-soft-a", CEILING_RUN + ["plant.ei_scale=1.1"])
+    summary = run_scenario(scenario, duration=1.0).summary
+    assert summary["saturation_ticks"].get("force_ceiling", 0) > 100    # the ceiling bound
+    assert summary["force_ceiling_held"] is True
+    assert 0.9 * 2e-3 < summary["max_true_force"] <= summary["max_true_force_bound"]
+
+
+def test_f7_an_estimator_that_misreads_the_tube_is_refused_in_one_line(tmp_path, capsys):
+    from ctr_controller.scenario import load_scenario
+    from ctr_sim.validate import InputError
+    from ctr_tools.cli import main as ctr_main
+
+    low_dof = CEILING_RUN + ["prb.file=null", "prb.dof=5"]
+    scenario = load_scenario("case1-soft-a", low_dof)
+    with pytest.raises(InputError, match=r"^estimator.method: proposed \(5-DoF PRB\): reads a "
+                                         r"true normal force of .* expected at least 0.5 x "):
+        scenario.make_controller(scenario.make_estimator())
+    args = ["sim", "run", "case1-soft-a", "--out", str(tmp_path), "--no-progress"]
+    assert ctr_main(args + [a for s in low_dof for a in ("--set", s)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "estimator.method: proposed (5-DoF PRB)" in err[0]
+
+
+def test_f7_the_check_finds_no_error_in_the_exact_inverse_and_the_prb_models_own():
+    from ctr_controller.safety import check_angles, check_estimator
+    from ctr_controller.scenario import load_scenario
+
+    scenario = load_scenario("case2-soft")
+    q2_values = check_angles(scenario.joint_limits[1], scenario.initial_joints[1])
+    q3_values = scenario.joint_limits[2]
+    ceiling = scenario.safety.force_ceiling
+    exact = check_estimator(scenario.make_estimator("continuum"), scenario.tube, q2_values,
+                            q3_values, ceiling)
+    assert exact.samples == len(q2_values) * len(q3_values) * 3
+    assert exact.under_read == pytest.approx(0.0, abs=1e-6)
+    prb = check_estimator(scenario.make_estimator(), scenario.tube, q2_values, q3_values,
+                          ceiling)
+    assert 0.0 < prb.under_read < 0.1          # the 30-DoF model's own error, a few percent
+    controller = scenario.make_controller(scenario.make_estimator())
+    assert controller.limits.estimate_limit < ceiling
+    assert controller.limits.force_ceiling == ceiling
+
+
+@pytest.mark.parametrize("assignments, field", [
+    (["environment.motion.amplitude=3e-5", "environment.motion.frequency=1.0"],
+     r"environment.motion.amplitude: expected < 2e-05 m"),
+    (["environment.motion.amplitude=1e-5", "environment.motion.frequency=10.0"],
+     r"environment.motion: expected a peak wall speed .* got 0.000628319 m/s")])
+def test_f7_a_wall_that_reaches_the_start_or_outruns_the_tip_is_refused(assignments, field):
+    from ctr_controller.scenario import load_scenario
+    from ctr_sim.validate import InputError
+
+    with pytest.raises(InputError, match=field):
+        load_scenario("case1-soft-a", assignments)
+    assert load_scenario("case1-soft-a", ["environment.motion.amplitude=1e-5",
+                                          "environment.motion.frequency=1.0"])

@@ -289,8 +289,8 @@ class HybridController:
         override = self.override if reference is None else as_reference(reference)
         value, rate = self._reference(time, sensed.dt, override)
         desired_force, desired_force_rate = value.desired_force, rate.desired_force_rate
-        if desired_force > self.limits.force_ceiling:
-            desired_force, desired_force_rate = self.limits.force_ceiling, 0.0
+        if desired_force > self.limits.estimate_limit:
+            desired_force, desired_force_rate = self.limits.estimate_limit, 0.0
             active_limits.append("force_ceiling")
         compliance = resultant_compliance(world_compliance(sensed.paired[1],
                                                            sensed.compliance_base),
@@ -375,7 +375,7 @@ class HybridController:
             upper_force = self.touchdown.mean + self.ceiling_confidence * \
                 self.touchdown.mean_sigma
         velocity, bound, commanded = limit_force(velocity, upper_force, compliance[0, 0],
-                                                 self.limits.force_ceiling, dt, pending[0],
+                                                 self.limits.estimate_limit, dt, pending[0],
                                                  self.limits.tip_speed)
         commanded -= upper_force - sensed.normal_force
         if bound:

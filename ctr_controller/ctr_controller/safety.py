@@ -5,19 +5,38 @@ returns the limited value and whether it bound, so the controller can freeze its
 (anti-windup) and report which limit is active. Order in the controller: tip speed, then force
 ceiling (which never commands a force increase past the ceiling and, when the estimate is
 already above it, backs off at the tip speed limit), then joint limits.
+
+The ceiling acts on the estimate, so it holds for the true force only as far as the estimate
+reads it. :func:`check_estimator` measures that before a run, as a bench calibration would:
+the true tube (the rod model, Eq. 2.10) is pushed at its tip by the wall with true normal forces
+at and past the ceiling, over the joint limits, and the estimator reads the tip poses. The
+ceiling on the estimate is then lowered to the smallest estimate of a true force at the ceiling
+(:attr:`SafetyLimits.estimate_ceiling`), and an estimator that reads less than half of the
+ceiling there is refused: it is no force sensor for that tube.
 """
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ctr_sim.rod import load_limits, solve_rod
 from ctr_sim.validate import InputError
+
+from .kinematics import world_force
 
 FORCE_CEILING = 7.5e-3      # N, membrane-peeling limit [34]
 TIP_SPEED = 500e-6          # m/s, top of the 100-500 um/s peeling range [36]
 #: Highest ceiling accepted with ``safety.above_retinal_limit: true`` (bench tests on phantoms),
 #: N: a typo such as 7.5e3 is refused even then.
 RETINAL_LIMIT_OPT_IN_MAX = 0.1
+#: True normal forces of the estimator check, in multiples of the ceiling: where the ceiling
+#: must bind, and past it (the estimate must not fall back under the ceiling as the force grows).
+CHECK_FORCES = (1.0, 1.25, 1.5)
+#: Shaft angles of the check across the q2 limits (with the initial one).
+CHECK_ANGLES = 3
+#: An estimator that reads a true force at the ceiling as less than this share of it is refused.
+MIN_VALIDATED_SHARE = 0.5
 
 
 def force_bound(ceiling: float, ke: float, tip_speed: float, dt: float) -> float:
@@ -34,16 +53,29 @@ class SafetyLimits:
         Largest normal force the controller ever commands, N.
     tip_speed : float
         Largest commanded tip speed, m/s.
+    estimate_ceiling : float or None
+        The ceiling applied to the estimate, N: ``force_ceiling`` lowered by the estimator's
+        validated under-read (:func:`check_estimator`); None: ``force_ceiling``.
     """
 
     force_ceiling: float = FORCE_CEILING
     tip_speed: float = TIP_SPEED
+    estimate_ceiling: float | None = None
 
     def __post_init__(self):
         for name in ("force_ceiling", "tip_speed"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise InputError(f"safety.{name}: expected a finite number > 0, got {value!r}")
+        if self.estimate_ceiling is not None and \
+                not 0.0 < self.estimate_ceiling <= self.force_ceiling:
+            raise InputError(f"estimate_ceiling: expected a force in (0, force_ceiling = "
+                             f"{self.force_ceiling!r}] N, got {self.estimate_ceiling!r}")
+
+    @property
+    def estimate_limit(self) -> float:
+        """The ceiling on the estimated normal force, N."""
+        return self.force_ceiling if self.estimate_ceiling is None else self.estimate_ceiling
 
 
 def limit_tip_speed(velocity, limit):
@@ -90,3 +122,102 @@ def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):
     bound = [f"joint_{name}" for name, a, b in zip(names, setpoint.tolist(), clipped.tolist())
              if a != b]
     return clipped, bound
+
+
+@dataclass(frozen=True)
+class EstimatorCheck:
+    """What :func:`check_estimator` found (forces in N).
+
+    ceiling : float
+        The force ceiling checked.
+    validated_ceiling : float
+        The smallest estimated normal force of a true one at or past the ceiling over the
+        samples (at most ``ceiling``): a ceiling on the estimate there keeps the true force
+        under ``ceiling`` wherever the samples reach.
+    worst : dict or None
+        q2 (rad), q3 (m), true and estimated normal force of the sample that set it.
+    samples : int
+        Samples with a valid estimate (an invalid one makes the controller hold: safe).
+    """
+
+    ceiling: float
+    validated_ceiling: float
+    worst: dict | None
+    samples: int
+
+    @property
+    def under_read(self) -> float:
+        """How much the estimate reads below a true force at the ceiling, a share of it."""
+        return 1.0 - self.validated_ceiling / self.ceiling
+
+
+def check_angles(q2_limits, q2_initial):
+    """The shaft angles of the check: :data:`CHECK_ANGLES` across the limits and the start."""
+    return sorted({*np.linspace(q2_limits[0], q2_limits[1], CHECK_ANGLES).tolist(),
+                   float(q2_initial)})
+
+
+def _wall_loads(q2_values, ceiling, friction, normal_angle):
+    """(q2, true normal force, base-frame tip force) of the check's wall pushes."""
+    loads = []
+    normal = np.array([-math.cos(normal_angle), -math.sin(normal_angle)])   # on the tube
+    along = np.array([-normal[1], normal[0]])
+    for q2 in q2_values:
+        c, s = math.cos(q2), math.sin(q2)
+        for share in CHECK_FORCES:
+            force = share * ceiling
+            for slide in sorted({-friction, 0.0, friction}):
+                world = force * (normal + slide * along)
+                loads.append((q2, force, (c * world[0] + s * world[1],
+                                          -s * world[0] + c * world[1])))
+    return loads
+
+
+def check_estimator(estimator, tube, q2_values, q3_values, ceiling, friction=0.0,
+                    normal_angle=0.0) -> EstimatorCheck:
+    """How low ``estimator`` reads true normal forces at and past ``ceiling`` on ``tube``.
+
+    At every exposed length of ``q3_values`` and shaft angle of ``q2_values``, the rod model of
+    ``tube`` (the real instrument: a scenario's plant) takes a tip force from a wall tilted by
+    ``normal_angle``: :data:`CHECK_FORCES` times the ceiling along its normal, with Coulomb
+    friction ``friction`` times that along it both ways. ``estimator``
+    (:class:`ctr_estimator.estimator.ForceEstimator`) reads the tip pose, and its world-X
+    normal force (what the controller's ceiling acts on) is compared with the true one.
+    """
+    loads = _wall_loads(q2_values, ceiling, friction, normal_angle)
+    lowest, worst, samples = ceiling, None, 0
+    for q3 in q3_values:
+        exposed = tube.exposed(float(q3))
+        inside = [load for load in loads if math.hypot(*load[2]) <= load_limits(exposed)[0]]
+        if not inside:
+            continue
+        forces = np.array([load[2] for load in inside])
+        rod = solve_rod(exposed, forces[:, 0], forces[:, 1], 0.0)
+        for (q2, force, _), tip, converged in zip(inside, rod.tip, rod.converged):
+            estimate = estimator.estimate(tip, float(q3), q2=q2)
+            if not (converged and estimate.valid):
+                continue
+            samples += 1
+            read = -float(world_force(q2, estimate.wrench)[0])
+            if read < lowest:
+                lowest = read
+                worst = {"q2": float(q2), "q3": float(q3), "force": force, "estimate": read}
+    return EstimatorCheck(ceiling, lowest, worst, samples)
+
+
+def validated_limits(limits: SafetyLimits, check: EstimatorCheck, what: str) -> SafetyLimits:
+    """``limits`` with the ceiling on the estimate at ``check.validated_ceiling``; InputError
+    naming ``what`` (the estimator) when that is under :data:`MIN_VALIDATED_SHARE` of the
+    ceiling."""
+    if check.validated_ceiling >= check.ceiling:
+        return limits
+    if check.validated_ceiling < MIN_VALIDATED_SHARE * check.ceiling:
+        worst = check.worst
+        raise InputError(
+            f"{what}: reads a true normal force of {worst['force']:.4g} N (at or past the "
+            f"{check.ceiling:.4g} N ceiling) as {worst['estimate']:.4g} N at q2 = "
+            f"{worst['q2']:.4g} rad, q3 = {worst['q3']:.6g} m (checked against the rod model "
+            f"of the plant's tube over the joint limits); expected at least "
+            f"{MIN_VALIDATED_SHARE:g} x the ceiling: not a force sensor for this tube (more "
+            f"prb.dof or another method)")
+    return dataclasses.replace(limits, estimate_ceiling=check.validated_ceiling)

@@ -20,7 +20,8 @@ A scenario file (SI units; relative paths are relative to the file)::
                                      # (or wall_x); a start inside the wall is refused
       ke: 5.0                        # N/m, the true stiffness (the plant's)
       friction: 0.0                  # Coulomb mu of the plant's wall (model != reality)
-      motion: {amplitude: 0.0, frequency: 0.0}   # m, Hz: the plant's wall moves
+      motion: {amplitude: 0.0, frequency: 0.0}   # m, Hz: the plant's wall moves (refused
+                                     # if it reaches the start tip or 2 pi f A > tip_speed)
       normal_angle: 0.0              # rad: the plant's wall is tilted
     plant: {ei_scale: 1.0, curvature_scale: 1.0}  # plant EI, precurvature / the model's
                                      # model: spatial (ctr_sim.spatial_plant) with
@@ -45,7 +46,9 @@ A scenario file (SI units; relative paths are relative to the file)::
       force: {type: exponential, start: 2.0e-5, final: 3.0e-3, time_constant: 2.5}
       position: {type: cosine, start: 0.0, amplitude: 1.0e-4, period: 4.0}  # Y offset, m
     safety: {force_ceiling: 7.5e-3, tip_speed: 5.0e-4}   # a ceiling above 7.5 mN needs
-                                     # above_retinal_limit: true (and stays <= 0.1 N)
+                                     # above_retinal_limit: true (and stays <= 0.1 N); on the
+                                     # estimate it binds where the estimator reads a true force
+                                     # at the ceiling on the plant's tube (refused under half)
     joints:
       initial: [0.010, -0.3, 0.020]  # q1 m, q2 rad, q3 m
       limits: [[0.0, 0.03], [-1.5, 1.5], [0.010, 0.027]]
@@ -256,13 +259,34 @@ class Scenario(ScenarioSections):
         controller = HybridController(
             estimator, self.reference, self.gains, architecture=self.architecture,
             working_mode=self.working_mode, rate=self.rate, joint_limits=self.joint_limits,
-            limits=self.safety, ke=self.ke if self.ke_guess is None else self.ke_guess,
+            limits=self.checked_limits(estimator),
+            ke=self.ke if self.ke_guess is None else self.ke_guess,
             ke_known=self.ke_guess is None, contact_threshold=self.contact_threshold,
             approach_speed=self.approach_speed, joint_weights=self.joint_weights,
             tube=self.tube, touchdown_confidence=self.touchdown_confidence,
             ceiling_confidence=self.ceiling_confidence, force_sigma_limit=self.force_sigma_limit)
         controller.reset(self.initial_joints)
         return controller
+
+    def checked_limits(self, estimator):
+        """The safety limits with the ceiling on the estimate where ``estimator`` reads a true
+        force at the ceiling on the plant's tube over the joint limits
+        (:func:`ctr_controller.safety.check_estimator`); InputError for an estimator that reads
+        it under half. The model-based estimator (a filter over time) is not checked."""
+        from ctr_estimator.estimator import ForceEstimator
+
+        from .safety import check_angles, check_estimator, validated_limits
+
+        if not isinstance(estimator, ForceEstimator):
+            return self.safety
+        q3_values = [self.initial_joints[2]] if self.working_mode == "case1" else \
+            sorted({*self.joint_limits[2].tolist(), float(self.initial_joints[2])})
+        check = check_estimator(estimator, self.plant_tube(),
+                                check_angles(self.joint_limits[1], self.initial_joints[1]),
+                                q3_values, self.safety.force_ceiling, self.friction,
+                                self.normal_angle)
+        return validated_limits(self.safety, check, f"estimator.method: {estimator.method} "
+                                f"({self.prb_dof}-DoF PRB)")
 
     def with_changes(self, **sections):
         """A copy with sections replaced or updated, e.g. ``estimator={"method": "continuum"}``."""

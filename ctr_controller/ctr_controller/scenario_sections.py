@@ -199,6 +199,12 @@ class ScenarioSections:
                                    "environment.motion.amplitude", 0.0, 1e-3, unit="m"),
                             number(motion.get("frequency", 0.0),
                                    "environment.motion.frequency", 0.0, 100.0, unit="Hz"))
+        # a wall that moves onto the unloaded tip before the robot moves is a start inside it
+        gap = math.cos(self.normal_angle) * (self.wall_x - self.free_tip()[0])
+        if not self.wall_motion[0] < gap:
+            raise InputError(f"environment.motion.amplitude: expected < {gap:.6g} m, the gap "
+                             f"along the wall normal to the unloaded tip at joints.initial (a "
+                             f"wall moving onto the start is refused), got {self.wall_motion[0]!r}")
 
     def _read_controller(self, data):
         controller = read_section(data, "controller")
@@ -296,6 +302,12 @@ class ScenarioSections:
             raise InputError("controller.contact_threshold: expected below safety.force_ceiling")
         if self.approach_speed > self.safety.tip_speed:
             raise InputError("controller.approach_speed: expected <= safety.tip_speed")
+        amplitude, frequency = self.wall_motion
+        wall_speed = 2.0 * math.pi * frequency * amplitude
+        if wall_speed > self.safety.tip_speed:
+            raise InputError(f"environment.motion: expected a peak wall speed 2 pi f A <= "
+                             f"safety.tip_speed {self.safety.tip_speed!r} m/s (the tip must back "
+                             f"off faster than the tissue advances), got {wall_speed:.6g} m/s")
 
     def _read_tracker(self, data):
         spec = data.get("tracker")

@@ -7,10 +7,11 @@ is never generated for a valid case.
 
 Valid cases draw every field from the range the scenario reader documents, narrowed where a
 short fuzz run needs it: the wall starts a few ticks of approach ahead of the tip so that most
-runs touch it, the run lasts 0.05-0.3 s of simulated time, and a PRB model fitted on load has
-few degrees of freedom. Invalid cases take a valid case and break one thing: a field out of its
-range or of the wrong type, a section missing or unknown, or the file itself (not UTF-8, cut
-short, empty, a directory).
+runs touch it, the run lasts 0.05-0.3 s of simulated time, a PRB model fitted on load has 6-20
+degrees of freedom, and a moving wall starts beyond its amplitude and is slower than the tip can
+back off (the reader refuses it otherwise). Invalid cases take a valid case and break one
+thing: a field out of its range or of the wrong type, a section missing or unknown, or the file
+itself (not UTF-8, cut short, empty, a directory).
 """
 import copy
 import math
@@ -38,6 +39,14 @@ RATE_LIMITS = (250.0, 2000.0)       # Hz
 CONTINUUM_SHARE = 0.1
 CONTINUUM_MAX_TICKS = 100
 INVALID_FRACTION = 0.3
+#: DoF of a PRB model fitted on load (fixed length; variable length, a fit per length): models
+#: of fewer DoF misread most tubes so far that their scenarios are refused (safety.
+#: check_estimator), and a fit of up to 20 DoF takes well under a second.
+FITTED_DOF = (8, 20)
+VARIABLE_DOF = (6, 12)
+MAX_MOTION = 2e-5                   # m, amplitude of a moving wall
+#: A moving wall starts this many amplitudes from the tip at least (it may not reach the start).
+MOTION_GAP_MARGIN = 1.01
 DELETE = object()                   # a mutation that removes the field
 
 
@@ -119,6 +128,14 @@ def _trajectory(rng, scale, positive):
             "period": rng.uniform(0.1, 5.0)}
 
 
+def _wall_motion(rng, tip_speed):
+    """A wall motion the scenario reader accepts: peak speed 2 pi f A under the tip speed."""
+    frequency = rng.uniform(0.0, 20.0)
+    top = MAX_MOTION if frequency == 0.0 else \
+        min(MAX_MOTION, tip_speed / (2.0 * math.pi * frequency))
+    return {"amplitude": rng.uniform(0.0, top), "frequency": frequency}
+
+
 def _optional(data, section, values):
     """Add the optional ``values`` to ``data[section]`` that the scenario reader has."""
     known = SECTIONS.get(section) or set()
@@ -169,13 +186,13 @@ def _joints_and_prb(rng, tube_name, length, mode):
     if use_shipped_prb:
         prb = {"dof": SHIPPED_PRB[1], "file": SHIPPED_PRB[0]}
     elif mode == "case1":
-        prb = {"dof": rng.randint(3, 8)}
+        prb = {"dof": rng.randint(*FITTED_DOF)}
     else:   # q3 moves: a variable-length fit over the q3 limits
         low, high = limits[2]
         if high - low < 1e-4:
             limits[2] = [low, min(low + 1e-3, length)]
             high = limits[2][1]
-        prb = {"dof": rng.randint(3, 6), "lengths": [low, high, rng.randint(2, 3)]}
+        prb = {"dof": rng.randint(*VARIABLE_DOF), "lengths": [low, high, rng.randint(2, 3)]}
     joints = {"initial": initial, "limits": limits,
               "servo_time_constant": rng.uniform(0.0, 0.003)}
     return joints, prb
@@ -236,8 +253,12 @@ def valid_scenario(rng, seed):
     _optional(data, "environment", {
         "friction": rng.uniform(0.0, 0.5) if rng.random() < 0.3 else 0.0,
         "normal_angle": rng.uniform(-0.3, 0.3) if rng.random() < 0.3 else 0.0,
-        "motion": {"amplitude": rng.uniform(0.0, 2e-5), "frequency": rng.uniform(0.0, 20.0)}
-        if rng.random() < 0.2 else {"amplitude": 0.0, "frequency": 0.0}})
+        "motion": _wall_motion(rng, tip_speed) if rng.random() < 0.2 else
+        {"amplitude": 0.0, "frequency": 0.0}})
+    environment = data["environment"]
+    if "motion" in environment:   # the wall's nearest excursion is the gap the approach sees
+        environment["wall_gap"] += environment["motion"]["amplitude"] * MOTION_GAP_MARGIN / \
+            math.cos(environment.get("normal_angle", 0.0))
     _optional(data, "controller", {
         "touchdown_confidence": rng.uniform(0.5, 5.0),
         "ceiling_confidence": rng.uniform(0.0, 10.0),
@@ -288,7 +309,10 @@ MUTATIONS = (
     (("environment", "normal_angle"), _bad_numbers(-0.5, 0.5)),
     (("environment", "motion"), ["fast", {"amplitude": 1e-2, "frequency": 1.0},
                                  {"amplitude": 1e-5, "frequency": -1.0},
-                                 {"amplitude": 1e-5, "period": 1.0}]),
+                                 {"amplitude": 1e-5, "period": 1.0},
+                                 # onto the start tip; faster than the tip can back off
+                                 {"amplitude": 5e-4, "frequency": 0.1},
+                                 {"amplitude": 1e-4, "frequency": 50.0}]),
     (("controller", "touchdown_confidence"), _bad_numbers(0.0, 10.0)),
     (("controller", "force_sigma_limit"), _bad_numbers(0.0, FORCE_CEILING) + [0.0]),
     (("tracker", "preset"), ["xray", None, 3]),
