@@ -71,6 +71,18 @@ def test_hard_wall_lift_off_at_10um_keeps_the_estimate_within_its_sigma():
     assert summary["rms_force_error"] < 100e-6
 
 
+@pytest.mark.parametrize("sigma, guess", [(SIGMA, 50.0), (SIGMA, 0.5), (1e-7, 50.0)])
+def test_ke_identified_from_10x_off_is_near_its_bound_and_honest(sigma, guess):
+    """From a guess 10x too stiff or 10x too soft (the true k_e is 5 N/m), the run is within
+    1.5x of its own causal bound, its 2 sigma covers the error, nothing is flagged."""
+    summary = run_scenario(load_scenario("case1-soft-a", model_sets(
+        sigma, f"controller.ke_guess={guess!r}")), duration=2.0).summary
+    assert summary["rms_force_error"] < 1.5 * summary["crlb_rms_force"]
+    assert summary["rms_estimate_error"] < 1.5 * summary["crlb_rms_force"]
+    assert summary["coverage_2sigma"] > 0.8
+    assert summary["mismatch_flagged"] is False
+
+
 def white_test(samples, bias=0.0, scale=0.0, seed=0):
     rng = np.random.default_rng(seed)
     test = ResidualTest(250, 3)

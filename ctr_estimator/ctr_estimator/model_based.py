@@ -6,10 +6,12 @@ needed only to identify those slow parameters, and their information accumulates
 contact, so the force error falls as 1/sqrt(samples) instead of staying at the one-sample bound
 of the deflection methods.
 
-Estimator (the choice the issue leaves open): an extended Kalman filter on theta = (X_w) or
-(X_w, ln c_e), without process noise by default (a still wall: the filter is then recursive least
-squares with a prior, and its covariance is the causal Cramer-Rao bound of this model for a
-linear Gaussian measurement). Per tracker sample:
+Estimator (the choice the issue leaves open): an extended Kalman filter on theta = (X_w) with
+k_e known, or theta = (F_0, k_e) with k_e identified, F_0 the force at the touch-down joints
+(the wall is then X_w = X_0 - F_0 (1 / k_e + c_n0), X_0 and c_n0 the free tip's X and the
+robot's compliance along the normal there). Without process noise by default (a still wall: the
+filter is recursive least squares with a prior, and its covariance is the causal Cramer-Rao bound
+of this model for a linear Gaussian measurement). Per tracker sample:
 
 1. the model's tip pose p_m and compliance C at the joints the sample was true at (contact BVP
    at the current theta, one RK4 shot with tangents);
@@ -17,12 +19,15 @@ linear Gaussian measurement). Per tracker sample:
    r = p - p_m, g = C u (u the base-frame wrench of 1 N of normal force) and W = R^-1: under
    the model the pose depends on theta only through the normal force, so nu is the sufficient
    statistic of the sample (variance 1 / g^T W g);
-3. the update with dF/d(X_w, ln c_e) = -(1, F c_e) / (c_e + c_n), c_n = u^T C u the robot's
-   own compliance along the normal (implicit function theorem on F = (X_tip - X_w) / c_e).
-   ln c_e rather than c_e: a guess 10x off is a shift of 2.3, not a sign change, and the
-   linearisation holds over the prior; each update moves ln c_e by at most
-   :data:`MAX_LOG_STEP` (a trust region for the first samples, when the prior is wide: the
-   whole step is shortened), and a shortened step leaves the covariance as it was;
+3. the update with dF/dX_w = -1 / (c_e + c_n), c_n = u^T C u the robot's own compliance along
+   the normal (implicit function theorem on F = (X_tip - X_w) / c_e), or with k_e unknown
+   dF/d(F_0, k_e) = ((1 / k_e + c_n0) / (c_e + c_n), (F - F_0) / (k_e^2 (c_e + c_n))). In
+   (F_0, k_e) the force of a soft wall is F_0 + k_e dX (dX the free tip's travel since
+   touch-down): linear, so the filter needs no trust region and its covariance stays the
+   bound even from a guess 10x off (an EKF in (X_w, ln c_e) settled 7 sigma off in k_e); on a
+   hard wall dF/dk_e vanishes and k_e stays at its prior, which the force does not need. The
+   prior on k_e is wide (:data:`KE_SPREAD` times the guess) and k_e is kept above
+   guess / :data:`KE_FLOOR` (a projection: early its posterior may cross zero);
 4. the measurement is unilateral: z = max(F, 0) + noise (a wall pulls nothing, and a tip off the
    wall tells nothing about where the wall is). The update's gradient is linearised
    statistically over the prior (Stein's lemma): P(F > 0) dF/dtheta, with P(F > 0) from the gap
@@ -31,17 +36,17 @@ linear Gaussian measurement). Per tracker sample:
    samples that carry no information about X_w (an EKF with the bilateral gradient there
    claimed a 50 uN sigma after a lift-off on a hard wall while its force was 400 uN off);
 5. the residual tests of :mod:`ctr_estimator.residual_test` (an outlier gate, and a mismatch
-   flag on the window's mean innovation and mean NIS: a moving, tilted or rough wall, a wrong
-   EI or precurvature). The windows restart after a trust-region step (the linearisation did
-   not hold yet).
+   flag on the window's mean innovation and mean NIS, and with k_e known on the score of a
+   force scale: a moving, tilted or rough wall, a wrong EI or precurvature). With k_e
+   identified a force scale is, on a soft wall, a k_e the filter identifies: not tested.
 
 Every tick the force is the model's at the current joints (no tracker latency), with variance
 dF/dtheta P dF/dtheta^T (the bilateral gradient: off the wall that is the force the wall would
-need, a conservative sigma). Optionally a free-space tare
-(:mod:`ctr_estimator.tare`) first learns the tracked pose's zero-force offset. Before contact
-the wall is unknown: the estimate is the known-normal innovation about the free tip, and
-:class:`~ctr_estimator.touchdown.Touchdown` decides when the wall is touched; its window
-initialises X_w (and the prior, through the c_e guess).
+need, a conservative sigma). Optionally a free-space tare (:mod:`ctr_estimator.tare`) first
+learns the tracked pose's zero-force offset. Before contact the wall is unknown: the estimate
+is the known-normal innovation about the free tip, and
+:class:`~ctr_estimator.touchdown.Touchdown` decides when the wall is touched; the sample that
+completes it initialises X_w (or F_0).
 The estimator never reads the plant's environment.
 """
 import math
@@ -59,13 +64,17 @@ from .tare import FreeSpaceTare
 from .touchdown import Touchdown
 from .wrench import WrenchEstimate
 
-COMPLIANCE_RANGE = (1.0 / KE_RANGE[1], 1.0 / KE_RANGE[0])
 #: Tip accuracy of the model itself (m): the contact BVP on the estimator's grid against the
 #: hardware's (ctr_sim.plant.PLANT_STEPS) differs by up to ~2.5e-8 m; the filter adds it to
 #: the tracker noise so that a nearly noise-free tracker does not make it over-confident.
 MODEL_RESOLUTION = 3e-8
-#: Largest change of ln c_e per sample (trust region of the linearised update).
-MAX_LOG_STEP = 0.05
+#: Prior standard deviation of an identified k_e, as a multiple of its guess: a guess 10x too
+#: soft is then 0.9 sigma from the truth, one 10x too stiff 0.09 sigma.
+KE_SPREAD = 10.0
+#: The model's wall never softer than the guess / this: early, with little travel since
+#: touch-down, k_e's posterior is wide and may even be negative, and a wall that soft would
+#: need an indentation of centimetres for the touch-down force.
+KE_FLOOR = 30.0
 
 
 def contact_probability(gap: float, variance: float) -> float:
@@ -93,8 +102,8 @@ class ModelBasedEstimator:
         Tracker samples per second (for the mismatch window).
     mismatch_window : float
         Length of the NIS window, s.
-    compliance_spread : float
-        Prior spread of c_e: a factor (the standard deviation of ln c_e is its log).
+    ke_spread : float
+        Prior standard deviation of an identified k_e as a multiple of ``ke``.
     wall_drift : float
         Random-walk standard deviation of X_w per sample, m (0: a still wall).
     tare : float
@@ -109,7 +118,7 @@ class ModelBasedEstimator:
     def __init__(self, tube, *, ke: float, ke_known: bool = True, noise=(0.0, 0.0),
                  contact_threshold: float = 2e-5, touchdown_confidence: float = 3.0,
                  sample_rate: float = 1000.0, mismatch_window: float = 0.25,
-                 compliance_spread: float = 30.0, wall_drift: float = 0.0,
+                 ke_spread: float = KE_SPREAD, wall_drift: float = 0.0,
                  tare: float = 0.0, steps: int = DEFAULT_STEPS):
         ke = number(ke, "ke", *KE_RANGE, unit="N/m")
         self.tube = tube
@@ -127,15 +136,16 @@ class ModelBasedEstimator:
         self.touchdown = Touchdown(contact_threshold, touchdown_confidence)
         self.window_samples = int(round(mismatch_window * sample_rate))
         self.tare = FreeSpaceTare.over(tare, sample_rate, self.position_only)
-        self.compliance_spread = number(compliance_spread, "compliance_spread", 1.0,
-                                        low_open=True)
+        self.ke_spread = number(ke_spread, "ke_spread", 0.0, low_open=True)
         self.wall_drift = number(wall_drift, "wall_drift", 0.0, unit="m")
         self.reset()
 
     def reset(self):
         """Forget the wall (a new run)."""
-        self.theta = None           # (X_w, c_e)
-        self.covariance = None
+        self.theta = None           # the model's wall (X_w, c_e)
+        self.state = None           # the filter's: (X_w) or (F_0, k_e)
+        self.covariance = None      # of the state
+        self._anchor = None         # (X_0, c_n0, least k_e) at touch-down, k_e identified
         self.touchdown.reset()
         self.tare.reset()
         self.residuals = ResidualTest(self.window_samples, self.dof)
@@ -189,37 +199,41 @@ class ModelBasedEstimator:
         return signed, tip, compliance, contact
 
     def _gradient(self, force, compliance, q2):
-        """dF/d(X_w, ln c_e) at a model state (dF/dX_w alone when k_e is known)."""
+        """dF/d(state) at the model's wall: dF/dX_w, or dF/d(F_0, k_e) with k_e unknown."""
         normal = normal_row(q2)
-        robot_compliance = float(normal @ compliance @ normal)
-        denominator = self.theta[1] + robot_compliance
-        gradient = -np.array([1.0, force * self.theta[1]]) / denominator
-        return gradient if not self.ke_known else gradient[:1]
+        total = self.theta[1] + float(normal @ compliance @ normal)
+        if self.ke_known:
+            return np.array([-1.0 / total])
+        stiffness = 1.0 / self.theta[1]
+        return np.array([(self.theta[1] + self._anchor[1]) / total,
+                         (force - self.state[0]) / (stiffness * stiffness * total)])
 
     def _measurement(self, force, compliance, q2):
-        """The predicted unilateral force max(F, 0) and its gradient in (X_w, ln c_e).
+        """The predicted unilateral force max(F, 0) and its gradient in the state.
 
         Statistically linearised (Stein's lemma: E d max(F, 0)/dtheta = P(F > 0) dF/dtheta),
-        P(F > 0) from the gap X_tip - X_w = F (c_e + c_n) with X_w's variance given ln c_e (a
-        wrong c_e scales the force, it cannot take the tip off the wall; a wide c_e prior maps
-        linearly to gaps of either sign that the nonlinear model never has).
+        P(F > 0) from the gap X_tip - X_w = F (c_e + c_n) with X_w's variance given k_e (a
+        wrong k_e scales the force, it cannot take the tip off the wall).
         """
         normal = normal_row(q2)
         total = self.theta[1] + float(normal @ compliance @ normal)
-        wall_variance = float(self.covariance[0, 0])
-        if not self.ke_known:
-            wall_variance -= float(self.covariance[0, 1]) ** 2 / float(self.covariance[1, 1])
+        if self.ke_known:
+            wall_variance = float(self.covariance[0, 0])
+        else:
+            conditional = float(self.covariance[0, 0]) - \
+                float(self.covariance[0, 1]) ** 2 / float(self.covariance[1, 1])
+            wall_variance = (self.theta[1] + self._anchor[1]) ** 2 * conditional
         touching = contact_probability(force * total, wall_variance)
         return max(force, 0.0), touching * self._gradient(force, compliance, q2)
 
-    def _move(self, step):
-        """theta after a filter step in (X_w, ln c_e)."""
-        wall_x = self.theta[0] + step[0]
-        compliance_e = self.theta[1]
-        if not self.ke_known:
-            compliance_e = float(np.clip(compliance_e * math.exp(
-                float(np.clip(step[1], -MAX_LOG_STEP, MAX_LOG_STEP))), *COMPLIANCE_RANGE))
-        return np.array([wall_x, compliance_e])
+    def _wall(self, state):
+        """The model's wall (X_w, c_e) of a filter state."""
+        if self.ke_known:
+            return np.array([state[0], self.initial_compliance])
+        stiffness = float(np.clip(state[1], max(KE_RANGE[0], self._anchor[2]), KE_RANGE[1]))
+        origin, robot_compliance, _ = self._anchor
+        return np.array([origin - state[0] * (1.0 / stiffness + robot_compliance),
+                         1.0 / stiffness])
 
     # -- one tick --------------------------------------------------------------------------------
     def observe(self, joints, paired_joints, tip_pose_base, fresh: bool = True,
@@ -250,7 +264,7 @@ class ModelBasedEstimator:
         if self.started:
             # the same joints now (no latency): the estimate reuses this solve, moved to the
             # updated theta to first order (theta moves by ~1e-9 m per sample)
-            self._shared = (force, compliance, contact, self.theta.copy())
+            self._shared = (force, compliance, contact, self.state.copy())
         return self._update(paired, pose, force, model_tip, compliance)
 
     def _update(self, paired, pose, force, model_tip, compliance):
@@ -269,8 +283,9 @@ class ModelBasedEstimator:
             if self.touchdown.update(measured, math.sqrt(variance)):
                 self._start(paired, compliance, measured, math.sqrt(variance))
             return
-        if self.wall_drift > 0.0:
-            self.covariance[0, 0] += self.wall_drift ** 2
+        if self.wall_drift > 0.0:       # X_w's random walk, as F_0's with k_e unknown
+            scale = 1.0 if self.ke_known else self.theta[1] + self._anchor[1]
+            self.covariance[0, 0] += (self.wall_drift / scale) ** 2
         mean, gradient = self._measurement(force, compliance, paired[1])
         spread = float(gradient @ self.covariance @ gradient) + variance
         surprise = measured - mean
@@ -284,15 +299,10 @@ class ModelBasedEstimator:
             return                  # an outlier
         gain = self.covariance @ gradient / spread
         self._scale_absorbed = self._scale_absorbed + gain * scale_sensitivity
-        step = gain * surprise
-        if not self.ke_known and abs(step[1]) > MAX_LOG_STEP:
-            # trust region: the whole step shortened (its direction kept); a shortened step
-            # has not used the sample's information, so the covariance stays
-            self.theta = self._move(step * (MAX_LOG_STEP / abs(step[1])))
-            self.samples += 1
-            self.residuals.restart()    # the tests wait until the linearisation holds
-            return
-        self.theta = self._move(step)
+        self.state = self.state + gain * surprise
+        if not self.ke_known and self.state[1] < self._anchor[2]:
+            self.state[1] = self._anchor[2]     # projected back: the model is the state's
+        self.theta = self._wall(self.state)
         self.covariance = self.covariance - np.outer(gain, gain) * spread
         self.samples += 1
 
@@ -301,24 +311,27 @@ class ModelBasedEstimator:
 
         The sample that completed the touch-down, not the window's mean: on a hard wall the
         force rises within the window, and the mean would start X_w microns off with a prior
-        that claims a tenth of a micron.
+        that claims a tenth of a micron. With k_e unknown the state is (F_0, k_e): the
+        sample's force and the guess, independent.
         """
         q1, q2, q3 = paired
         tip, _ = self._free_state(q3)
         normal = normal_row(q2)
         robot_compliance = float(normal @ compliance @ normal)
-        mean, mean_sigma = force, sigma
         free_x = base_to_world(q1, q2, tip[0], tip[1])[0]
-        compliance_e = self.initial_compliance
-        self.theta = np.array([free_x - (compliance_e + robot_compliance) * mean, compliance_e])
-        # prior: the touch-down mean's spread and, with k_e unknown, the guess's
-        mapping = np.array([[-(compliance_e + robot_compliance), -mean * compliance_e],
-                            [0.0, 1.0]])
-        prior = np.diag([max(mean_sigma, 1e-9) ** 2, math.log(self.compliance_spread) ** 2])
-        covariance = mapping @ prior @ mapping.T
-        self.covariance = covariance[:1, :1] if self.ke_known else covariance
-        # d theta / d(force scale) of the filter so far, for the residual test's scale score
-        self._scale_absorbed = np.zeros(len(self.covariance))
+        sigma = max(sigma, 1e-9)
+        if self.ke_known:
+            total = self.initial_compliance + robot_compliance
+            self.state = np.array([free_x - total * force])
+            self.covariance = np.array([[(total * sigma) ** 2]])
+        else:
+            guess = 1.0 / self.initial_compliance
+            self._anchor = (free_x, robot_compliance, guess / KE_FLOOR)
+            self.state = np.array([force, guess])
+            self.covariance = np.diag([sigma ** 2, (self.ke_spread * guess) ** 2])
+        self.theta = self._wall(self.state)
+        # d state / d(force scale) of the filter so far, for the residual test's scale score
+        self._scale_absorbed = np.zeros(len(self.state))
 
     def _taring(self, joints, pose):
         """While the tare learns: no force known yet (sigma unbounded, the controller holds)."""
@@ -337,10 +350,8 @@ class ModelBasedEstimator:
         else:
             if self._shared is not None:
                 force, compliance, contact, before = self._shared
-                gradient = self._gradient(force, compliance, joints[1])
-                change = np.array([self.theta[0] - before[0],
-                                   math.log(self.theta[1] / before[1])])[:gradient.size]
-                force = force + float(gradient @ change)
+                force = force + float(self._gradient(force, compliance, joints[1]) @
+                                      (self.state - before))
             else:
                 force, _, compliance, contact = self._predict(joints, "now")
             gradient = self._gradient(force, compliance, joints[1])

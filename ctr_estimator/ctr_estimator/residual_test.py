@@ -55,10 +55,6 @@ class ResidualTest:
         self.dof = int(dof)
         self.gate = GATE[self.dof]
         self.mismatch = False
-        self.restart()
-
-    def restart(self):
-        """Empty the windows (the linearisation did not hold yet); the flag stays."""
         self._innovations = deque()
         self._nis = deque()
         self._rejected = deque()
