@@ -7,7 +7,12 @@ estimator: the thesis's ``proposed`` (Eq. 3.14), ``known_normal`` and the model-
 with k_e known and with k_e identified from a guess 10x off; the causal Cramer-Rao bound each
 run reports goes beside it. Then the shipped tracker presets, and the model-based estimator when
 the model is wrong (friction, EI, precurvature, a moving or tilted wall): there, either its
-uncertainty covers the error or its residual test flags the mismatch.
+uncertainty covers the error or its residual test flags the mismatch. Two checks of the issue's
+targets: the coverage of the reported 2 sigma over several tracker seeds (one run's coverage is
+one draw of an error that is strongly correlated in time), and sigma = 10 um in runs of the
+issue's 8 s beside the closed-form causal bound sigma_1 sqrt(ln(T / s) / (f (T - s))) of the
+run's one-sample bound sigma_1 (``ctr_estimator.bounds.rms_causal_bound``): no estimator can
+be below it, and it says for which run length a target is reachable at all.
 
 ``ctr study tracker --out DIR`` runs it alone; ``ctr reproduce`` includes it.
 """
@@ -38,6 +43,11 @@ KEYS = ("rms_force_error", "rms_estimate_error", "crlb_rms_force", "coverage_2si
         "mismatch_flagged", "mismatch_time", "max_true_force", "force_ceiling_held",
         "contact_time", "saturation_ticks", "steps_per_s")
 RETINAL_LIMIT = 7.5e-3
+#: The issue's force-error target at 10 um (N), its run length (s), the settle time (s).
+TARGET_10UM, TARGET_DURATION, SETTLE = 30e-6, 8.0, 0.1
+TARGET_SIGMA = 1e-5
+#: Tracker seeds of the coverage check (nominal model runs at ROBUSTNESS_SIGMA).
+COVERAGE_SEEDS = (1, 2, 3, 4, 5, 6)
 
 
 @dataclass(frozen=True)
@@ -51,12 +61,14 @@ class StudySize:
     robustness: tuple = ROBUSTNESS
     duration: float = 3.0      # s of each run (the issue's figures are for 8 s: see the note)
     workers: int = 2
+    coverage_seeds: tuple = COVERAGE_SEEDS
+    target_duration: float = TARGET_DURATION
 
 
 FULL = StudySize()
 QUICK = StudySize(sigmas=(0.0, 1e-6), scenarios=("case1-soft-a",),
                   estimators=ESTIMATORS[2:3], presets=("oct",), robustness=ROBUSTNESS[:2],
-                  duration=0.5, workers=1)
+                  duration=0.5, workers=1, coverage_seeds=(1,), target_duration=0.5)
 
 
 def _overrides(sigma: float, method: str, ke_factor: float | None, ke: float) -> list:
@@ -76,14 +88,21 @@ def _jobs(size: StudySize) -> list:
         for label, method, factor in size.estimators:
             for sigma in size.sigmas:
                 jobs.append((("curve", name, label, sigma), name,
-                             _overrides(sigma, method, factor, ke)))
+                             _overrides(sigma, method, factor, ke), size.duration))
+        for seed in size.coverage_seeds:
+            jobs.append((("seed", name, seed), name, _overrides(
+                ROBUSTNESS_SIGMA, "model", None, ke) + [f"tracker.seed={seed}"], size.duration))
+        for method in ("known_normal", "model"):
+            jobs.append((("target", name, method), name,
+                         _overrides(TARGET_SIGMA, method, None, ke), size.target_duration))
     for preset in size.presets:
         for method in ("known_normal", "model"):
             jobs.append((("preset", preset, method), "case1-soft-a",
-                         [f"tracker={preset}", f"estimator.method={method}"]))
+                         [f"tracker={preset}", f"estimator.method={method}"], size.duration))
     for label, sets in size.robustness:
         jobs.append((("robustness", label), "case1-soft-a",
-                     _overrides(ROBUSTNESS_SIGMA, "model", None, 0.0) + list(sets)))
+                     _overrides(ROBUSTNESS_SIGMA, "model", None, 0.0) + list(sets),
+                     size.duration))
     return jobs
 
 
@@ -103,7 +122,7 @@ def _run(job):
 
 def run_study(out_dir, size: StudySize = FULL, progress: bool = True) -> dict:
     """Run every case (in ``size.workers`` processes); returns the tables."""
-    jobs = [(key, name, sets, size.duration) for key, name, sets in _jobs(size)]
+    jobs = _jobs(size)
     results = {}
     if size.workers > 1:
         import multiprocessing
@@ -120,6 +139,7 @@ def run_study(out_dir, size: StudySize = FULL, progress: bool = True) -> dict:
                              for sigma in size.sigmas]
                      for label, _, _ in size.estimators} for name in size.scenarios}
     tables = {"settings": {"duration": size.duration, "sigmas": list(size.sigmas),
+                           "target_duration": size.target_duration,
                            "angle_noise": "sigma / 0.020 m", "robustness_sigma": ROBUSTNESS_SIGMA},
               "curves": curves,
               "presets": {preset: {method: results[("preset", preset, method)]
@@ -127,9 +147,47 @@ def run_study(out_dir, size: StudySize = FULL, progress: bool = True) -> dict:
                           for preset in size.presets},
               "robustness": {label: results[("robustness", label)]
                              for label, _ in size.robustness}}
+    tables["coverage"] = _coverage(results, size)
+    tables["target_10um"] = _target(results, size)
     tables["max_true_force"] = max((row.get("max_true_force") or 0.0) for row in results.values())
     tables["plot"] = _plot(curves, size, Path(out_dir))
     return tables
+
+
+def _coverage(results, size) -> dict:
+    """Per scenario: each seed's coverage and RMS error / bound, and their pooled values."""
+    out = {}
+    for name in size.scenarios:
+        rows = [results[("seed", name, seed)] for seed in size.coverage_seeds]
+        rows = [r for r in rows if r.get("coverage_2sigma") is not None]
+        ratios = [(r["rms_estimate_error"] / r["crlb_rms_force"]) ** 2 for r in rows]
+        out[name] = {"coverages": [r["coverage_2sigma"] for r in rows],
+                     "pooled": sum(r["coverage_2sigma"] for r in rows) / len(rows)
+                     if rows else None,
+                     "error_over_bound": math.sqrt(sum(ratios) / len(ratios)) if rows else None}
+    return out
+
+
+def _target(results, size) -> dict:
+    """sigma = 10 um in runs of ``target_duration``: achieved, reported bound, and the
+    closed-form causal bound of the known-normal one-sample bound for this run and for 3 s."""
+    from ctr_estimator.bounds import rms_causal_bound
+
+    out = {}
+    for name in size.scenarios:
+        model, single = results[("target", name, "model")], \
+            results[("target", name, "known_normal")]
+        contact, one = model.get("contact_time"), single.get("crlb_rms_force")
+        entry = {"rms_force_error": model.get("rms_force_error"),
+                 "rms_estimate_error": model.get("rms_estimate_error"),
+                 "crlb_rms_force": model.get("crlb_rms_force"), "single_sample_bound": one,
+                 "closed_form": {}}
+        for duration in (size.duration, size.target_duration):
+            if contact is not None and one and duration - contact > SETTLE:
+                entry["closed_form"][f"{duration:g}"] = rms_causal_bound(
+                    one, 1000.0, SETTLE, duration - contact)
+        out[name] = entry
+    return out
 
 
 def _plot(curves, size, out):
@@ -189,10 +247,42 @@ def markdown(tables: dict) -> tuple:
             for label, r in tables["robustness"].items()]
     lines += [table(["case", "RMS error (uN)", "estimate error (uN)", "bound (uN)",
                      "coverage 2 sigma", "mismatch flagged", "flagged at (s)"], rows), ""]
+    lines += _coverage_lines(tables, prose) + _target_lines(tables, prose)
     lines += [f"Largest true force in any run of the study: "
               f"{prose.num('max_true_force', '.4g', 1e3)} mN (retinal limit "
               f"{prose.given(RETINAL_LIMIT * 1e3, 'g')} mN).", ""]
     return "\n".join(lines), prose
+
+
+def _coverage_lines(tables, prose) -> list:
+    lines = [f"### Coverage of 2 sigma over tracker seeds (model, k_e known, sigma "
+             f"{prose.given(ROBUSTNESS_SIGMA * 1e6, 'g')} um)", "",
+             "One run's coverage is one draw of an error that is strongly correlated in time "
+             "(each seed's value below); honest sigma means a pooled coverage near 0.95 and an "
+             "RMS error / reported bound near 1.", ""]
+    rows = [[name, " ".join(fmt(c, 3) for c in entry["coverages"]), entry["pooled"],
+             entry["error_over_bound"]] for name, entry in tables["coverage"].items()]
+    return lines + [table(["scenario", "coverage per seed", "pooled coverage",
+                           "RMS error / bound"], rows), ""]
+
+
+def _target_lines(tables, prose) -> list:
+    durations = sorted({key for entry in tables["target_10um"].values()
+                        for key in entry["closed_form"]}, key=float)
+    lines = [f"### sigma = {prose.given(TARGET_SIGMA * 1e6, 'g')} um, model with k_e known, "
+             f"runs of {prose.given(tables['settings'].get('target_duration', 0.0), 'g')} s",
+             "", f"The issue's target is {prose.given(TARGET_10UM * 1e6, 'g')} uN. The "
+             "closed-form causal bound of the one-sample (known-normal) bound is what any "
+             "estimator that starts learning the wall at touch-down can at best reach "
+             "(RMS from the settle time on); where it is above the target, the target is "
+             "out of reach for that run length.", ""]
+    rows = [[name, _cell(e["rms_force_error"]), _cell(e["rms_estimate_error"]),
+             _cell(e["crlb_rms_force"]), _cell(e["single_sample_bound"])] +
+            [_cell(e["closed_form"].get(d)) for d in durations]
+            for name, e in tables["target_10um"].items()]
+    return lines + [table(["scenario", "RMS error (uN)", "estimate error (uN)",
+                           "reported bound (uN)", "one-sample bound (uN)"] +
+                          [f"closed-form bound, {d} s run (uN)" for d in durations], rows), ""]
 
 
 def _flag(value):
