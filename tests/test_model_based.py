@@ -44,21 +44,24 @@ def test_contact_probability_is_the_normal_cdf():
     assert contact_probability(1e-9, 0.0) == 1.0 and contact_probability(-1e-9, 0.0) == 0.0
 
 
-def test_causal_bound_in_closed_form_against_the_sum():
+@pytest.mark.parametrize("earlier", [0, 64])
+def test_causal_bound_in_closed_form_against_the_sum(earlier):
     single, rate, start, end = 1e-4, 1000.0, 0.1, 2.6
     ticks = np.arange(int(start * rate), int(end * rate)) / rate
-    direct = math.sqrt(np.mean(single ** 2 / (rate * ticks)))
-    assert rms_causal_bound(single, rate, start, end) == pytest.approx(direct, rel=1e-3)
+    direct = math.sqrt(np.mean(single ** 2 / (rate * ticks + earlier)))
+    assert rms_causal_bound(single, rate, start, end, earlier) == \
+        pytest.approx(direct, rel=1e-3)
 
 
 def test_reported_bound_is_the_averaged_one_sample_bound():
-    """A k_e-known run's crlb_rms_force equals sigma_1 sqrt(ln(T/s) / (f T')) of the exact
-    one-sample bound (the filter neither invents nor loses information)."""
+    """A k_e-known run's crlb_rms_force is sigma_1 sqrt(ln(T/s) / (f T')) of the exact
+    one-sample bound, with the information from touch-down on or from the touch-down window's
+    64 samples before it (the filter neither invents nor loses information)."""
     summary = run_scenario(load_scenario("case1-soft-a", model_sets()), duration=1.5).summary
     single = one_sample_normal_bound("case1-soft-a", SIGMA)
-    settle = 0.1
-    expected = rms_causal_bound(single, 1000.0, settle, 1.5 - summary["contact_time"])
-    assert summary["crlb_rms_force"] == pytest.approx(expected, rel=0.2)
+    settle, end = 0.1, 1.5 - summary["contact_time"]
+    assert 0.9 * rms_causal_bound(single, 1000.0, settle, end, 64) < \
+        summary["crlb_rms_force"] < 1.1 * rms_causal_bound(single, 1000.0, settle, end)
 
 
 def test_hard_wall_lift_off_at_10um_keeps_the_estimate_within_its_sigma():

@@ -91,14 +91,17 @@ def averaged_bound(single: float, samples: int) -> float:
     return single / math.sqrt(max(int(samples), 1))
 
 
-def rms_causal_bound(single: float, rate: float, start: float, end: float) -> float:
-    """RMS over t in [start, end] of the causal bound single / sqrt(rate t), N.
+def rms_causal_bound(single: float, rate: float, start: float, end: float,
+                     earlier_samples: int = 0) -> float:
+    """RMS over t in [start, end] of the causal bound single / sqrt(rate t + n0), N.
 
-    t is the time since the information began to accumulate (the touch-down): the bound a
-    recursive estimator of a still wall can at best report each tick, averaged as a run's
-    ``crlb_rms_force`` is (from the settle time after contact to the end of the run):
-    single sqrt(ln(end / start) / (rate (end - start))).
+    t is the time since touch-down and n0 = ``earlier_samples`` the samples the estimator
+    had before it (the touch-down window): the bound a recursive estimator of a still wall can
+    at best report each tick, averaged as a run's ``crlb_rms_force`` is (from the settle time
+    after contact to the end of the run):
+    single sqrt(ln((rate end + n0) / (rate start + n0)) / (rate (end - start))).
     """
     if not 0.0 < start < end:
         raise InputError(f"start, end: expected 0 < start < end in s, got {start!r}, {end!r}")
-    return single * math.sqrt(math.log(end / start) / (rate * (end - start)))
+    ratio = (rate * end + earlier_samples) / (rate * start + earlier_samples)
+    return single * math.sqrt(math.log(ratio) / (rate * (end - start)))

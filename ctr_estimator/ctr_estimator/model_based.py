@@ -50,6 +50,7 @@ completes it initialises X_w (or F_0).
 The estimator never reads the plant's environment.
 """
 import math
+from collections import deque
 
 import numpy as np
 
@@ -154,6 +155,8 @@ class ModelBasedEstimator:
         self._free = {}
         self._last_innovation = (0.0, 0.0)
         self._shared = None
+        # the touch-down window's samples: (free tip X, measured force, its variance)
+        self._approach = deque(maxlen=self.touchdown.max_window)
 
     @property
     def started(self) -> bool:
@@ -280,6 +283,9 @@ class ModelBasedEstimator:
         measured = max(force, 0.0) + innovation      # the model tip is free when force <= 0
         self._last_innovation = (measured, math.sqrt(variance))
         if not self.started:
+            tip = self._free_state(float(paired[2]))[0]
+            self._approach.append((base_to_world(paired[0], paired[1], tip[0], tip[1])[0],
+                                   measured, variance))
             if self.touchdown.update(measured, math.sqrt(variance)):
                 self._start(paired, compliance, measured, math.sqrt(variance))
             return
@@ -297,14 +303,19 @@ class ModelBasedEstimator:
                                   surprise ** 2 / spread + unexplained,
                                   scale_sensitivity / math.sqrt(spread)):
             return                  # an outlier
-        gain = self.covariance @ gradient / spread
+        gain = self._apply(gradient, surprise, spread)
         self._scale_absorbed = self._scale_absorbed + gain * scale_sensitivity
+
+    def _apply(self, gradient, surprise, spread):
+        """The Kalman update of the state and its covariance; returns the gain."""
+        gain = self.covariance @ gradient / spread
         self.state = self.state + gain * surprise
         if not self.ke_known and self.state[1] < self._anchor[2]:
             self.state[1] = self._anchor[2]     # projected back: the model is the state's
         self.theta = self._wall(self.state)
         self.covariance = self.covariance - np.outer(gain, gain) * spread
         self.samples += 1
+        return gain
 
     def _start(self, paired, compliance, force, sigma):
         """X_w from the touch-down sample: the free tip's X minus the travel its force needs.
@@ -332,6 +343,26 @@ class ModelBasedEstimator:
         self.theta = self._wall(self.state)
         # d state / d(force scale) of the filter so far, for the residual test's scale score
         self._scale_absorbed = np.zeros(len(self.state))
+        self._replay(compliance, q2, free_x)
+
+    def _replay(self, compliance, q2, free_x):
+        """The touch-down window's earlier samples through the update, their force from the
+        linear spring model about the touch-down sample (the joints moved, the model's
+        compliance did not, over the window's ~64 ms): a noisy tracker's single sample
+        starts the wall ~1 mN off at 10 um, the window's samples in contact bring it to a
+        few hundred uN, and those before contact weigh little (the unilateral update)."""
+        samples = list(self._approach)[:-1]
+        self._approach.clear()
+        for travel_x, measured, variance in samples:
+            if self.ke_known:
+                total = self.theta[1] + float(normal_row(q2) @ compliance @ normal_row(q2))
+                force = (travel_x - self.theta[0]) / total
+            else:
+                force = self.state[0] + (travel_x - free_x) / (self.theta[1] + self._anchor[1])
+            mean, gradient = self._measurement(force, compliance, q2)
+            spread = float(gradient @ self.covariance @ gradient) + variance
+            if (measured - mean) ** 2 / spread <= self.residuals.gate:     # not an outlier
+                self._apply(gradient, measured - mean, spread)
 
     def _taring(self, joints, pose):
         """While the tare learns: no force known yet (sigma unbounded, the controller holds)."""

@@ -10,9 +10,10 @@ the model is wrong (friction, EI, precurvature, a moving or tilted wall): there,
 uncertainty covers the error or its residual test flags the mismatch. Two checks of the issue's
 targets: the coverage of the reported 2 sigma over several tracker seeds (one run's coverage is
 one draw of an error that is strongly correlated in time), and sigma = 10 um in runs of the
-issue's 8 s beside the closed-form causal bound sigma_1 sqrt(ln(T / s) / (f (T - s))) of the
-run's one-sample bound sigma_1 (``ctr_estimator.bounds.rms_causal_bound``): no estimator can
-be below it, and it says for which run length a target is reachable at all.
+issue's 8 s beside the closed-form causal bound of the run's one-sample bound sigma_1 averaged
+over the contact (``ctr_estimator.bounds.rms_causal_bound``): no estimator that learns the wall
+from the touch-down window on can be below it, and it says for which run length a target is
+reachable at all.
 
 ``ctr study tracker --out DIR`` runs it alone; ``ctr reproduce`` includes it.
 """
@@ -172,6 +173,7 @@ def _target(results, size) -> dict:
     """sigma = 10 um in runs of ``target_duration``: achieved, reported bound, and the
     closed-form causal bound of the known-normal one-sample bound for this run and for 3 s."""
     from ctr_estimator.bounds import rms_causal_bound
+    from ctr_estimator.touchdown import MAX_WINDOW
 
     out = {}
     for name in size.scenarios:
@@ -185,7 +187,7 @@ def _target(results, size) -> dict:
         for duration in (size.duration, size.target_duration):
             if contact is not None and one and duration - contact > SETTLE:
                 entry["closed_form"][f"{duration:g}"] = rms_causal_bound(
-                    one, 1000.0, SETTLE, duration - contact)
+                    one, 1000.0, SETTLE, duration - contact, MAX_WINDOW)
         out[name] = entry
     return out
 
@@ -267,15 +269,18 @@ def _coverage_lines(tables, prose) -> list:
 
 
 def _target_lines(tables, prose) -> list:
+    from ctr_estimator.touchdown import MAX_WINDOW
+
     durations = sorted({key for entry in tables["target_10um"].values()
                         for key in entry["closed_form"]}, key=float)
     lines = [f"### sigma = {prose.given(TARGET_SIGMA * 1e6, 'g')} um, model with k_e known, "
              f"runs of {prose.given(tables['settings'].get('target_duration', 0.0), 'g')} s",
              "", f"The issue's target is {prose.given(TARGET_10UM * 1e6, 'g')} uN. The "
              "closed-form causal bound of the one-sample (known-normal) bound is what any "
-             "estimator that starts learning the wall at touch-down can at best reach "
-             "(RMS from the settle time on); where it is above the target, the target is "
-             "out of reach for that run length.", ""]
+             "estimator that learns the wall from the touch-down window on (the "
+             f"{prose.given(MAX_WINDOW, 'd')} samples before the declared contact) can at best "
+             "reach (RMS from the settle time on); where it is above the target, the target "
+             "is out of reach for that run length.", ""]
     rows = [[name, _cell(e["rms_force_error"]), _cell(e["rms_estimate_error"]),
              _cell(e["crlb_rms_force"]), _cell(e["single_sample_bound"])] +
             [_cell(e["closed_form"].get(d)) for d in durations]
