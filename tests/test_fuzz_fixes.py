@@ -268,3 +268,28 @@ def test_f7_a_wall_that_reaches_the_start_or_outruns_the_tip_is_refused(assignme
         load_scenario("case1-soft-a", assignments)
     assert load_scenario("case1-soft-a", ["environment.motion.amplitude=1e-5",
                                           "environment.motion.frequency=1.0"])
+
+
+@pytest.mark.parametrize("pull, holds", [(1.0, True), (0.25, False)])
+def test_f7_an_estimate_of_the_wall_pulling_the_tip_holds_the_robot(pull, holds):
+    from ctr_controller.kinematics import world_force
+    from ctr_controller.scenario import load_scenario
+    from ctr_sim.robot import base_to_world
+    from ctr_sim.rod import solve_rod
+
+    # fuzz seed 2000083 (the model estimator on a tilted wall) read -45 mN against a true
+    # +77 mN and pushed on; a wall cannot pull, so such an estimate is the estimator's error
+    scenario = load_scenario("case1-soft-a")
+    controller = scenario.make_controller(scenario.make_estimator())
+    q1, q2, q3 = scenario.initial_joints
+    ceiling = scenario.safety.force_ceiling
+    c, s = math.cos(q2), math.sin(q2)
+    world = np.array([pull * ceiling, 0.0])            # on the tube, toward the wall
+    tip = solve_rod(scenario.tube.exposed(q3), c * world[0] + s * world[1],
+                    -s * world[0] + c * world[1], 0.0).tip
+    estimate = controller.estimator.estimate(tip, q3, q2=q2)
+    assert -world_force(q2, estimate.wrench)[0] == pytest.approx(-pull * ceiling, rel=0.05)
+    step = controller.step(0.0, scenario.initial_joints, base_to_world(q1, q2, *tip),
+                           estimate=estimate)
+    assert (step.phase == "hold" and step.active_limits == ["implausible"]) is holds
+    assert np.all(step.setpoint == scenario.initial_joints) or not holds

@@ -58,6 +58,9 @@ TOUCHDOWN_CONFIDENCE = 3.0
 CEILING_CONFIDENCE = 2.0
 #: Beyond 1/3 of the retinal limit in sigma, 2 sigma alone would take most of the ceiling: hold.
 FORCE_SIGMA_LIMIT = 2.5e-3
+#: A wall only pushes: an estimate of it pulling the tip by more than this share of the ceiling
+#: (beyond the touch-down test's noise allowance) is an estimator gone wrong: hold.
+PULL_LIMIT_SHARE = 0.5
 
 
 def working_mode_joints(name):
@@ -340,11 +343,15 @@ class HybridController:
         if estimate.mismatch:       # the estimator's model does not explain the data: stop
             self.last_time = time
             return self.hold("mismatch", time)
+        on_wall = -world_force(paired[1], estimate.wrench)          # force of the tip on the wall
+        if on_wall[0] < -(PULL_LIMIT_SHARE * self.limits.force_ceiling +
+                          self.touchdown.confidence * sigma):
+            self.last_time = time
+            return self.hold("implausible", time)
         tip_world = tracked if estimate.tip_world is None else estimate.tip_world
         self.last_time = time
         self.last_estimate = estimate
         self._last_tip_world = tip_world
-        on_wall = -world_force(paired[1], estimate.wrench)          # force of the tip on the wall
         return Sensed(dt, joints, paired, tip_base, tip_world, estimate, compliance_base,
                        on_wall, float(on_wall[0]), sigma)
 

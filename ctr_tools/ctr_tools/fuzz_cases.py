@@ -302,7 +302,8 @@ MUTATIONS = (
     (("environment", "wall_x"), [math.nan, "far", None]),
     (("safety", "force_ceiling"), _bad_numbers(0.0, FORCE_CEILING) + [7.5e3, 0.1, 0.0]),
     (("safety", "above_retinal_limit"), ["yes", 1, None]),
-    (("estimator", "bandwidth"), _bad_numbers(0.0, 1e4) + [0.0]),
+    # null is a valid bandwidth (unfiltered)
+    (("estimator", "bandwidth"), [v for v in _bad_numbers(0.0, 1e4) if v is not None] + [0.0]),
     (("estimator", "wall_drift"), _bad_numbers(0.0, 1e-4)),
     (("estimator", "mismatch_window"), _bad_numbers(0.01, 10.0) + [0.0]),
     (("environment", "friction"), _bad_numbers(0.0, 1.0)),
