@@ -10,6 +10,7 @@ from ctr_controller.closed_loop import run_scenario
 from ctr_controller.scenario import load_scenario
 from ctr_estimator.bounds import noise_information, rms_causal_bound, single_sample_bound
 from ctr_estimator.continuum import ContinuumInverse
+from ctr_estimator.estimator import ForceEstimator
 from ctr_estimator.model_based import ModelBasedEstimator, contact_probability
 from ctr_estimator.residual_test import MISMATCH_SIGMAS, ResidualTest
 from ctr_estimator.tare import FreeSpaceTare
@@ -177,3 +178,27 @@ def test_tare_fields_are_checked():
     assert tare.learning and not tare.offset.any()
     tare.add([3.0, 4.0, 5.0])
     assert not tare.learning and list(tare.offset) == [2.0, 3.0, 0.0]
+
+
+def test_deflection_method_tare_removes_the_bias_and_widens_sigma_by_the_offsets_error(
+        free_tip):
+    scenario, joints, tip = free_tip
+    bias = np.array([3e-6, -4e-6, 2e-4])
+    options = dict(method="known_normal", noise=(SIGMA, ANGLE))
+    plain = ForceEstimator(scenario.prb_model(), **options)
+    tared = ForceEstimator(scenario.prb_model(), tare=0.1, **options)
+    untared = free_space_forces(plain, joints, tip, bias, 300)
+    estimates = free_space_forces(tared, joints, tip, bias, 300)
+    assert all(e.normal_sigma == math.inf for e in estimates[:100])
+    sigma = estimates[-1].normal_sigma
+    # the same corrected pose without a tare: sigma smaller by sqrt(1 + 1/n) exactly
+    corrected = tared.unloaded_tip(joints[2]) + estimates[-1].deflection
+    reference = ForceEstimator(scenario.prb_model(), **options).observe(joints, joints,
+                                                                        corrected)
+    assert sigma == pytest.approx(reference.normal_sigma * math.sqrt(1.0 + 1.0 / 100),
+                                  rel=1e-9)
+    normal = np.array([-math.cos(joints[1]), math.sin(joints[1]), 0.0])
+    forces = np.array([normal @ e.wrench for e in estimates[100:]])
+    biased = np.array([normal @ e.wrench for e in untared[100:]])
+    assert abs(forces.mean()) < 4 * sigma / math.sqrt(100)
+    assert abs(biased.mean()) > 10 * sigma / math.sqrt(200)

@@ -42,7 +42,8 @@ from .stiffness import (
     constant_stiffness,
     prb_inverse_statics,
 )
-from .wrench import WrenchEstimate, invalid_estimate
+from .tare import FreeSpaceTare
+from .wrench import WrenchEstimate, invalid_estimate, inverse_or_none, wrench_covariance
 
 METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
 #: What a scenario's ``estimator.method`` may be: the deflection methods and the model-based one
@@ -78,6 +79,9 @@ class ForceEstimator:
         Force bandwidth of :meth:`observe` in Hz (a first-order low-pass), None: unfiltered.
     rate : float
         Rate of :meth:`observe` calls in Hz (for the filter).
+    tare : float
+        Free-space tare of :meth:`observe` before contact, s of tracker samples at ``rate``
+        (0: none; :mod:`ctr_estimator.tare`).
     length_resolution : float
         A variable-length PRB model is rebuilt when q3 moves by this much (m); in between the
         PRB of the nearest multiple is used. The unloaded tip, from which the deflection is
@@ -88,7 +92,7 @@ class ForceEstimator:
 
     def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS,
                  point_contact=False, tracker_noise=(5e-6, 5e-4), length_resolution=1e-6,
-                 noise=None, bandwidth=None, rate=1000.0):
+                 noise=None, bandwidth=None, rate=1000.0, tare=0.0):
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
                              f"{type(model).__name__}")
@@ -119,6 +123,9 @@ class ForceEstimator:
         self._filter_gain = 1.0 if bandwidth is None else \
             1.0 - math.exp(-2.0 * math.pi * self.bandwidth / rate)
         self._filtered = None
+        self.tare = FreeSpaceTare.over(tare, rate, self.position_only)
+        # the offset's error is common to every later estimate: variance x (1 + 1/n)
+        self._tare_inflation = 1.0 + 1.0 / self.tare.samples if self.tare.samples else 1.0
 
     @property
     def position_only(self):
@@ -348,8 +355,9 @@ class ForceEstimator:
 
     # -- the per-tick entry point ---------------------------------------------------------------
     def reset(self):
-        """Forget the filter state (a new run)."""
+        """Forget the filter state and the tare (a new run)."""
         self._filtered = None
+        self.tare.reset()
 
     def observe(self, joints, paired_joints, tip_pose_base, fresh=True, warm_start=None):
         """This tick's estimate: :meth:`estimate` at the joints the pose was true at, filtered.
@@ -358,9 +366,17 @@ class ForceEstimator:
         of the instant the pose was measured); ``fresh`` is False between tracker samples.
         """
         paired = np.asarray(paired_joints, dtype=float)
-        estimate = self.estimate(tip_pose_base, paired[2], warm_start=warm_start, q2=paired[1])
+        pose = np.asarray(tip_pose_base, dtype=float)
+        if self.tare.learning:
+            return self._taring(pose, paired[2], fresh)
+        pose = self.tare.apply(pose)
+        estimate = self.estimate(pose, paired[2], warm_start=warm_start, q2=paired[1])
         if estimate.valid and estimate.bound is None and self._information is not None:
-            estimate.bound = self.bound(estimate, tip_pose_base, paired)
+            estimate.bound = self.bound(estimate, pose, paired)
+        if estimate.valid and self._tare_inflation != 1.0:
+            estimate.covariance = estimate.covariance * self._tare_inflation
+            if estimate.normal_sigma is not None:
+                estimate.normal_sigma *= math.sqrt(self._tare_inflation)
         if self.bandwidth is None or not estimate.valid:
             return estimate
         if self._filtered is None:
@@ -377,6 +393,16 @@ class ForceEstimator:
             estimate.normal_sigma *= math.sqrt(shrink)
         return estimate
 
+    def _taring(self, pose, q3, fresh):
+        """While the tare learns: no force known yet (sigma unbounded, the controller holds)."""
+        unloaded = self.unloaded_tip(q3)
+        if fresh and np.all(np.isfinite(pose[:2])):
+            self.tare.add(pose - unloaded)
+        stiffness = np.linalg.inv(self._continuum.compliance_at(q3, np.zeros(3), 0.0))
+        return WrenchEstimate(np.zeros(3), stiffness, pose - unloaded, True,
+                              "free-space tare, learning the zero-force offset", self.method,
+                              covariance=np.diag([math.inf, math.inf, 0.0]),
+                              normal_sigma=math.inf)
 
     def bound(self, estimate, tip_pose_base, joints):
         """One-sample Cramer-Rao bound (N) on the normal force for this method's model.
@@ -394,32 +420,6 @@ class ForceEstimator:
         bound = single_sample_bound(compliance, self._information, joints[1],
                                     "point" if self.point_contact else "full")
         return bound if math.isfinite(bound) else None
-
-
-def inverse_or_none(matrix):
-    try:
-        return np.linalg.inv(matrix)
-    except np.linalg.LinAlgError:
-        return None
-
-
-def wrench_covariance(stiffness, information, point_contact=False):
-    """Covariance of the wrench fitted to a deflection with noise information diag(information).
-
-    Full wrench: (C^T W C)^-1 = K W^-1 K^T (C = K^-1); point contact (m = 0): the 2 x 2
-    (A^T W A)^-1 of A = C[:, :2], padded.     """
-    compliance = inverse_or_none(stiffness)
-    if compliance is None:
-        return np.full((3, 3), np.nan)
-    columns = compliance if not point_contact else compliance[:, :2]
-    fisher = columns.T @ (information[:, None] * columns)
-    inverse = inverse_or_none(fisher)
-    if inverse is None:
-        return np.full((3, 3), np.nan)
-    covariance = np.zeros((3, 3))
-    size = columns.shape[1]
-    covariance[:size, :size] = inverse
-    return covariance
 
 
 def _warm_wrench(warm_start):

@@ -74,3 +74,29 @@ class WrenchEstimate:
 def invalid_estimate(deflection, method, message):
     return WrenchEstimate(np.full(3, np.nan), np.full((3, 3), np.nan),
                           np.asarray(deflection, dtype=float), False, message, method)
+
+
+def inverse_or_none(matrix):
+    try:
+        return np.linalg.inv(matrix)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def wrench_covariance(stiffness, information, point_contact=False):
+    """Covariance of the wrench fitted to a deflection with noise information diag(information).
+
+    Full wrench: (C^T W C)^-1 = K W^-1 K^T (C = K^-1); point contact (m = 0): the 2 x 2
+    (A^T W A)^-1 of A = C[:, :2], padded.     """
+    compliance = inverse_or_none(stiffness)
+    if compliance is None:
+        return np.full((3, 3), np.nan)
+    columns = compliance if not point_contact else compliance[:, :2]
+    fisher = columns.T @ (information[:, None] * columns)
+    inverse = inverse_or_none(fisher)
+    if inverse is None:
+        return np.full((3, 3), np.nan)
+    covariance = np.zeros((3, 3))
+    size = columns.shape[1]
+    covariance[:size, :size] = inverse
+    return covariance
