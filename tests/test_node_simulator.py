@@ -133,6 +133,29 @@ def test_lockstep_waits_for_the_answer(tmp_path, rclpy_context, executor, make_n
         sim.close()
 
 
+
+def test_a_start_queued_twice_starts_once(tmp_path, rclpy_context, executor, make_node,
+                                          spin_until):
+    """rclpy's events executor may run a start-timer call queued before the timer was destroyed:
+    it must not publish tick 0 again (the tick count would run one ahead of the plant's time and
+    no answer would ever advance the lockstep)."""
+    _, values = sim_parameters(tmp_path)
+    sim, probe = start(rclpy_context, executor, make_node, values)
+    try:
+        assert spin_until(executor, lambda: probe.got["joints"], timeout=20)
+        sim._try_start()         # the queued call
+        sim._watchdog()
+        spin_until(executor, lambda: False, timeout=0.3)
+        assert len(probe.got["joints"]) == 1
+        probe.answer(probe.got["joints"][0].header.stamp, probe.got["joints"][0].position)
+        assert spin_until(executor, lambda: len(probe.got["joints"]) == 2, timeout=10)
+        stamp = probe.got["joints"][1].header.stamp
+        probe.answer(stamp, probe.got["joints"][1].position)
+        assert spin_until(executor, lambda: len(probe.got["joints"]) == 3, timeout=10)
+        assert sim.timing()["late"] == 0
+    finally:
+        sim.close()
+
 def _run_lockstep(executor, probe, spin_until, ticks):
     """Answer every tick with the joints it reported (hold still) for ``ticks`` ticks."""
     for k in range(ticks):

@@ -187,8 +187,7 @@ class SimulatorNode(Node):
                                   "per tick here (ctr_graph.rowlog.TRUTH_LOG), for the evaluation")
 
     def _warm_up(self):
-        """Run once what the first touch and the first reports would otherwise stall a tick
-        with (compiled kernels loading, first calls)."""
+        """Run once what would stall the first touch and reports (kernels loading)."""
         joints = self.plant.state.joints
         robot = self.plant.robot
         robot.solve_contact(*joints, robot.free_tip(*joints)[0] - 1e-6, self.ke)
@@ -198,7 +197,8 @@ class SimulatorNode(Node):
 
     # -- start ----------------------------------------------------------------------------------
     def _try_start(self):
-        if self.gate.missing():
+        # a call the events executor queued before the timer was destroyed must not start again
+        if self.start_timer is None or self.gate.missing():
             return
         self.destroy_timer(self.start_timer)
         self.start_timer = None
@@ -229,8 +229,9 @@ class SimulatorNode(Node):
 
     # -- ticks ----------------------------------------------------------------------------------
     def _watchdog(self):
-        with self.lock:
-            self._watchdog_locked()
+        if self.tick_timer is not None:     # else a call queued before the real-time clock
+            with self.lock:
+                self._watchdog_locked()
 
     def _watchdog_locked(self):
         waited = time.perf_counter() - self._last_publish_wall
