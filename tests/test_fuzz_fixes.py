@@ -236,7 +236,7 @@ def test_f7_an_estimator_that_misreads_the_tube_is_refused_in_one_line(tmp_path,
 
 
 def test_f7_the_check_finds_no_error_in_the_exact_inverse_and_the_prb_models_own():
-    from ctr_controller.safety import check_angles, check_estimator
+    from ctr_controller.safety import CHECK_FORCES, check_angles, check_estimator
     from ctr_controller.scenario import load_scenario
 
     scenario = load_scenario("case2-soft")
@@ -245,7 +245,7 @@ def test_f7_the_check_finds_no_error_in_the_exact_inverse_and_the_prb_models_own
     ceiling = scenario.safety.force_ceiling
     exact = check_estimator(scenario.make_estimator("continuum"), scenario.tube, q2_values,
                             q3_values, ceiling)
-    assert exact.samples == len(q2_values) * len(q3_values) * 3
+    assert exact.samples == len(q2_values) * len(q3_values) * len(CHECK_FORCES)
     assert exact.under_read == pytest.approx(0.0, abs=1e-6)
     prb = check_estimator(scenario.make_estimator(), scenario.tube, q2_values, q3_values,
                           ceiling)

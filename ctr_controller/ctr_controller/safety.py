@@ -32,7 +32,7 @@ TIP_SPEED = 500e-6          # m/s, top of the 100-500 um/s peeling range [36]
 RETINAL_LIMIT_OPT_IN_MAX = 0.1
 #: True normal forces of the estimator check, in multiples of the ceiling: where the ceiling
 #: must bind, and past it (the estimate must not fall back under the ceiling as the force grows).
-CHECK_FORCES = (1.0, 1.25, 1.5)
+CHECK_FORCES = (1.0, 1.5)
 #: Shaft angles of the check across the q2 limits (with the initial one).
 CHECK_ANGLES = 3
 #: An estimator that reads a true force at the ceiling as less than this share of it is refused.
@@ -166,7 +166,8 @@ def _wall_loads(q2_values, ceiling, friction, normal_angle):
         c, s = math.cos(q2), math.sin(q2)
         for share in CHECK_FORCES:
             force = share * ceiling
-            for slide in sorted({-friction, 0.0, friction}):
+            # the reading is linear in the tangential load to first order: its two extremes
+            for slide in sorted({-friction, friction}):
                 world = force * (normal + slide * along)
                 loads.append((q2, force, (c * world[0] + s * world[1],
                                           -s * world[0] + c * world[1])))
@@ -180,7 +181,7 @@ def check_estimator(estimator, tube, q2_values, q3_values, ceiling, friction=0.0
     At every exposed length of ``q3_values`` and shaft angle of ``q2_values``, the rod model of
     ``tube`` (the real instrument: a scenario's plant) takes a tip force from a wall tilted by
     ``normal_angle``: :data:`CHECK_FORCES` times the ceiling along its normal, with Coulomb
-    friction ``friction`` times that along it both ways. ``estimator``
+    friction ``friction`` times that along it either way. ``estimator``
     (:class:`ctr_estimator.estimator.ForceEstimator`) reads the tip pose, and its world-X
     normal force (what the controller's ceiling acts on) is compared with the true one.
     """

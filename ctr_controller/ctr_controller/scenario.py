@@ -128,6 +128,7 @@ class Scenario(ScenarioSections):
         self.duration = number(data.get("duration"), "duration", 0.0, 3600.0, low_open=True,
                                 unit="s")
         self._prb_model = None
+        self._checked_limits = {}       # estimator configuration -> (its model, limits)
 
     # -- derived --------------------------------------------------------------------------------
     def free_tip(self):
@@ -272,21 +273,28 @@ class Scenario(ScenarioSections):
         """The safety limits with the ceiling on the estimate where ``estimator`` reads a true
         force at the ceiling on the plant's tube over the joint limits
         (:func:`ctr_controller.safety.check_estimator`); InputError for an estimator that reads
-        it under half. The model-based estimator (a filter over time) is not checked."""
+        it under half. The model-based estimator (a filter over time) is not checked. Kept per
+        estimator configuration (method, eta, point contact, model, noise)."""
         from ctr_estimator.estimator import ForceEstimator
 
         from .safety import check_angles, check_estimator, validated_limits
 
         if not isinstance(estimator, ForceEstimator):
             return self.safety
-        q3_values = [self.initial_joints[2]] if self.working_mode == "case1" else \
-            sorted({*self.joint_limits[2].tolist(), float(self.initial_joints[2])})
-        check = check_estimator(estimator, self.plant_tube(),
-                                check_angles(self.joint_limits[1], self.initial_joints[1]),
-                                q3_values, self.safety.force_ceiling, self.friction,
-                                self.normal_angle)
-        return validated_limits(self.safety, check, f"estimator.method: {estimator.method} "
-                                f"({self.prb_dof}-DoF PRB)")
+        key = (estimator.method, estimator.eta, estimator.point_contact, id(estimator.model),
+               repr(estimator.noise))
+        checked = self._checked_limits
+        if key not in checked:
+            q3_values = [self.initial_joints[2]] if self.working_mode == "case1" else \
+                sorted({*self.joint_limits[2].tolist(), float(self.initial_joints[2])})
+            check = check_estimator(estimator, self.plant_tube(),
+                                    check_angles(self.joint_limits[1], self.initial_joints[1]),
+                                    q3_values, self.safety.force_ceiling, self.friction,
+                                    self.normal_angle)
+            checked[key] = (estimator.model, validated_limits(
+                self.safety, check, f"estimator.method: {estimator.method} "
+                f"({self.prb_dof}-DoF PRB)"))
+        return checked[key][1]
 
     def with_changes(self, **sections):
         """A copy with sections replaced or updated, e.g. ``estimator={"method": "continuum"}``."""
