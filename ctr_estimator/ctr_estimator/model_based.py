@@ -350,7 +350,9 @@ class ModelBasedEstimator:
         linear spring model about the touch-down sample (the joints moved, the model's
         compliance did not, over the window's ~64 ms): a noisy tracker's single sample
         starts the wall ~1 mN off at 10 um, the window's samples in contact bring it to a
-        few hundred uN, and those before contact weigh little (the unilateral update)."""
+        few hundred uN, and those before contact weigh little (the unilateral update). The
+        window's selection (its mean crossed the threshold) is an uncertainty of the initial
+        force of z window sigmas, added."""
         samples = list(self._approach)[:-1]
         self._approach.clear()
         for travel_x, measured, variance in samples:
@@ -363,6 +365,11 @@ class ModelBasedEstimator:
             spread = float(gradient @ self.covariance @ gradient) + variance
             if (measured - mean) ** 2 / spread <= self.residuals.gate:     # not an outlier
                 self._apply(gradient, measured - mean, spread)
+        # the window was chosen by its mean crossing the threshold by z of its sigmas: its
+        # noise is biased up by up to that much, an uncertainty of the initial force
+        selection = self.touchdown.confidence * self.touchdown.mean_sigma
+        scale = 1.0 / abs(float(self._gradient(0.0, compliance, q2)[0]))
+        self.covariance[0, 0] += (selection * scale) ** 2
 
     def _taring(self, joints, pose):
         """While the tare learns: no force known yet (sigma unbounded, the controller holds)."""
