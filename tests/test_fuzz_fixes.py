@@ -293,3 +293,54 @@ def test_f7_an_estimate_of_the_wall_pulling_the_tip_holds_the_robot(pull, holds)
                            estimate=estimate)
     assert (step.phase == "hold" and step.active_limits == ["implausible"]) is holds
     assert np.all(step.setpoint == scenario.initial_joints) or not holds
+
+
+def _pushed_tip(scenario, force):
+    """Base-frame tip pose of the scenario's tube at its initial joints under a wall force
+    (world X, N) on the tube."""
+    from ctr_sim.rod import solve_rod
+
+    _, q2, q3 = scenario.initial_joints
+    c, s = math.cos(q2), math.sin(q2)
+    return solve_rod(scenario.tube.exposed(q3), c * force, -s * force, 0.0).tip
+
+
+def test_f7_a_deflection_channel_bounds_the_model_estimator_that_reads_low():
+    from ctr_controller.safety import GuardChannel
+    from ctr_controller.scenario import load_scenario
+    from ctr_sim.robot import base_to_world
+
+    # fuzz seed 2000044: the model estimator on a wall tilted by 0.28 rad read 2.7 mN of a
+    # true 4.8 mN (ceiling 3.0 mN); the tip's deflection showed the force all along
+    scenario = load_scenario("case1-soft-a", ["estimator.method=model"])
+    controller = scenario.make_controller(scenario.make_estimator())
+    assert isinstance(controller.guard, GuardChannel)
+    assert controller.guard.limit <= scenario.safety.force_ceiling
+    q1, q2, q3 = scenario.initial_joints
+    tip = _pushed_tip(scenario, -scenario.safety.force_ceiling)       # at the ceiling
+    low = controller.guard.estimator.estimate(tip, q3, q2=q2)
+    low.wrench = 0.5 * low.wrench                  # a primary estimate reading half of it
+    world = base_to_world(q1, q2, *tip)
+    # a force reference at the ceiling: the law pushes on while the estimate reads half of it
+    reference = {"desired_force": scenario.safety.force_ceiling, "desired_force_rate": 0.0,
+                 "desired_position": world[1], "desired_velocity": 0.0}
+    for guard, binds in ((controller.guard, True), (None, False)):
+        controller.guard = guard
+        controller.reset(scenario.initial_joints)
+        step = controller.step(0.0, scenario.initial_joints, world, estimate=low,
+                               reference=reference)
+        assert ("force_ceiling" in step.active_limits) is binds
+        assert bool(step.task_velocity[0] <= 0.0) is binds    # no push into the wall
+
+
+def test_f7_a_noisy_deflection_channel_says_nothing():
+    from ctr_controller.scenario import load_scenario
+
+    scenario = load_scenario("case1-soft-a", ["estimator.method=model", "tracker.noise=1e-6",
+                                              "tracker.angle_noise=5e-5"])
+    guard = scenario.make_controller(scenario.make_estimator()).guard
+    _, q2, q3 = scenario.initial_joints
+    # 1 um of tracker noise is ~16 mN of noise in the deflection reading: no information
+    assert guard.margin(_pushed_tip(scenario, -0.1), q3, q2) == math.inf
+    assert load_scenario("case1-soft-a").make_controller(
+        load_scenario("case1-soft-a").make_estimator()).guard is None

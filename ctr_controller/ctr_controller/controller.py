@@ -106,13 +106,16 @@ class HybridController:
         so that the true force stays under it when sensing is poor.
     force_sigma_limit : float
         Hold (no motion, reported as ``uncertain``) while the estimate's sigma exceeds this, N.
+    guard : ctr_controller.safety.GuardChannel, optional
+        A second force reading for the ceiling, from the tracked tip's deflection.
     """
 
     def __init__(self, estimator, reference, gains, *, architecture="hybrid",
                  working_mode="case1", rate=1000.0, joint_limits, limits=SafetyLimits(),
                  ke, ke_known=True, contact_threshold=2e-5, approach_speed=2e-4,
                  joint_weights=None, tube=None, touchdown_confidence=TOUCHDOWN_CONFIDENCE,
-                 ceiling_confidence=CEILING_CONFIDENCE, force_sigma_limit=FORCE_SIGMA_LIMIT):
+                 ceiling_confidence=CEILING_CONFIDENCE, force_sigma_limit=FORCE_SIGMA_LIMIT,
+                 guard=None):
         if not isinstance(gains, Gains):
             raise InputError("gains: expected a ctr_controller.laws.Gains")
         if not (math.isfinite(rate) and rate > 0.0):
@@ -151,6 +154,7 @@ class HybridController:
         if self.joint_weights.shape != (3,) or np.any(self.joint_weights <= 0.0):
             raise InputError("joint_weights: expected three numbers > 0")
         self.override = None
+        self.guard = guard
         self._reachable = None
         self.reset(np.clip(np.zeros(3), self.joint_limits[:, 0], self.joint_limits[:, 1]))
 
@@ -177,6 +181,7 @@ class HybridController:
         if hasattr(self.estimator, "reset"):
             self.estimator.reset()
         self._joint_history = deque(maxlen=256)
+        self._guard_margin = math.inf
 
     def set_architecture(self, name):
         """Switch architecture at run time (bumpless: X references restart at the tip)."""
@@ -352,6 +357,8 @@ class HybridController:
         self.last_time = time
         self.last_estimate = estimate
         self._last_tip_world = tip_world
+        if self.guard is not None:
+            self._guard_margin = self.guard.margin(tip_base, paired[2], paired[1])
         return Sensed(dt, joints, paired, tip_base, tip_world, estimate, compliance_base,
                        on_wall, float(on_wall[0]), sigma)
 
@@ -381,6 +388,8 @@ class HybridController:
         else:       # approach: the touch-down window's mean is the better reading of the force
             upper_force = self.touchdown.mean + self.ceiling_confidence * \
                 self.touchdown.mean_sigma
+        # the second channel binds instead when it is nearer its own ceiling
+        upper_force = max(upper_force, self.limits.estimate_limit - self._guard_margin)
         velocity, bound, commanded = limit_force(velocity, upper_force, compliance[0, 0],
                                                  self.limits.estimate_limit, dt, pending[0],
                                                  self.limits.tip_speed)

@@ -222,3 +222,43 @@ def validated_limits(limits: SafetyLimits, check: EstimatorCheck, what: str) -> 
             f"{MIN_VALIDATED_SHARE:g} x the ceiling: not a force sensor for this tube (more "
             f"prb.dof or another method)")
     return dataclasses.replace(limits, estimate_ceiling=check.validated_ceiling)
+
+
+class GuardChannel:
+    """A second reading of the normal force for the ceiling, independent of the controller's
+    estimator: a deflection estimator (:class:`ctr_estimator.estimator.ForceEstimator`) of
+    the tracked tip, checked by :func:`check_estimator`, at its lower confidence bound.
+
+    The controller's ceiling binds on whichever channel is nearer its own validated ceiling,
+    so an estimator whose model is not the world's (e.g. the model-based one on a tilted wall)
+    cannot push the true force past the ceiling while the tip's deflection shows it.
+
+    Parameters
+    ----------
+    estimator : ForceEstimator
+    limit : float
+        Its validated ceiling (:attr:`EstimatorCheck.validated_ceiling`), N.
+    confidence : float
+        z of the lower confidence bound (its noise never fakes a force over the ceiling).
+    sigma_limit : float
+        A reading with a larger standard deviation (N) says nothing (a noisy tracker seen
+        through the stiff directions of the tube).
+    """
+
+    def __init__(self, estimator, limit: float, confidence: float, sigma_limit: float):
+        self.estimator = estimator
+        self.limit = float(limit)
+        self.confidence = float(confidence)
+        self.sigma_limit = float(sigma_limit)
+
+    def margin(self, tip_base, q3: float, q2: float) -> float:
+        """How far (N) the lower confidence bound of this channel's reading is under its
+        ceiling; inf when it has no valid reading."""
+        estimate = self.estimator.estimate(tip_base, q3, q2=q2)
+        if not estimate.valid:
+            return math.inf
+        sigma = estimate.normal_force_sigma(q2)
+        if not sigma <= self.sigma_limit:
+            return math.inf
+        lower = -float(world_force(q2, estimate.wrench)[0]) - self.confidence * sigma
+        return self.limit - lower if math.isfinite(lower) else math.inf

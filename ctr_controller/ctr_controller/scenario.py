@@ -265,7 +265,8 @@ class Scenario(ScenarioSections):
             ke_known=self.ke_guess is None, contact_threshold=self.contact_threshold,
             approach_speed=self.approach_speed, joint_weights=self.joint_weights,
             tube=self.tube, touchdown_confidence=self.touchdown_confidence,
-            ceiling_confidence=self.ceiling_confidence, force_sigma_limit=self.force_sigma_limit)
+            ceiling_confidence=self.ceiling_confidence, force_sigma_limit=self.force_sigma_limit,
+            guard=self.guard_channel(estimator))
         controller.reset(self.initial_joints)
         return controller
 
@@ -295,6 +296,25 @@ class Scenario(ScenarioSections):
                 self.safety, check, f"estimator.method: {estimator.method} "
                 f"({self.prb_dof}-DoF PRB)"))
         return checked[key][1]
+
+    def guard_channel(self, estimator):
+        """Beside the model-based estimator, a deflection estimator on the scenario's PRB model
+        as a second reading for the ceiling (:class:`ctr_controller.safety.GuardChannel`,
+        checked as :meth:`checked_limits` does); None beside a deflection estimator (its own
+        reading is checked) or when the PRB model misreads the tube."""
+        from ctr_estimator.estimator import ForceEstimator
+
+        from .safety import GuardChannel
+
+        if isinstance(estimator, ForceEstimator):
+            return None
+        second = self.make_estimator("known_normal" if self.tracker.position_only else
+                                     "proposed")
+        try:
+            limit = self.checked_limits(second).estimate_limit
+        except InputError:
+            return None
+        return GuardChannel(second, limit, self.touchdown_confidence, self.force_sigma_limit)
 
     def with_changes(self, **sections):
         """A copy with sections replaced or updated, e.g. ``estimator={"method": "continuum"}``."""
