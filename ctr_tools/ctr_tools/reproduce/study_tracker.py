@@ -11,9 +11,9 @@ uncertainty covers the error or its residual test flags the mismatch. Two checks
 targets: the coverage of the reported 2 sigma over several tracker seeds (one run's coverage is
 one draw of an error that is strongly correlated in time), and sigma = 10 um in runs of the
 issue's 8 s beside the closed-form causal bound of the run's one-sample bound sigma_1 averaged
-over the contact (``ctr_estimator.bounds.rms_causal_bound``): no estimator that learns the wall
-from the touch-down window on can be below it, and it says for which run length a target is
-reachable at all.
+over the contact (``ctr_estimator.bounds.rms_causal_bound``): about the least RMS error of an
+estimator that learns the wall from the touch-down window on, which says for which run length a
+target is reachable at all (approximately: the one-sample bound varies along a run).
 
 ``ctr study tracker --out DIR`` runs it alone; ``ctr reproduce`` includes it.
 """
@@ -49,6 +49,8 @@ TARGET_10UM, TARGET_DURATION, SETTLE = 30e-6, 8.0, 0.1
 TARGET_SIGMA = 1e-5
 #: Tracker seeds of the coverage check (nominal model runs at ROBUSTNESS_SIGMA).
 COVERAGE_SEEDS = (1, 2, 3, 4, 5, 6)
+#: P(|x| <= 2) for x ~ N(0, 1), rounded: the coverage of an honest 2 sigma.
+HONEST_COVERAGE = 0.95
 
 
 @dataclass(frozen=True)
@@ -260,8 +262,9 @@ def _coverage_lines(tables, prose) -> list:
     lines = [f"### Coverage of 2 sigma over tracker seeds (model, k_e known, sigma "
              f"{prose.given(ROBUSTNESS_SIGMA * 1e6, 'g')} um)", "",
              "One run's coverage is one draw of an error that is strongly correlated in time "
-             "(each seed's value below); honest sigma means a pooled coverage near 0.95 and an "
-             "RMS error / reported bound near 1.", ""]
+             f"(each seed's value below); honest sigma means a pooled coverage near "
+             f"{prose.given(HONEST_COVERAGE, 'g')} and an RMS error / reported bound near "
+             f"{prose.given(1)}.", ""]
     rows = [[name, " ".join(fmt(c, 3) for c in entry["coverages"]), entry["pooled"],
              entry["error_over_bound"]] for name, entry in tables["coverage"].items()]
     return lines + [table(["scenario", "coverage per seed", "pooled coverage",
@@ -276,11 +279,12 @@ def _target_lines(tables, prose) -> list:
     lines = [f"### sigma = {prose.given(TARGET_SIGMA * 1e6, 'g')} um, model with k_e known, "
              f"runs of {prose.given(tables['settings'].get('target_duration', 0.0), 'g')} s",
              "", f"The issue's target is {prose.given(TARGET_10UM * 1e6, 'g')} uN. The "
-             "closed-form causal bound of the one-sample (known-normal) bound is what any "
-             "estimator that learns the wall from the touch-down window on (the "
-             f"{prose.given(MAX_WINDOW, 'd')} samples before the declared contact) can at best "
-             "reach (RMS from the settle time on); where it is above the target, the target "
-             "is out of reach for that run length.", ""]
+             "closed-form causal bound of the one-sample (known-normal) bound is about what "
+             "an estimator that learns the wall from the touch-down window on (the "
+             f"{prose.given(MAX_WINDOW, 'd')} samples before the declared contact) can reach "
+             "on average (RMS from the settle time on; the one-sample bound is its RMS over "
+             "the known-normal run, and one run's error is one draw); where it is above the "
+             "target, the target is out of reach for that run length.", ""]
     rows = [[name, _cell(e["rms_force_error"]), _cell(e["rms_estimate_error"]),
              _cell(e["crlb_rms_force"]), _cell(e["single_sample_bound"])] +
             [_cell(e["closed_form"].get(d)) for d in durations]
