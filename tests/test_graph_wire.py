@@ -9,6 +9,7 @@ from nav_msgs.msg import Path
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from ctr_graph import rowlog, runtime, topics, wire
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
@@ -47,7 +48,19 @@ LAYOUTS = {
     "clock": (wire.clock_layout, Clock),
     "estimate": (lambda: wire.wrench_estimate_layout("proposed"), WrenchEstimate),
     "deflection": (wire.tip_deflection_layout, TipDeflection),
+    # fields in another order than the message's, and a nonzero constant (the frame) between
+    "pose_shuffled": (lambda: wire.Layout(
+        PoseStamped(header=Header(frame_id="world")),
+        ("pose.orientation.w", "header.stamp.nanosec", "pose.position.x", "header.stamp.sec",
+         "pose.orientation.z", "pose.position.y")), PoseStamped),
 }
+
+
+def test_neighbouring_fields_pack_as_one_run_and_constants_split_runs():
+    runs = [(offset, packer.format) for offset, packer, _, _ in
+            LAYOUTS["pose_shuffled"][0]()._runs]
+    # the stamp; the frame; x, y, then z = qx = qy = 0 (pad bytes), qz, qw
+    assert [fmt for _, fmt in runs] == ["<II", "<dd24xdd"]
 
 
 @pytest.mark.parametrize("name", list(LAYOUTS))

@@ -2,11 +2,11 @@
 truth, it holds on stale data and resumes, and it takes reference overrides and architecture
 switches."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 
 from ctr_bringup.inprocess import parameter_overrides
@@ -32,7 +32,6 @@ class Feed:
         self.node = make_node("controller_probe")
         qos = topics.stream_qos(mode)
         self.joints_pub = self.node.create_publisher(JointState, topics.JOINT_STATES, qos)
-        self.pose_pub = self.node.create_publisher(PoseStamped, topics.TIP_POSE, qos)
         self.estimate_pub = self.node.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE,
                                                        qos)
         self.reference_pub = self.node.create_publisher(TaskReference, topics.REFERENCE,
@@ -53,19 +52,11 @@ class Feed:
         wire.to_stamp(time, msg.header.stamp)
         self.joints_pub.publish(msg)
 
-    def publish_measurement(self, state, with_pose=True, with_estimate=True):
-        """The plant state's joints, tracked pose and its estimate; returns the estimate."""
+    def publish_measurement(self, state, with_estimate=True):
+        """The plant state's joints and the estimate of its tracked pose; returns the estimate."""
         self.publish_joints(state.time, state.joints)
         estimate = self.estimator.estimate(world_to_base(state.joints, state.tracked_tip),
                                            state.joints[2])
-        if with_pose:
-            pose = PoseStamped()
-            pose.header.frame_id = "world"
-            wire.to_stamp(state.tracked_time, pose.header.stamp)
-            pose.pose.position.x, pose.pose.position.y = (float(v) for v in state.tracked_tip[:2])
-            pose.pose.orientation.z, pose.pose.orientation.w = \
-                wire.planar_orientation(state.tracked_tip[2])
-            self.pose_pub.publish(pose)
         if with_estimate:
             msg = WrenchEstimate(method=estimate.method, q3=float(state.joints[2]),
                                  iterations=estimate.iterations)
@@ -98,7 +89,6 @@ def setup(tmp_path, rclpy_context, make_node, spin_until, request):
     executor.add_node(feed.node)
     assert spin_until(executor, lambda: feed.estimate_pub.get_subscription_count() > 0 and
                       feed.joints_pub.get_subscription_count() > 0 and
-                      feed.pose_pub.get_subscription_count() > 0 and
                       feed.node.count_publishers(topics.JOINT_SETPOINT) > 0, timeout=20)
     yield node, feed, executor
     executor.shutdown()
@@ -135,30 +125,42 @@ def test_never_listens_to_the_truth(setup):
     node, _, _ = setup
     listened = {sub.topic_name for sub in node.subscriptions}
     assert listened.isdisjoint(topics.EVALUATION_ONLY)
-    assert {topics.WRENCH_ESTIMATE, topics.TIP_POSE, topics.JOINT_STATES,
+    assert {topics.WRENCH_ESTIMATE, topics.JOINT_STATES,
             topics.REFERENCE} <= listened
 
 
 @pytest.mark.parametrize("setup", ["realtime"], indirect=True)
-def test_stale_data_holds_then_resumes(setup, spin_until):
+@pytest.mark.parametrize("lost", ["estimator", "tracker"])
+def test_stale_data_holds_then_resumes(setup, spin_until, lost):
     node, feed, executor = setup
     state = feed.plant.state
     for k in range(20):
         feed.publish_measurement(state)
         assert spin_until(executor, lambda: len(feed.setpoints) > k, timeout=10)
         state = feed.plant.step(np.array(feed.setpoints[-1].position))
-    held = list(feed.setpoints[-1].position)
-    # the tracker stops: joint readings keep coming, poses and estimates do not
+    # joint readings keep coming; no estimate comes (the estimator is lost), or estimates of the
+    # last pose the tracker delivered (it is lost: the estimator re-reads that pose)
+    frozen = state
     start = len(feed.setpoints)
     for k in range(40):
-        feed.publish_measurement(state, with_pose=False, with_estimate=False)
+        if lost == "estimator":
+            feed.publish_measurement(state, with_estimate=False)
+        else:
+            feed.publish_measurement(dataclasses.replace(
+                state, tracked_tip=frozen.tracked_tip, tracked_time=frozen.tracked_time,
+                tracked_fresh=False))
         spin_until(executor, lambda: False, timeout=0.005)
         state = feed.plant.step(np.array(feed.setpoints[-1].position))
     assert spin_until(executor, lambda: node.holding, timeout=10)
     holds = [s for s in feed.statuses[start:] if s.stale_input]
     assert holds and all(s.phase == "hold" and "stale_input" in s.active_limits for s in holds)
-    hold_setpoints = feed.setpoints[-len(holds):]
-    assert all(list(s.position) == held for s in hold_setpoints)   # no motion at all
+    first_hold = next(s for s in feed.statuses[start:] if s.stale_input).header.stamp
+    hold_time = wire.from_stamp(first_hold)
+    if lost == "estimator":     # no estimate, no step: the hold begins where the loss did
+        assert hold_time == pytest.approx(wire.from_stamp(feed.setpoints[start].header.stamp))
+    during = [list(s.position) for s in feed.setpoints
+              if wire.from_stamp(s.header.stamp) >= hold_time - 1.5e-3]   # from the one before
+    assert len(during) > 10 and all(p == during[0] for p in during)   # no motion at all
     # data returns: the loop resumes
     before = node.counts["steps"]
     for k in range(5):
@@ -281,7 +283,7 @@ def test_a_delayed_joint_reading_is_never_paired_with_another_ticks_estimate(set
     late, state_next = state, feed.plant.step(np.array(feed.setpoints[-1].position))
     feed.publish_joints(state_next.time, state_next.joints)          # T+1's joints first
     spin_until(executor, lambda: False, timeout=0.2)
-    feed.publish_measurement(late, with_pose=True, with_estimate=True)   # then T's, late
+    feed.publish_measurement(late, with_estimate=True)   # then T's, late
     spin_until(executor, lambda: False, timeout=0.3)
     assert len(feed.setpoints) == 3, "tick T's estimate answered another tick"
     estimate = feed.publish_measurement(state_next)                  # T+1's own estimate

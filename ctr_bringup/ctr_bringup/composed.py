@@ -3,10 +3,10 @@
 On a 2-core machine the real-time loop is bound by the middleware's CPU time: each message a
 Python node takes or sends costs ~100 us, and the loop's critical path is three hops (simulator
 -> estimator -> controller -> simulator). Composed, the two nodes share one executor and one
-set of subscriptions: each joint reading and tip pose is taken once, handed to the controller
-and then to the estimator, and the estimate the estimator publishes is handed to the controller
-directly (it still goes out on ``/ctr/wrench_estimate`` for whoever listens). The loop is then
-two hops; every node keeps its own parameters, topics, services and logs.
+set of subscriptions: each joint reading is taken once and handed to the controller, then to
+the estimator (tip poses go to the estimator alone), and the estimate the estimator publishes is
+handed to the controller directly (it still goes out on ``/ctr/wrench_estimate`` for whoever
+listens). The loop is then two hops; every node keeps its own parameters, topics, services and logs.
 
 ``ctr_estimator_controller --ros-args --params-file estimator.yaml --params-file controller.yaml``
 (``ctr launch --compose`` starts it so).
@@ -44,9 +44,8 @@ class SensingAndControl:
                                          **{k: v for k, v in kwargs.items() if k != "context"})
         self.nodes = (self.estimator, self.controller)
         self.context = self.estimator.context
-        # the controller first: a pose must be there when its estimate arrives
-        first = {topics.JOINT_STATES: self.controller.on_joints,
-                 topics.TIP_POSE: self.controller.on_pose}
+        # the controller first: a tick's joint reading must be there when its estimate arrives
+        first = {topics.JOINT_STATES: self.controller.on_joints}
         for subscription in self.estimator.subscriptions:
             if subscription.topic_name in first:
                 subscription.callback = _both(first[subscription.topic_name],

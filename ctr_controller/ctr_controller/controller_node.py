@@ -1,7 +1,8 @@
 """The controller node: ``ctr_controller.controller.HybridController`` on the graph.
 
-Inputs: ``/ctr/wrench_estimate`` (the estimator's wrench and stiffness), ``/ctr/tip_pose``,
-``/ctr/joint_states`` and ``/ctr/reference``; never the evaluation-only truth. Outputs:
+Inputs: ``/ctr/wrench_estimate`` (the estimator's wrench and stiffness, stamped with the tip
+pose it was made from), ``/ctr/joint_states`` and ``/ctr/reference``; never the evaluation-only
+truth. Outputs:
 ``/ctr/joint_setpoint`` (stamped with the tick it answers) and ``/ctr/controller_status``.
 
 A control step answers the newest joint reading's tick T once, when the estimate answering T
@@ -15,10 +16,11 @@ mode, a tick whose estimate cannot come (no estimator publishes) is answered wit
 
 Safety on the graph:
 
-- Stale data: on every joint reading, if the newest tip pose or estimate is older than
-  ``stale_timeout`` (in stamps, so tracker latency counts), the node answers with
-  ``HybridController.hold`` (the last setpoint again, no motion toward the tissue), reports
-  ``stale_input`` and ``phase: hold``, and resumes when both are fresh again.
+- Stale data: on every joint reading, if the newest estimate's tip pose is older than
+  ``stale_timeout`` (in stamps, so tracker latency counts; a lost tracker and a lost estimator
+  both age it), the node answers with ``HybridController.hold`` (the last setpoint again, no
+  motion toward the tissue), reports ``stale_input`` and ``phase: hold``, and resumes when it is
+  fresh again.
 - (Re)start and resume: the first setpoint is the measured joints; when the node starts in
   contact or resumes after a hold, the reference ramps from the present force and tip position to
   the scenario's over ``ramp_time``, so the commanded force does not jump. ``contact_time``
@@ -34,7 +36,6 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -67,7 +68,7 @@ class ControllerNode(Node):
 
     def __init__(self, subscribe_inputs=True, **kwargs):
         """``subscribe_inputs`` False: the loop's inputs come by call (``on_joints``,
-        ``on_pose``, ``on_estimate``) from an estimator in the same process
+        ``on_estimate``) from an estimator in the same process
         (``ctr_bringup.composed``), not from the graph. ``kwargs`` go to ``Node``."""
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
         declare = lambda *a, **k: runtime.declare(self, *a, **k)  # noqa: E731
@@ -76,7 +77,7 @@ class ControllerNode(Node):
             raise InputError("parameter scenario: required (a scenario YAML or shipped name)")
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
         self.stale_timeout = declare("stale_timeout", 0.05,
-                                     "hold when the tip pose or estimate is older than this",
+                                     "hold when the estimate's tip pose is older than this",
                                      low=1e-4, high=10.0, unit="s",
                                      on_change=lambda v: setattr(self, "stale_timeout", v))
         self.ramp_time = declare("ramp_time", 0.2, "ramp-in after a (re)start or a hold",
@@ -96,8 +97,7 @@ class ControllerNode(Node):
         self.rate = self.scenario.rate
 
         self.joints = None          # (stamp s, ndarray (3,), arrival perf_counter)
-        self.newest_pose = -math.inf
-        self.newest_estimate = -math.inf
+        self.newest_estimate = -math.inf    # stamp: the time its tip pose was true
         # an estimate carries the tick it answers: paired exactly (no latency window)
         self.pairing = TickPairing(0.0, keep=POSE_KEEP if self.mode == "realtime" else
                                    topics.LOCKSTEP_DEPTH)
@@ -110,7 +110,6 @@ class ControllerNode(Node):
         self.bad_input = runtime.BadInputGuard(self, self.counts)
         self.foreign = ForeignWatch(self, (topics.WRENCH_ESTIMATE, topics.TIP_POSE))
         self.latencies = runtime.LatencyHistogram()   # joint reading in -> setpoint out
-        self.position_only = self.scenario.tracker.position_only
         self.log = rowlog.RowLog(rowlog.STATUS_LOG, status_file,
                                  names={"phase": PHASES, "limits": LIMITS,
                                         "architecture": ARCHITECTURES})
@@ -125,12 +124,9 @@ class ControllerNode(Node):
         if subscribe_inputs:
             self.estimate_sub = self.create_subscription(
                 WrenchEstimate, topics.WRENCH_ESTIMATE, self.on_estimate, stream, raw=True)
-            self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream,
-                                     raw=True)
             self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
                                      raw=True)
         self.joint_wire = wire.joint_state_layout(topics.run_of(self.get_namespace()))
-        self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
         self.estimate_wire = wire.wrench_estimate_layout(
             self.scenario.estimator_method)
         self.create_subscription(TaskReference, topics.REFERENCE, self.on_reference,
@@ -170,21 +166,10 @@ class ControllerNode(Node):
             self.controller.contact_time = self.resume_contact_time
             self.started = True
         elif seconds > self.last_answer and (self._estimator_gone() or self.foreign.blocked or (
-                self.counts["steps"] and max(seconds - self.newest_pose,
-                                             seconds - self.newest_estimate) > self.stale_timeout)):
+                self.counts["steps"] and seconds - self.newest_estimate > self.stale_timeout)):
             self._hold(seconds)
             return
         self._try_step()
-
-    def on_pose(self, data):
-        """Only the age of the tracked pose (stale-input holds): the step takes the pose its
-        estimate was made from, which comes with the estimate."""
-        decoded = self.bad_input.decode("a tip pose", wire.decode_planar_pose,
-                                        self.pose_wire, data, topics.WORLD_FRAME,
-                                        self.position_only)
-        if decoded is None:
-            return
-        self.newest_pose = max(self.newest_pose, wire.stamp_seconds(*decoded[:2]))
 
     def on_estimate(self, data):
         values = self.estimate_wire.unpack(data)
@@ -251,8 +236,8 @@ class ControllerNode(Node):
         if not self.holding:
             self.holding = True
             self.get_logger().warning(
-                f"t = {tick:.4f} s: tip pose {1e3 * (tick - self.newest_pose):.1f} ms and "
-                f"estimate {1e3 * (tick - self.newest_estimate):.1f} ms old (timeout "
+                f"t = {tick:.4f} s: the newest estimate's tip pose is "
+                f"{1e3 * (tick - self.newest_estimate):.1f} ms old (timeout "
                 f"{self.stale_timeout * 1e3:g} ms): holding the last setpoint")
         self.counts["holds"] += 1
         self.pairing.mark_answered(wire.stamp_ns(*wire.split_time(tick)))

@@ -199,7 +199,6 @@ def spin(node):
     SingleThreadedExecutor (measured on this machine). Its ``spin()`` busy-waits and starves
     timers in this rclpy (7.1.6), so it is driven with ``spin_once`` instead.
     """
-    import rclpy
     from rclpy.executors import ExternalShutdownException
 
     try:
@@ -211,7 +210,9 @@ def spin(node):
     for member in getattr(node, "nodes", (node,)):   # a group of nodes in one process
         executor.add_node(member)
     try:
-        while rclpy.ok(context=node.context) and not getattr(node, "done", False):
+        # spin_once raises ExternalShutdownException once the context is shut down: no
+        # rclpy.ok() per callback (a lock and ~15 us, at several callbacks per tick)
+        while not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

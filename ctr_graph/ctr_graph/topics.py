@@ -71,7 +71,7 @@ PUBLISHES = {
 SUBSCRIBES = {
     "simulator": (JOINT_SETPOINT,),
     "estimator": (TIP_POSE, JOINT_STATES),
-    "controller": (WRENCH_ESTIMATE, TIP_POSE, JOINT_STATES, REFERENCE),
+    "controller": (WRENCH_ESTIMATE, JOINT_STATES, REFERENCE),
 }
 #: The viewer (Foxglove stream, markers, frames) is no loop node: it reads the streams best-effort,
 #: keep-last 1, and only once the loop's own subscriptions are there, so the start gate
@@ -88,7 +88,7 @@ LOOP_OUTPUTS = (WRENCH_ESTIMATE, JOINT_SETPOINT, CONTROLLER_STATUS)
 GRAPH_TOPICS = tuple(dict.fromkeys(
     [topic for name in NODE_NAMES for topic in PUBLISHES[name]] + [REFERENCE, "/rosout"]))
 #: What a controller composed with the estimator gets from it in-process, not from the graph.
-COMPOSED_INPUTS = (JOINT_STATES, TIP_POSE, WRENCH_ESTIMATE)
+COMPOSED_INPUTS = (JOINT_STATES, WRENCH_ESTIMATE)
 #: Slow topics the launcher's monitor listens to.
 MONITORED = (LOOP_TIMING, CONTACT_TIME)
 

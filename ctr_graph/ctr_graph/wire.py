@@ -128,7 +128,35 @@ class Layout:
         self.constant = [(begin, end, self.template[begin:end]) for begin, end in self.constant]
         self.readable = readable
         self._buffer = bytearray(self.template)
-        self._pack = tuple(zip(self.structs, self.offsets))
+        self._runs, self._by_offset, self._by_field = self._merged_runs()
+
+    def _merged_runs(self):
+        """Fields next to each other as one Struct each (pad bytes for the zero bytes between),
+        so a message packs and unpacks in a few calls instead of one per field.
+
+        Returns ``(((offset, Struct, first, stop), ...), by_offset, by_field)``: values
+        ``first:stop`` of the fields sorted by offset go to ``offset``; ``by_offset`` puts values
+        in ``fields`` order into that order and ``by_field`` back (both None when the two orders
+        are the same).
+        """
+        order = sorted(range(len(self.fields)), key=self.offsets.__getitem__)
+        runs = []
+        for position, index in enumerate(order):
+            offset, code = self.offsets[index], self.structs[index].format[1:]
+            if runs:
+                start, codes, end, first = runs[-1]
+                gap = self.template[end:offset]
+                if offset >= end and not any(gap):  # packing writes pad bytes as zeros
+                    codes.append(f"{len(gap)}x{code}" if gap else code)
+                    runs[-1][2] = offset + self.structs[index].size
+                    continue
+            runs.append([offset, [code], offset + self.structs[index].size, position])
+        stops = [run[3] for run in runs[1:]] + [len(order)]
+        merged = tuple((start, struct.Struct("<" + "".join(codes)), first, stop)
+                       for (start, codes, _, first), stop in zip(runs, stops))
+        if order == list(range(len(order))):
+            return merged, None, None
+        return merged, tuple(order), tuple(order.index(i) for i in range(len(order)))
 
     def _locate(self, template, data, path, kind, sentinel):
         """Byte offset of field ``path`` in ``data`` (the template serialized with sentinels)."""
@@ -186,9 +214,11 @@ class Layout:
 
     def pack(self, *values):
         """CDR bytes of the template with ``values`` in ``fields`` order."""
+        if self._by_offset is not None:
+            values = [values[i] for i in self._by_offset]
         buffer = self._buffer
-        for (packer, offset), value in zip(self._pack, values):
-            packer.pack_into(buffer, offset, value)
+        for offset, packer, first, stop in self._runs:
+            packer.pack_into(buffer, offset, *values[first:stop])
         return bytes(buffer)
 
     def unpack(self, data):
@@ -200,7 +230,10 @@ class Layout:
         for begin, end, expected in self.constant:
             if data[begin:end] != expected:
                 return None
-        return tuple(packer.unpack_from(data, offset)[0] for packer, offset in self._pack)
+        values = ()
+        for offset, packer, _, _ in self._runs:
+            values += packer.unpack_from(data, offset)
+        return values if self._by_field is None else tuple(values[i] for i in self._by_field)
 
 
 def split_time(seconds):
