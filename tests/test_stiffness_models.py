@@ -66,8 +66,11 @@ def test_proposed_equals_eq_3_12_and_batches():
     wrench = np.einsum("qij,qj->qi", stiffness, dps)
     via_torque = (np.linalg.pinv(proposed.jacobian0.T) @ (model.stiffness * dphi).T).T
     np.testing.assert_allclose(wrench, via_torque, rtol=1e-9, atol=1e-15)
-    for q in range(5):
+    for q in range(5):     # one deflection: the compiled kernel, against the batched numpy
         np.testing.assert_allclose(proposed.wrench(dps[q]), wrench[q], rtol=1e-12, atol=1e-18)
+        single_stiffness, single_dphi = proposed.solve(dps[q])
+        np.testing.assert_allclose(single_stiffness, stiffness[q], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(single_dphi, dphi[q], rtol=1e-12, atol=1e-18)
 
 
 def test_unloaded_limits_agree():

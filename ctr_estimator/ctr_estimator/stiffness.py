@@ -15,6 +15,7 @@ import numpy as np
 
 from ctr_sim.validate import InputError
 
+from ._kernels import proposed_solve
 from .prb import suffix_sum
 
 DEFAULT_ETA = 0.5
@@ -101,7 +102,7 @@ class ProposedModel:
         self.eta = check_eta(eta)
         self.jacobian0 = model.jacobian(model.rest_angles)
         self.jacobian0_pinv = _pinv(self.jacobian0)                       # n x 3
-        self.force_map = self.jacobian0_pinv.T                           # (J_0^T)^+, 3 x n
+        self.force_map = np.ascontiguousarray(self.jacobian0_pinv.T)     # (J_0^T)^+, 3 x n
         self.compliance_joint = 1.0 / model.stiffness                       # K_phi^-1
         _, _, self._link_x, self._link_y = model._tip_arms(model.rest_angles)
 
@@ -135,6 +136,12 @@ class ProposedModel:
         ``stiffness @ tip_deflection`` (Eq. 3.13), equal to (J_0^T)^+ K_phi dphi (Eq. 3.12).
         """
         dp = np.asarray(tip_deflection, dtype=float)
+        if dp.shape == (3,):    # the per-tick call: compiled
+            stiffness, joint_deflection, ok = proposed_solve(
+                self.jacobian0, self.jacobian0_pinv, self._link_x, self._link_y,
+                self.compliance_joint, self.force_map, self.eta, dp)
+            if ok:
+                return stiffness, joint_deflection
         gain = self._gain(self.deformed_jacobian(dp))
         joint_deflection = self.compliance_joint * np.einsum("...ij,...j->...i", gain, dp)
         return self.force_map @ gain, joint_deflection
