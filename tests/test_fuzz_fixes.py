@@ -344,3 +344,27 @@ def test_f7_a_noisy_deflection_channel_says_nothing():
     assert guard.margin(_pushed_tip(scenario, -0.1), q3, q2) == math.inf
     assert load_scenario("case1-soft-a").make_controller(
         load_scenario("case1-soft-a").make_estimator()).guard is None
+
+
+def test_f7_a_low_pass_on_the_estimate_costs_the_ceiling_its_lag_or_is_refused():
+    import ctr_controller.scenario as scenario_module
+    from ctr_controller.closed_loop import run_scenario
+    from ctr_sim.validate import InputError
+
+    # fuzz seeds 320 and 857 (--seed 0): a 17.6 Hz and a 2.3 Hz low-pass on the estimate let
+    # the true force reach 2.2 and 5.2 x the ceiling on walls of 2.6e4 and 4.7e3 N/m
+    lagging = CEILING_RUN + ["environment.ke=100", "estimator.bandwidth=5"]   # 1.6 mN of lag
+    with pytest.raises(InputError, match=r"^estimator.bandwidth: a 5 Hz low-pass lags a force "
+                                         r"rising at k_e x safety.tip_speed by 0.00159\d* N"):
+        scenario = scenario_module.load_scenario("case1-soft-a", lagging)
+        scenario.make_controller(scenario.make_estimator())
+    scenario = scenario_module.load_scenario(
+        "case1-soft-a", CEILING_RUN + ["environment.ke=200", "estimator.bandwidth=20"])
+    lag = 200 * scenario.safety.tip_speed / (2 * math.pi * 20)
+    limits = scenario.make_controller(scenario.make_estimator()).limits
+    unfiltered = scenario_module.load_scenario(
+        "case1-soft-a", CEILING_RUN + ["environment.ke=200"])
+    assert limits.estimate_limit == pytest.approx(unfiltered.make_controller(
+        unfiltered.make_estimator()).limits.estimate_limit - lag, rel=1e-12)
+    summary = run_scenario(scenario, duration=1.0).summary
+    assert summary["force_ceiling_held"] is True

@@ -11,8 +11,9 @@ reads it. :func:`check_estimator` measures that before a run, as a bench calibra
 the true tube (the rod model, Eq. 2.10) is pushed at its tip by the wall with true normal forces
 at and past the ceiling, over the joint limits, and the estimator reads the tip poses. The
 ceiling on the estimate is then lowered to the smallest estimate of a true force at the ceiling
-(:attr:`SafetyLimits.estimate_ceiling`), and an estimator that reads less than half of the
-ceiling there is refused: it is no force sensor for that tube.
+(:attr:`SafetyLimits.estimate_ceiling`), and by what a low-pass on the estimate lags a force
+rising at k_e times the tip-speed limit; an estimator that reads less than half of the ceiling
+there is refused: it is no force sensor for that tube (or its filter is too slow for the wall).
 """
 import dataclasses
 import math
@@ -55,7 +56,8 @@ class SafetyLimits:
         Largest commanded tip speed, m/s.
     estimate_ceiling : float or None
         The ceiling applied to the estimate, N: ``force_ceiling`` lowered by the estimator's
-        validated under-read (:func:`check_estimator`); None: ``force_ceiling``.
+        validated under-read (:func:`check_estimator`) and its low-pass lag
+        (:func:`filter_lag`); None: ``force_ceiling``.
     """
 
     force_ceiling: float = FORCE_CEILING
@@ -206,13 +208,20 @@ def check_estimator(estimator, tube, q2_values, q3_values, ceiling, friction=0.0
     return EstimatorCheck(ceiling, lowest, worst, samples)
 
 
-def validated_limits(limits: SafetyLimits, check: EstimatorCheck, what: str) -> SafetyLimits:
-    """``limits`` with the ceiling on the estimate at ``check.validated_ceiling``; InputError
-    naming ``what`` (the estimator) when that is under :data:`MIN_VALIDATED_SHARE` of the
-    ceiling."""
-    if check.validated_ceiling >= check.ceiling:
-        return limits
-    if check.validated_ceiling < MIN_VALIDATED_SHARE * check.ceiling:
+def filter_lag(bandwidth, ke: float, tip_speed: float) -> float:
+    """How far (N) a first-order low-pass of ``bandwidth`` Hz on the estimate lags a force that
+    rises at k_e times the tip-speed limit: rate x time constant 1 / (2 pi f); 0 unfiltered."""
+    return 0.0 if bandwidth is None else ke * tip_speed / (2.0 * math.pi * bandwidth)
+
+
+def validated_limits(limits: SafetyLimits, check: EstimatorCheck, what: str, lag=0.0,
+                     bandwidth=None) -> SafetyLimits:
+    """``limits`` with the ceiling on the estimate at ``check.validated_ceiling`` less the
+    estimate's filter ``lag`` (N, :func:`filter_lag` of ``bandwidth``); InputError naming
+    ``what`` (the estimator), or ``estimator.bandwidth`` when the lag is what takes it, when
+    that is under :data:`MIN_VALIDATED_SHARE` of the ceiling."""
+    lowest = MIN_VALIDATED_SHARE * check.ceiling
+    if check.validated_ceiling < lowest:
         worst = check.worst
         raise InputError(
             f"{what}: reads a true normal force of {worst['force']:.4g} N (at or past the "
@@ -221,7 +230,15 @@ def validated_limits(limits: SafetyLimits, check: EstimatorCheck, what: str) -> 
             f"of the plant's tube over the joint limits); expected at least "
             f"{MIN_VALIDATED_SHARE:g} x the ceiling: not a force sensor for this tube (more "
             f"prb.dof or another method)")
-    return dataclasses.replace(limits, estimate_ceiling=check.validated_ceiling)
+    if check.validated_ceiling - lag < lowest:
+        needed = bandwidth * lag / (check.validated_ceiling - lowest)
+        raise InputError(
+            f"estimator.bandwidth: a {bandwidth:.4g} Hz low-pass lags a force rising at k_e x "
+            f"safety.tip_speed by {lag:.4g} N, more than the {check.ceiling:.4g} N ceiling "
+            f"allows; expected >= {needed:.4g} Hz or null (unfiltered)")
+    if check.validated_ceiling - lag >= check.ceiling:
+        return limits
+    return dataclasses.replace(limits, estimate_ceiling=check.validated_ceiling - lag)
 
 
 class GuardChannel:

@@ -274,16 +274,17 @@ class Scenario(ScenarioSections):
         """The safety limits with the ceiling on the estimate where ``estimator`` reads a true
         force at the ceiling on the plant's tube over the joint limits
         (:func:`ctr_controller.safety.check_estimator`); InputError for an estimator that reads
-        it under half. The model-based estimator (a filter over time) is not checked. Kept per
-        estimator configuration (method, eta, point contact, model, noise)."""
+        it under half, and less what its low-pass lags a force rising at k_e x the tip-speed
+        limit (:func:`~ctr_controller.safety.filter_lag`). The model-based estimator (a filter
+        over time) is not checked. Kept per estimator configuration."""
         from ctr_estimator.estimator import ForceEstimator
 
-        from .safety import check_angles, check_estimator, validated_limits
+        from .safety import check_angles, check_estimator, filter_lag, validated_limits
 
         if not isinstance(estimator, ForceEstimator):
             return self.safety
         key = (estimator.method, estimator.eta, estimator.point_contact, id(estimator.model),
-               repr(estimator.noise))
+               repr(estimator.noise), estimator.bandwidth)
         checked = self._checked_limits
         if key not in checked:
             q3_values = [self.initial_joints[2]] if self.working_mode == "case1" else \
@@ -292,9 +293,10 @@ class Scenario(ScenarioSections):
                                     check_angles(self.joint_limits[1], self.initial_joints[1]),
                                     q3_values, self.safety.force_ceiling, self.friction,
                                     self.normal_angle)
+            lag = filter_lag(estimator.bandwidth, self.ke, self.safety.tip_speed)
             checked[key] = (estimator.model, validated_limits(
                 self.safety, check, f"estimator.method: {estimator.method} "
-                f"({self.prb_dof}-DoF PRB)"))
+                f"({self.prb_dof}-DoF PRB)", lag, estimator.bandwidth))
         return checked[key][1]
 
     def guard_channel(self, estimator):
@@ -308,8 +310,10 @@ class Scenario(ScenarioSections):
 
         if isinstance(estimator, ForceEstimator):
             return None
-        second = self.make_estimator("known_normal" if self.tracker.position_only else
-                                     "proposed")
+        method = "known_normal" if self.tracker.position_only else "proposed"
+        # read unfiltered (estimate, not observe): no low-pass lag to allow for
+        second = ForceEstimator(self.prb_model(), method=method, eta=self.eta,
+                                **{**self.estimator_options(method), "bandwidth": None})
         try:
             limit = self.checked_limits(second).estimate_limit
         except InputError:
