@@ -366,10 +366,11 @@ class ForceEstimator:
         of the instant the pose was measured); ``fresh`` is False between tracker samples.
         """
         paired = np.asarray(paired_joints, dtype=float)
-        pose = np.asarray(tip_pose_base, dtype=float)
-        if self.tare.learning:
-            return self._taring(pose, paired[2], fresh)
-        pose = self.tare.apply(pose)
+        pose = tip_pose_base
+        if self.tare.samples:
+            if self.tare.learning:
+                return self._taring(np.asarray(pose, dtype=float), paired[2], fresh)
+            pose = self.tare.apply(pose)
         estimate = self.estimate(pose, paired[2], warm_start=warm_start, q2=paired[1])
         if estimate.valid and estimate.bound is None and self._information is not None:
             estimate.bound = self.bound(estimate, pose, paired)

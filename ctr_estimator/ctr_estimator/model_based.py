@@ -69,6 +69,8 @@ from .wrench import WrenchEstimate
 #: hardware's (ctr_sim.plant.PLANT_STEPS) differs by up to ~2.5e-8 m; the filter adds it to
 #: the tracker noise so that a nearly noise-free tracker does not make it over-confident.
 MODEL_RESOLUTION = 3e-8
+#: Beyond sqrt(DEEP_CONTACT) standard deviations into the wall, P(contact) is 1 in floating point.
+DEEP_CONTACT = 80.0
 #: Prior standard deviation of an identified k_e, as a multiple of its guess: a guess 10x too
 #: soft is then 0.9 sigma from the truth, one 10x too stiff 0.09 sigma.
 KE_SPREAD = 10.0
@@ -80,6 +82,8 @@ KE_FLOOR = 30.0
 
 def contact_probability(gap: float, variance: float) -> float:
     """P(gap > 0) for gap ~ N(``gap``, ``variance``): the chance the tip is on the wall."""
+    if gap > 0.0 and gap * gap > DEEP_CONTACT * variance:
+        return 1.0                              # the usual case, without the erf
     if not variance > 0.0:
         return 1.0 if gap > 0.0 else 0.0
     return 0.5 * (1.0 + math.erf(gap / math.sqrt(2.0 * variance)))
@@ -201,10 +205,12 @@ class ModelBasedEstimator:
         signed = (free_x - wall_x) / (compliance_e + normal @ compliance @ normal)
         return signed, tip, compliance, contact
 
-    def _gradient(self, force, compliance, q2):
-        """dF/d(state) at the model's wall: dF/dX_w, or dF/d(F_0, k_e) with k_e unknown."""
-        normal = normal_row(q2)
-        total = self.theta[1] + float(normal @ compliance @ normal)
+    def _gradient(self, force, compliance, q2, total=None):
+        """dF/d(state) at the model's wall: dF/dX_w, or dF/d(F_0, k_e) with k_e unknown
+        (``total`` = c_e + c_n when the caller has it)."""
+        if total is None:
+            normal = normal_row(q2)
+            total = self.theta[1] + float(normal @ compliance @ normal)
         if self.ke_known:
             return np.array([-1.0 / total])
         stiffness = 1.0 / self.theta[1]
@@ -227,7 +233,7 @@ class ModelBasedEstimator:
                 float(self.covariance[0, 1]) ** 2 / float(self.covariance[1, 1])
             wall_variance = (self.theta[1] + self._anchor[1]) ** 2 * conditional
         touching = contact_probability(force * total, wall_variance)
-        return max(force, 0.0), touching * self._gradient(force, compliance, q2)
+        return max(force, 0.0), touching * self._gradient(force, compliance, q2, total)
 
     def _wall(self, state):
         """The model's wall (X_w, c_e) of a filter state."""
@@ -252,7 +258,8 @@ class ModelBasedEstimator:
                 if usable:
                     self.tare.add(pose - self._free_state(float(paired[2]))[0])
                 return self._taring(joints, pose)
-            pose = self.tare.apply(pose)
+            if self.tare.samples:
+                pose = self.tare.apply(pose)
             if usable:
                 self._sample(paired, pose)
                 if not np.array_equal(joints, paired):
@@ -293,7 +300,8 @@ class ModelBasedEstimator:
             scale = 1.0 if self.ke_known else self.theta[1] + self._anchor[1]
             self.covariance[0, 0] += (self.wall_drift / scale) ** 2
         mean, gradient = self._measurement(force, compliance, paired[1])
-        spread = float(gradient @ self.covariance @ gradient) + variance
+        spread_vector = self.covariance @ gradient
+        spread = float(gradient @ spread_vector) + variance
         surprise = measured - mean
         # d(surprise)/d(force scale): the scale's force less what theta has absorbed of it;
         # with k_e unknown a scale is (on a soft wall) a c_e the filter identifies: no test
@@ -303,19 +311,19 @@ class ModelBasedEstimator:
                                   surprise ** 2 / spread + unexplained,
                                   scale_sensitivity / math.sqrt(spread)):
             return                  # an outlier
-        gain = self._apply(gradient, surprise, spread)
-        self._scale_absorbed = self._scale_absorbed + gain * scale_sensitivity
+        gain = spread_vector / spread
+        self._apply(gain, surprise, spread)
+        if self.ke_known:
+            self._scale_absorbed = self._scale_absorbed + gain * scale_sensitivity
 
-    def _apply(self, gradient, surprise, spread):
-        """The Kalman update of the state and its covariance; returns the gain."""
-        gain = self.covariance @ gradient / spread
+    def _apply(self, gain, surprise, spread):
+        """The Kalman update of the state and its covariance with this gain."""
         self.state = self.state + gain * surprise
         if not self.ke_known and self.state[1] < self._anchor[2]:
             self.state[1] = self._anchor[2]     # projected back: the model is the state's
         self.theta = self._wall(self.state)
         self.covariance = self.covariance - np.outer(gain, gain) * spread
         self.samples += 1
-        return gain
 
     def _start(self, paired, compliance, force, sigma):
         """X_w from the touch-down sample: the free tip's X minus the travel its force needs.
@@ -362,9 +370,10 @@ class ModelBasedEstimator:
             else:
                 force = self.state[0] + (travel_x - free_x) / (self.theta[1] + self._anchor[1])
             mean, gradient = self._measurement(force, compliance, q2)
-            spread = float(gradient @ self.covariance @ gradient) + variance
+            spread_vector = self.covariance @ gradient
+            spread = float(gradient @ spread_vector) + variance
             if (measured - mean) ** 2 / spread <= self.residuals.gate:     # not an outlier
-                self._apply(gradient, measured - mean, spread)
+                self._apply(spread_vector / spread, measured - mean, spread)
         # the window was chosen by its mean crossing the threshold by z of its sigmas: its
         # noise is biased up by up to that much, an uncertainty of the initial force
         selection = self.touchdown.confidence * self.touchdown.mean_sigma
@@ -386,13 +395,17 @@ class ModelBasedEstimator:
             _, compliance = self._free_state(float(joints[2]))
             tip_world, wall = None, None
         else:
+            before = None
             if self._shared is not None:
                 force, compliance, contact, before = self._shared
-                force = force + float(self._gradient(force, compliance, joints[1]) @
-                                      (self.state - before))
             else:
                 force, _, compliance, contact = self._predict(joints, "now")
-            gradient = self._gradient(force, compliance, joints[1])
+            total = self.theta[1] + float(normal @ compliance @ normal)
+            gradient = self._gradient(force, compliance, joints[1], total)
+            if before is not None:
+                force += float(gradient @ (self.state - before))
+                if not self.ke_known:       # the k_e gradient depends on the force
+                    gradient = self._gradient(force, compliance, joints[1], total)
             sigma = math.sqrt(max(float(gradient @ self.covariance @ gradient), 0.0))
             force = max(force, 0.0)
             tip_base = self._free_state(float(joints[2]))[0] if contact is None or \

@@ -68,20 +68,23 @@ class ResidualTest:
         """One sample's normalised innovation, NIS and normalised scale sensitivity g_k;
         False when the gate drops the sample."""
         accepted = nis <= self.gate
-        self._push(self._rejected, 0 if accepted else 1, "_count_rejected")
+        self._rejected.append(not accepted)
+        self._count_rejected += not accepted
+        if len(self._rejected) > self.window:
+            self._count_rejected -= self._rejected.popleft()
         if accepted:
-            self._push(self._innovations, normalised, "_sum_innovation")
-            self._push(self._nis, nis, "_sum_nis")
+            self._innovations.append(normalised)
+            self._nis.append(nis)
+            self._sum_innovation += normalised
+            self._sum_nis += nis
+            if len(self._nis) > self.window:
+                self._sum_innovation -= self._innovations.popleft()
+                self._sum_nis -= self._nis.popleft()
             self._score += normalised * sensitivity
             self._score_information += sensitivity * sensitivity
-        self._check()
+        if not self.mismatch and len(self._rejected) >= self.window:
+            self._check()
         return accepted
-
-    def _push(self, window, value, total):
-        window.append(value)
-        setattr(self, total, getattr(self, total) + value)
-        if len(window) > self.window:
-            setattr(self, total, getattr(self, total) - window.popleft())
 
     def statistics(self) -> tuple:
         """(mean-innovation z, mean-NIS z, scale score T); 0 while the window is short."""
@@ -95,8 +98,6 @@ class ResidualTest:
         return mean_z, nis_z, score
 
     def _check(self):
-        if self.mismatch or len(self._rejected) < self.window:
-            return
         if self._count_rejected > MAX_REJECTED * len(self._rejected):
             self.mismatch = True
             return
