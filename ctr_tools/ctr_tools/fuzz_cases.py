@@ -45,6 +45,9 @@ INVALID_FRACTION = 0.3
 FITTED_DOF = (8, 20)
 VARIABLE_DOF = (6, 12)
 MAX_MOTION = 2e-5                   # m, amplitude of a moving wall
+#: A low-pass on the estimate may lag a force rising at k_e x tip speed by this share of the
+#: ceiling (the reader refuses over half: ctr_controller.safety.filter_lag).
+LAG_SHARE = 0.25
 #: A moving wall starts this many amplitudes from the tip at least (it may not reach the start).
 MOTION_GAP_MARGIN = 1.01
 DELETE = object()                   # a mutation that removes the field
@@ -126,6 +129,15 @@ def _trajectory(rng, scale, positive):
                 "time_constant": rng.uniform(0.02, 3.0)}
     return {"type": kind, "start": value() * 0.1, "amplitude": value() * 0.5,
             "period": rng.uniform(0.1, 5.0)}
+
+
+def _bandwidth(rng, rate, force_rate):
+    """A low-pass bandwidth (Hz) of the estimate under the reader's cap (rate / 2 pi) whose lag of
+    a force rising at ``force_rate`` (N/s) the ceiling check accepts; None when none is."""
+    top = 0.9 * rate / (2.0 * math.pi)
+    low = max(1.0, force_rate / (2.0 * math.pi))
+    share = rng.random()            # drawn either way, so that the later draws stay the same
+    return None if low > top else low * (top / low) ** share
 
 
 def _wall_motion(rng, tip_speed):
@@ -245,9 +257,8 @@ def valid_scenario(rng, seed):
         "evaluation": {"settle_time": rng.uniform(0.0, 0.1)},
     }
     _optional(data, "estimator", {
-        # the reader caps the bandwidth by the tick rate (rate / 2 pi)
         "bandwidth": None if rng.random() < 0.5 else
-        _log_uniform(rng, 1.0, 0.9 * rate / (2.0 * math.pi)),
+        _bandwidth(rng, rate, ke * tip_speed / (LAG_SHARE * ceiling)),
         "wall_drift": rng.uniform(0.0, 1e-5) if rng.random() < 0.3 else 0.0,
         "mismatch_window": rng.uniform(0.05, 1.0)})
     _optional(data, "environment", {
