@@ -1,7 +1,8 @@
 """The viewer's ROS side: /tf, /tf_static and /ctr/markers from streams this test publishes.
 
-A standalone ``ctr_viewer`` (no Foxglove server) next to fake loop streams: it must stay off the
-graph until the loop's own subscriptions are there (so the start gate never counts it), then
+A standalone ``ctr_viewer`` (no Foxglove server) next to fake loop streams (their ``/ctr/view/``
+copies, which the viewer reads): it must stay off the graph until the loop's own subscriptions
+are there, then
 publish the frames world -> shaft -> tube_base -> tip that compose to the tracked tip pose,
 world -> wall at the wall, and the markers at the published geometry; ``ctr topic list`` shows
 the three topics with their types.
@@ -73,9 +74,12 @@ def graph():
 
 def _publishers(node):
     qos = topics.stream_qos("realtime")
+    view = topics.view_topic
     return {name: node.create_publisher(kind, topic, qos) for name, kind, topic in (
-        ("joints", JointState, topics.JOINT_STATES), ("tip", PoseStamped, topics.TIP_POSE),
-        ("wrench", WrenchStamped, topics.TRUE_WRENCH), ("shape", PathMsg, topics.TUBE_SHAPE))}
+        ("joints", JointState, view(topics.JOINT_STATES)), ("tip", PoseStamped,
+                                                             view(topics.TIP_POSE)),
+        ("wrench", WrenchStamped, view(topics.TRUE_WRENCH)),
+        ("shape", PathMsg, topics.TUBE_SHAPE))}
 
 
 def _messages(stamp):
@@ -110,7 +114,7 @@ def received(graph):
         "the viewer did not come up"
     publishers = _publishers(node)
     time.sleep(1.0)   # the viewer polls every 0.1 s: it would have subscribed by now
-    waited = node.count_subscribers(topics.TIP_POSE)
+    waited = node.count_subscribers(topics.view_topic(topics.TIP_POSE))
     # the loop's own subscriptions (estimator, controller) appear: now it may view
     required = topics.required_subscriptions("realtime", False, True)
     loop_subs = [node.create_subscription(kind, topic, lambda _m: None, topics.stream_qos(
@@ -118,8 +122,8 @@ def received(graph):
                                          (topics.JOINT_STATES, JointState),
                                          (topics.WRENCH_ESTIMATE, WrenchEstimate))
         for _ in range(required[topic])]
-    assert _spin_until(executor, lambda: node.count_subscribers(topics.TIP_POSE) >
-                       required[topics.TIP_POSE], 10)
+    assert _spin_until(executor, lambda: node.count_subscribers(
+        topics.view_topic(topics.TIP_POSE)) > 0, 10)
     deadline = time.monotonic() + 1.5
     while time.monotonic() < deadline:
         for name, msg in _messages(500_000).items():

@@ -2,9 +2,10 @@
 
 A tool like the recorder (node ``/ctr_viewer``, outside the runs' ``/ctr``), not a loop node.
 
-It reads the graph's streams (:data:`ctr_graph.topics.VIEWER_SUBSCRIBES`) best-effort, keep-last 1,
-and serves them, rate-limited, on a Foxglove WebSocket server (:mod:`ctr_bringup.viewer_foxglove`:
-the 3-D scene at ``scene_rate``, the plots at ``plot_rate``), and on ROS as ``/ctr/markers``,
+It reads the graph's streams (:data:`ctr_graph.topics.VIEWER_SUBSCRIBES`: the tube shape and the
+200 Hz copies of the per-tick streams on ``/ctr/view/``) best-effort, keep-last 1, and serves
+them, rate-limited, on a Foxglove WebSocket server (:mod:`ctr_bringup.viewer_foxglove`: the 3-D
+scene at ``scene_rate``, the plots at ``plot_rate``), and on ROS as ``/ctr/markers``,
 ``/tf`` and ``/tf_static`` (:mod:`ctr_bringup.viewer_ros`).
 
 Off the 1 kHz critical path: it is a process of its own at low priority (``nice``), nothing in the
@@ -12,7 +13,9 @@ loop waits for it, and it subscribes only once the loop's own subscriptions are 
 (what :func:`ctr_graph.topics.required_subscriptions` asks for, given ``mode`` and
 ``recording``), so the simulator's start gate never counts it. It takes the newest sample of each
 stream once per plot period straight from the DDS reader (keep-last 1): the 1 kHz streams cost it
-at most ``plot_rate`` takes per topic, not one callback per message.
+at most ``plot_rate`` takes per topic, not one callback per message; reading the copies, it
+wakes none of the 1 kHz publishers that send only while someone listens (the evaluation truth,
+the controller status) and adds no reader to the loop's own streams.
 
 Run it on its own next to a running graph::
 
@@ -74,7 +77,8 @@ class Viewer(Node):
         self.counts = {"bad_input": 0, "markers": 0}
         self.guard = runtime.BadInputGuard(self, self.counts)
         self.required = {t: n for t, n in topics.required_subscriptions(
-            self.mode, self.recording, monitored=True).items() if t in topics.VIEWER_SUBSCRIBES}
+            self.mode, self.recording, monitored=True).items()
+            if t in topics.VIEWED + (topics.TUBE_SHAPE,)}
         where = f"ws://{self.host}:{self.stream.port}" if self.stream else "no Foxglove server"
         self.get_logger().info(f"{where}; scene {self.scene_rate:g} Hz, plots "
                                f"{self.plot_rate:g} Hz, markers {self.marker_rate:g} Hz")
@@ -109,12 +113,12 @@ class Viewer(Node):
         qos = topics.stream_qos("realtime")   # best-effort, volatile, keep-last 1
         add = self.tap.add
         add(topics.TUBE_SHAPE, Path, qos, self._on_shape)
-        add(topics.TIP_POSE, PoseStamped, qos, self._on_tip)
-        add(topics.TRUE_TIP_POSE, PoseStamped, qos, self._on_true_tip)
-        add(topics.TRUE_WRENCH, WrenchStamped, qos, self._on_true_wrench)
-        add(topics.WRENCH_ESTIMATE, WrenchEstimate, qos, self._on_estimate)
-        add(topics.CONTROLLER_STATUS, ControllerStatus, qos, self._on_status)
-        add(topics.JOINT_STATES, JointState, qos, self._on_joints)
+        add(topics.view_topic(topics.TIP_POSE), PoseStamped, qos, self._on_tip)
+        add(topics.view_topic(topics.TRUE_TIP_POSE), PoseStamped, qos, self._on_true_tip)
+        add(topics.view_topic(topics.TRUE_WRENCH), WrenchStamped, qos, self._on_true_wrench)
+        add(topics.view_topic(topics.WRENCH_ESTIMATE), WrenchEstimate, qos, self._on_estimate)
+        add(topics.view_topic(topics.CONTROLLER_STATUS), ControllerStatus, qos, self._on_status)
+        add(topics.view_topic(topics.JOINT_STATES), JointState, qos, self._on_joints)
         self.get_logger().info("the loop's subscriptions are there: viewing")
 
     def _finite(self, what, values):

@@ -116,9 +116,8 @@ class ControllerNode(Node):
 
         stream = topics.stream_qos(self.mode)
         self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, stream)
-        self.status_pub = runtime.ListenedPublisher(
-            self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, stream),
-            always=self.mode == "lockstep")
+        self.status_pub = runtime.Viewed(self, ControllerStatus, topics.CONTROLLER_STATUS, stream,
+                                         always=self.mode == "lockstep")
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         self.estimate_sub = None
         if subscribe_inputs:

@@ -83,7 +83,7 @@ class EstimatorNode(Node):
         self.busy = 0.0                             # s spent estimating
 
         stream = topics.stream_qos(self.mode)
-        self.estimate_pub = self.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
+        self.estimate_pub = runtime.Viewed(self, WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
         always = self.mode == "lockstep"   # readers there need the whole history
         self.wrench_pub = runtime.ListenedPublisher(
             self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream), always)

@@ -391,3 +391,32 @@ class ListenedPublisher:
 
     def get_subscription_count(self) -> int:
         return self.publisher.get_subscription_count()
+
+
+class Viewed:
+    """The publisher of a :data:`~ctr_graph.topics.VIEWED` stream (a :class:`ListenedPublisher`
+    when ``always`` is given) that also sends its messages to the stream's decimated copy
+    (:func:`~ctr_graph.topics.view_topic`): at most :data:`~ctr_graph.topics.VIEW_RATE` per
+    second of wall time, and only while someone reads the copy. Everything else (``count``,
+    ``get_subscription_count``) is the stream publisher's.
+    """
+
+    def __init__(self, node, msg_type, topic, qos, always=None):
+        from .topics import VIEW_RATE, stream_qos, view_topic
+
+        publisher = node.create_publisher(msg_type, topic, qos)
+        self.publisher = publisher if always is None else ListenedPublisher(publisher, always)
+        self.view = ListenedPublisher(node.create_publisher(msg_type, view_topic(topic),
+                                                            stream_qos("realtime")))
+        self.view_period = 1.0 / VIEW_RATE
+        self._next_view = 0.0
+
+    def publish(self, message) -> None:
+        self.publisher.publish(message)
+        now = time.monotonic()
+        if now >= self._next_view and self.view.listened():
+            self._next_view = now + self.view_period
+            self.view.publish(message)
+
+    def __getattr__(self, name):
+        return getattr(self.publisher, name)

@@ -73,12 +73,29 @@ SUBSCRIBES = {
     "estimator": (TIP_POSE, JOINT_STATES),
     "controller": (WRENCH_ESTIMATE, JOINT_STATES, REFERENCE),
 }
-#: The viewer (Foxglove stream, markers, frames) is no loop node: it reads the streams best-effort,
-#: keep-last 1, and only once the loop's own subscriptions are there, so the start gate
-#: (:func:`required_subscriptions`) never counts it and nothing waits for it.
+#: The per-tick streams people watch. Each has a copy on ``/ctr/view/<name>`` (:func:`view_topic`),
+#: at most :data:`VIEW_RATE` messages per second of wall time, sent only while someone reads it
+#: (``ctr_graph.runtime.Viewed``): a viewer reads the copies, so it neither wakes the 1 kHz
+#: evaluation publishers nor adds a reader to the loop's own streams.
+VIEWED = (TIP_POSE, TRUE_TIP_POSE, TRUE_WRENCH, WRENCH_ESTIMATE, CONTROLLER_STATUS, JOINT_STATES)
+VIEW_PREFIX = "/ctr/view"
+VIEW_RATE = 200.0   # Hz
+
+
+def view_topic(topic: str) -> str:
+    """The copy of a :data:`VIEWED` stream: ``/ctr/tip_pose`` -> ``/ctr/view/tip_pose``."""
+    return f"{VIEW_PREFIX}/{topic.rsplit('/', 1)[1]}"
+
+
+def is_view(topic: str) -> bool:
+    return topic.startswith(VIEW_PREFIX + "/")
+
+
+#: The viewer (Foxglove stream, markers, frames) is no loop node: it reads the view copies
+#: best-effort, keep-last 1, and only once the loop's own subscriptions are there, so the start
+#: gate (:func:`required_subscriptions`) never counts it and nothing waits for it.
 VIEWER_NODE = "ctr_viewer"
-VIEWER_SUBSCRIBES = (TUBE_SHAPE, TIP_POSE, TRUE_TIP_POSE, TRUE_WRENCH, WRENCH_ESTIMATE,
-                     CONTROLLER_STATUS, JOINT_STATES)
+VIEWER_SUBSCRIBES = (TUBE_SHAPE,) + tuple(view_topic(topic) for topic in VIEWED)
 VIEWER_PUBLISHES = (TF, TF_STATIC, MARKERS)
 #: Nodes on simulation time in lockstep mode (they subscribe to /clock there).
 SIM_TIME_NODES = ("estimator", "controller")

@@ -75,13 +75,12 @@ class SimulatorNode(Node):
         self.total_ticks = int(round(self.duration * self.rate)) if self.duration > 0 else None
 
         stream = topics.stream_qos(self.mode)
-        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, stream)
-        self.pose_pub = self.create_publisher(PoseStamped, topics.TIP_POSE, stream)
+        self.joint_pub = runtime.Viewed(self, JointState, topics.JOINT_STATES, stream)
+        self.pose_pub = runtime.Viewed(self, PoseStamped, topics.TIP_POSE, stream)
         always = self.mode == "lockstep"   # readers there need the whole history
-        self.wrench_pub = runtime.ListenedPublisher(
-            self.create_publisher(WrenchStamped, topics.TRUE_WRENCH, stream), always)
-        self.true_pose_pub = runtime.ListenedPublisher(
-            self.create_publisher(PoseStamped, topics.TRUE_TIP_POSE, stream), always)
+        self.wrench_pub = runtime.Viewed(self, WrenchStamped, topics.TRUE_WRENCH, stream, always)
+        self.true_pose_pub = runtime.Viewed(self, PoseStamped, topics.TRUE_TIP_POSE, stream,
+                                            always)
         self.clock_pub = runtime.ListenedPublisher(
             self.create_publisher(Clock, topics.CLOCK, stream), always)
         self.shape_pub = self.create_publisher(Path, topics.TUBE_SHAPE, topics.command_qos())

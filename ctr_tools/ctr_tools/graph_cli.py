@@ -261,7 +261,8 @@ def _bag_record(commands):
         metavar="DIR",
         help="bag directory to create, must not exist (default rosbag2_YYYY_MM_DD-HH_MM_SS)",
     )
-    p.add_argument("-a", "--all", action="store_true", help="record every topic with a publisher")
+    p.add_argument("-a", "--all", action="store_true",
+                   help="record every topic with a publisher (not the /ctr/view/ copies)")
     p.add_argument(
         "-e", "--regex", default=None, metavar="REGEX", help="also record topics matching REGEX"
     )

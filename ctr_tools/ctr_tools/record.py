@@ -19,7 +19,7 @@ from typing import Callable, Iterable
 
 from rclpy.qos import ReliabilityPolicy
 
-from ctr_graph import runtime
+from ctr_graph import runtime, topics
 from ctr_graph.session import CliSession, Tap, is_hidden, log, stop_signals, subscriber_qos
 from ctr_tools.cli_util import InputError, emit
 from ctr_tools.messages import get_message
@@ -112,6 +112,8 @@ class Recorder:
         if self._include is not None and not self._include.search(topic):
             return False
         if topic in self._excluded or (is_hidden(topic) and not self.include_hidden):
+            return False
+        if topics.is_view(topic):   # copies of recorded streams: only when listed
             return False
         return not (self._exclude and self._exclude.search(topic))
 
