@@ -23,7 +23,7 @@ TRACKING_KEYS = ("contact_time", "errors_from", "saturated", "saturation_ticks",
                  "max_commanded_force", "max_force_error", "max_position_error", "rms_force_error",
                  "rms_position_error", "max_estimated_force_error", "rms_estimated_force_error",
                  "max_estimation_error", "contact_lost_ticks", "touchdown_max_force_error",
-                 "touchdown_max_position_error")
+                 "touchdown_max_position_error", "coverage_2sigma", "crlb_rms_force")
 
 
 def test_launch_lockstep_records_and_reproduces(tmp_path):

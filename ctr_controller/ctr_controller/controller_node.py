@@ -275,6 +275,8 @@ class ControllerNode(Node):
         status.desired_position = step.desired_position
         status.commanded_force = step.commanded_force
         status.environment_stiffness_estimate = float(step.ke_estimate)
+        status.force_sigma, status.force_bound = float(step.force_sigma), float(step.force_bound)
+        status.mismatch = bool(step.mismatch)
         status.in_contact = bool(step.in_contact)
         status.saturated = bool(step.saturated)
         status.active_limits = list(step.active_limits)

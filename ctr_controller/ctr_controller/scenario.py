@@ -15,6 +15,8 @@ A scenario file (SI units; relative paths are relative to the file)::
                                      # point_contact: true estimates (fx, fy) with m = 0
                                      # bandwidth: null (Hz, low-pass of deflection methods)
                                      # wall_drift: 0 (m per sample, model), mismatch_window
+                                     # tare: 0 (s of free-space samples before contact that
+                                     # learn the tracked pose's zero-force offset)
     environment:
       wall_gap: 2.0e-5               # m (> 0) from the unloaded tip at the initial joints
                                      # (or wall_x); a start inside the wall is refused
@@ -233,8 +235,9 @@ class Scenario(ScenarioSections):
                     "noise": noise, "contact_threshold": float(self.contact_threshold),
                     "touchdown_confidence": float(self.touchdown_confidence),
                     "sample_rate": float(rate), "mismatch_window": float(self.mismatch_window),
-                    "wall_drift": float(self.wall_drift)}
-        options = {"noise": noise, "bandwidth": self.bandwidth, "rate": float(self.rate)}
+                    "wall_drift": float(self.wall_drift), "tare": float(self.tare)}
+        options = {"noise": noise, "bandwidth": self.bandwidth, "rate": float(self.rate),
+                   "tare": float(self.tare)}
         if self.point_contact if point_contact is None else point_contact:
             options["point_contact"] = True
             if self.tracker_noise > 0.0 and self.tracker_angle_noise > 0.0:

@@ -23,6 +23,12 @@ float64 desired_position
 float64 commanded_force
 # Online estimate of the environment (wall) stiffness, N/m.
 float64 environment_stiffness_estimate
+# Standard deviation of the estimated normal force this cycle used, N (0: no noise model).
+float64 force_sigma
+# Cramer-Rao bound on the normal force, N (NaN: none computed).
+float64 force_bound
+# True when the estimator flagged a model mismatch (the controller then holds).
+bool mismatch
 
 # True when contact with the wall is detected.
 bool in_contact

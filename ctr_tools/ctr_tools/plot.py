@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ctr_bringup.evaluation import SENSING_FIELDS, STATUS_FIELDS, join_ticks
 from ctr_graph import topics, wire
 from ctr_tools.bag import bag_summary, read_topics
 from ctr_tools.cli_util import InputError, emit
@@ -49,7 +50,8 @@ def _status_fields(msg, tracked_y: dict) -> dict:
             tracked_y.get(stamp, np.nan) + msg.position_error,
         )
     phase = getattr(msg, "phase", "") or ("contact" if msg.in_contact else "approach")
-    return {
+    sensing = {field: getattr(msg, field) for field in SENSING_FIELDS if hasattr(msg, field)}
+    return sensing | {
         "stamp_ns": stamp,
         "desired_force": desired[0],
         "estimated_force": msg.estimated_force,
@@ -125,8 +127,6 @@ def tracking_series(
     The actual position is the true tip (``true_pose_topic``) when the bag has it, else the tracked
     one (``pose_topic``). The first contact is ``/ctr/contact_time`` when recorded.
     """
-    from ctr_bringup.evaluation import STATUS_FIELDS, join_ticks
-
     present = {t["name"]: t["count"] for t in bag_summary(bag)["topics"]}
     actual_pose_topic = _check_sources(bag, present, status_topic, wrench_topic, pose_topic,
                                        true_pose_topic)
@@ -140,7 +140,8 @@ def tracking_series(
     statuses, by_topic, contact_time = _read_sources(bag, wanted, present, status_topic,
                                                      wrench_topic)
     rows = [_status_fields(msg, by_topic.get(pose_topic, {})) for msg in statuses]
-    status = {field: [row[field] for row in rows] for field in STATUS_FIELDS}
+    sensed = tuple(f for f in SENSING_FIELDS if rows and all(f in row for row in rows))
+    status = {field: [row[field] for row in rows] for field in STATUS_FIELDS + sensed}
     status["stamp_ns"] = np.array(status["stamp_ns"], dtype=np.int64)
     force, position = by_topic[wrench_topic], by_topic[actual_pose_topic]
     stamps = np.array(sorted(set(force) & set(position)), dtype=np.int64)
