@@ -42,3 +42,15 @@ def test_an_estimate_waits_for_its_pose_and_a_hold_answers_a_tick():
     assert pairing.match(usable=lambda stamp: False) is None
     pairing.mark_answered(1 * MS)                       # held instead
     assert pairing.match() is None and pairing.is_answered(1 * MS)
+
+
+def test_the_newest_tick_is_the_largest_held_whatever_the_arrival_order():
+    pairing = TickPairing(latency=0.0, keep=3)
+    for tick in (5, 4):
+        pairing.add_joints(tick, f"q{tick}")
+    assert pairing.newest_tick() == (5, "q5")
+    for tick in (1, 2):         # the newest (5) is pushed out of the three held
+        pairing.add_joints(tick, f"q{tick}")
+    assert pairing.newest_tick() == (4, "q4")
+    pairing.add_joints(3, "q3")
+    assert pairing.newest_tick() == (3, "q3")

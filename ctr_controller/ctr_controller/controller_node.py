@@ -399,28 +399,37 @@ FINITE_FIELDS = ("force_x", "force_y", "torque_z", *(f"stiffness[{i}]" for i in 
                  "q3", "tip_x", "tip_y")
 
 
+_AT = {name: i for i, name in enumerate(wire.WRENCH_ESTIMATE_FIELDS)}
+_FINITE = np.array([_AT[name] for name in FINITE_FIELDS])
+
+
+def _span(first, count):
+    return slice(_AT[first], _AT[first] + count)
+
+
+_WRENCH, _STIFFNESS, _DEFLECTION = _span("force_x", 3), _span("stiffness[0]", 9), _span("dx", 3)
+_COVARIANCE, _TIP = _span("covariance[0]", 9), _span("tip_x", 3)
+_MODEL_TIP = _span("model_tip_x", 3)
+
+
 def estimate_of(values, method):
     """(Estimate, pose time s, tracked pose, fresh) of WrenchEstimate values
     (``ctr_graph.wire.WRENCH_ESTIMATE_FIELDS``), or None when a number is not finite."""
-    field = dict(zip(wire.WRENCH_ESTIMATE_FIELDS, values))
-    if not np.all(np.isfinite([field[name] for name in FINITE_FIELDS])):
+    numbers = np.array(values, dtype=float)   # one array, the fields as slices of it
+    if not np.isfinite(numbers[_FINITE]).all():
         return None
-
-    def array(*names):
-        return np.array([field[name] for name in names], dtype=float)
-
-    model, bound = field["model_state"], field["force_bound"]
+    model, bound = values[_AT["model_state"]], numbers[_AT["force_bound"]]
     estimate = Estimate(
-        array("force_x", "force_y", "torque_z"),
-        array(*(f"stiffness[{i}]" for i in range(9))).reshape(3, 3),
-        array("dx", "dy", "dtheta"), True, "", method, int(field["iterations"]),
-        covariance=array(*(f"covariance[{i}]" for i in range(9))).reshape(3, 3),
-        normal_sigma=float(field["force_sigma"]), bound=None if bound < 0.0 else float(bound),
-        mismatch=bool(field["mismatch"]),
-        tip_world=array("model_tip_x", "model_tip_y", "model_tip_theta") if model else None,
-        wall=(float(field["wall_x"]), float(field["wall_compliance"])) if model else None)
-    pose_time = wire.stamp_seconds(field["header.stamp.sec"], field["header.stamp.nanosec"])
-    return estimate, pose_time, array("tip_x", "tip_y", "tip_theta"), bool(field["fresh"])
+        numbers[_WRENCH], numbers[_STIFFNESS].reshape(3, 3), numbers[_DEFLECTION], True, "",
+        method, int(values[_AT["iterations"]]), covariance=numbers[_COVARIANCE].reshape(3, 3),
+        normal_sigma=float(numbers[_AT["force_sigma"]]),
+        bound=None if bound < 0.0 else float(bound), mismatch=bool(values[_AT["mismatch"]]),
+        tip_world=numbers[_MODEL_TIP] if model else None,
+        wall=(float(numbers[_AT["wall_x"]]), float(numbers[_AT["wall_compliance"]]))
+        if model else None)
+    pose_time = wire.stamp_seconds(values[_AT["header.stamp.sec"]],
+                                   values[_AT["header.stamp.nanosec"]])
+    return estimate, pose_time, numbers[_TIP], bool(values[_AT["fresh"]])
 
 
 def main(args=None):

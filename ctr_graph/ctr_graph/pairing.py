@@ -37,16 +37,24 @@ class TickPairing:
         self.estimates = deque(maxlen=keep)   # (stamp ns, payload), in arrival order
         self.answered = None                  # tick ns answered last
         self.dropped = 0                      # estimates too old for any tick to come
+        self._newest = None                   # the newest entry of ``joints``
 
     def add_joints(self, tick_ns: int, payload) -> None:
-        self.joints.append((tick_ns, payload))
+        entry = (tick_ns, payload)
+        full = len(self.joints) == self.joints.maxlen
+        dropping_newest = full and self.joints[0] is self._newest
+        self.joints.append(entry)
+        if self._newest is None or tick_ns >= self._newest[0]:
+            self._newest = entry
+        elif dropping_newest:     # (rare) it came before ``keep`` older ones: the next newest
+            self._newest = max(self.joints, key=lambda held: held[0])
 
     def add_estimate(self, stamp_ns: int, payload) -> None:
         self.estimates.append((stamp_ns, payload))
 
     def newest_tick(self):
         """(tick ns, payload) of the newest joint reading, or None."""
-        return max(self.joints, key=lambda entry: entry[0]) if self.joints else None
+        return self._newest
 
     def fits(self, stamp_ns: int, tick_ns: int) -> bool:
         """True when an estimate stamped ``stamp_ns`` may answer tick ``tick_ns``."""
