@@ -156,6 +156,27 @@ def test_a_start_queued_twice_starts_once(tmp_path, rclpy_context, executor, mak
     finally:
         sim.close()
 
+
+def test_lockstep_ends_the_run_when_the_graph_stops_answering(tmp_path, rclpy_context, executor,
+                                                              make_node, spin_until):
+    """Ticked on with the joints held after each timeout, a lockstep run whose answers stopped
+    would take lockstep_timeout per tick to its end: after LOCKSTEP_GIVE_UP it ends, incomplete."""
+    from ctr_sim.simulator_node import LOCKSTEP_GIVE_UP
+
+    _, values = sim_parameters(tmp_path, lockstep_timeout=0.05)
+    sim, probe = start(rclpy_context, executor, make_node, values)
+    try:
+        assert spin_until(executor, lambda: probe.got["joints"], timeout=20)
+        probe.answer(probe.got["joints"][0].header.stamp, probe.got["joints"][0].position)
+        assert spin_until(executor, lambda: len(probe.got["joints"]) == 2, timeout=10)
+        probe.answer(probe.got["joints"][1].header.stamp, probe.got["joints"][1].position)
+        assert spin_until(executor, lambda: sim.done, timeout=10)    # then no answer at all
+        timing = sim.timing()
+        assert timing["lockstep_timeouts"] == LOCKSTEP_GIVE_UP and not sim.completed
+        assert len(probe.got["joints"]) == 2 + LOCKSTEP_GIVE_UP    # ticks 0-2, then held ticks
+    finally:
+        sim.close()
+
 def _run_lockstep(executor, probe, spin_until, ticks):
     """Answer every tick with the joints it reported (hold still) for ``ticks`` ticks."""
     for k in range(ticks):

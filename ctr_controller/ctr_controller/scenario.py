@@ -17,6 +17,8 @@ A scenario file (SI units; relative paths are relative to the file)::
                                      # wall_drift: 0 (m per sample, model), mismatch_window
                                      # tare: 0 (s of free-space samples before contact that
                                      # learn the tracked pose's zero-force offset)
+                                     # force_tolerance: 0 (model: declared relative error of
+                                     # its force, e.g. 0.02 for EI known to 2 %, in sigma)
     environment:
       wall_gap: 2.0e-5               # m (> 0) from the unloaded tip at the initial joints
                                      # (or wall_x); a start inside the wall is refused
@@ -235,7 +237,8 @@ class Scenario(ScenarioSections):
                     "noise": noise, "contact_threshold": float(self.contact_threshold),
                     "touchdown_confidence": float(self.touchdown_confidence),
                     "sample_rate": float(rate), "mismatch_window": float(self.mismatch_window),
-                    "wall_drift": float(self.wall_drift), "tare": float(self.tare)}
+                    "wall_drift": float(self.wall_drift), "tare": float(self.tare),
+                    "force_tolerance": float(self.force_tolerance)}
         options = {"noise": noise, "bandwidth": self.bandwidth, "rate": float(self.rate),
                    "tare": float(self.tare)}
         if self.point_contact if point_contact is None else point_contact:

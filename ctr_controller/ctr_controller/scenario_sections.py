@@ -28,7 +28,7 @@ SECTIONS = {
     "name": None, "description": None, "tube": None, "duration": None,
     "prb": {"dof", "file", "lengths"},
     "estimator": {"method", "eta", "point_contact", "bandwidth", "wall_drift",
-                  "mismatch_window", "tare"},
+                  "mismatch_window", "tare", "force_tolerance"},
     "environment": {"wall_gap", "wall_x", "ke", "friction", "motion", "normal_angle"},
     "controller": {"working_mode", "architecture", "rate", "ke_guess", "contact_threshold",
                    "approach_speed", "joint_weights", "touchdown_confidence",
@@ -167,6 +167,8 @@ class ScenarioSections:
         self.mismatch_window = number(estimator.get("mismatch_window", 0.25),
                                       "estimator.mismatch_window", 0.01, 10.0, unit="s")
         self.tare = number(estimator.get("tare", 0.0), "estimator.tare", 0.0, 2.0, unit="s")
+        self.force_tolerance = number(estimator.get("force_tolerance", 0.0),
+                                      "estimator.force_tolerance", 0.0, 0.5)
 
     def _read_environment(self, data):
         environment = read_section(data, "environment")

@@ -114,6 +114,11 @@ class ModelBasedEstimator:
     tare : float
         Free-space tare before contact, s of tracker samples (0: none; see
         :mod:`ctr_estimator.tare`).
+    force_tolerance : float
+        Declared relative error of the model's force (e.g. 0.02 for a tube whose EI is known to
+        2 %), added to sigma in quadrature as ``force_tolerance x force``. The tracker cannot
+        reveal such a scale error quickly (at 1 um, 2 % takes ~2 s of contact to tell apart from
+        k_e), so only a declared tolerance makes sigma cover it; the bound stays the noise's.
     steps : int
         RK4 steps over the tube of the model's contact BVP.
     """
@@ -124,7 +129,8 @@ class ModelBasedEstimator:
                  contact_threshold: float = 2e-5, touchdown_confidence: float = 3.0,
                  sample_rate: float = 1000.0, mismatch_window: float = 0.25,
                  ke_spread: float = KE_SPREAD, wall_drift: float = 0.0,
-                 tare: float = 0.0, steps: int = DEFAULT_STEPS):
+                 tare: float = 0.0, force_tolerance: float = 0.0,
+                 steps: int = DEFAULT_STEPS):
         ke = number(ke, "ke", *KE_RANGE, unit="N/m")
         self.tube = tube
         self.robot = Robot(tube, steps=steps)
@@ -143,6 +149,7 @@ class ModelBasedEstimator:
         self.tare = FreeSpaceTare.over(tare, sample_rate, self.position_only)
         self.ke_spread = number(ke_spread, "ke_spread", 0.0, low_open=True)
         self.wall_drift = number(wall_drift, "wall_drift", 0.0, unit="m")
+        self.force_tolerance = number(force_tolerance, "force_tolerance", 0.0, 0.5)
         self.reset()
 
     def reset(self):
@@ -392,6 +399,7 @@ class ModelBasedEstimator:
         normal = normal_row(joints[1])
         if not self.started:
             force, sigma = self._last_innovation
+            bound = sigma
             _, compliance = self._free_state(float(joints[2]))
             tip_world, wall = None, None
         else:
@@ -408,6 +416,7 @@ class ModelBasedEstimator:
                     gradient = self._gradient(force, compliance, joints[1], total)
             sigma = math.sqrt(max(float(gradient @ self.covariance @ gradient), 0.0))
             force = max(force, 0.0)
+            bound, sigma = sigma, math.hypot(sigma, self.force_tolerance * force)
             tip_base = self._free_state(float(joints[2]))[0] if contact is None or \
                 not contact.in_contact else np.array(contact.tip_base)
             tip_world = np.array(base_to_world(joints[0], joints[1], *tip_base))
@@ -418,7 +427,7 @@ class ModelBasedEstimator:
             force * normal, stiffness, pose - unloaded, True,
             "model: " + ("wall identified" if self.started else "free, known-normal innovation"),
             self.method, covariance=sigma ** 2 * np.outer(normal, normal), normal_sigma=sigma,
-            bound=sigma, mismatch=self.mismatch, tip_world=tip_world, wall=wall)
+            bound=bound, mismatch=self.mismatch, tip_world=tip_world, wall=wall)
         return estimate
 
 

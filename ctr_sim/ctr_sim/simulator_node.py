@@ -14,9 +14,9 @@ Modes (parameter ``mode``):
               a deadline missed by whole periods skips them and counts them as missed);
               whatever setpoint arrived last is applied.
 ``lockstep``  the next tick happens when the setpoint answering this tick arrives (its stamp is
-              this tick's stamp), so a run is deterministic and equals ``ctr sim run``. If no
-              answer comes within ``lockstep_timeout`` s of wall time, the simulator ticks on
-              with the joints held and says so (the run is then no longer deterministic).
+              this tick's stamp), so a run is deterministic and equals ``ctr sim run``. With no
+              answer in ``lockstep_timeout`` s (wall time) it ticks on, joints held, and says so
+              (no longer deterministic); ``LOCKSTEP_GIVE_UP`` such ticks in a row end the run.
 
 The run starts when every count in ``required_subscriptions`` / ``required_publishers``
 ("topic=count") is met, so no tick goes unheard, and ends (exit code 0) after ``duration`` s of
@@ -49,6 +49,7 @@ from .tube import load_tube
 #: Ticks after which an unanswered tick counts as missed.
 ANSWER_WINDOW = 50
 TIMING_PERIOD = 0.1  # s of wall time between LoopTiming messages
+LOCKSTEP_GIVE_UP = 3  # unanswered lockstep ticks in a row: the rest of the graph is gone
 
 
 class SimulatorNode(Node):
@@ -106,6 +107,7 @@ class SimulatorNode(Node):
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
         self.repeats = 0                # start-up repeats of tick 0's measurements
         self._last_publish_wall = None
+        self.advanced_by_answer = 0     # lockstep: the last tick an answer advanced from
         self.counts = {"missed_unanswered": 0, "late": 0,
                        "dropped_setpoints": 0, "setpoints": 0, "lockstep_timeouts": 0}
         self._timing_mark = (None, 0)
@@ -247,6 +249,11 @@ class SimulatorNode(Node):
             self._start_clock()
             return
         self.counts["lockstep_timeouts"] += 1
+        if self.tick - self.advanced_by_answer >= LOCKSTEP_GIVE_UP:
+            self.get_logger().error(f"lockstep: {LOCKSTEP_GIVE_UP} ticks in a row unanswered "
+                                    "(the rest of the graph is gone): ending the run, incomplete")
+            self.done = True
+            return
         self.get_logger().warning(
             f"lockstep: no setpoint answered tick {self.tick} within {self.lockstep_timeout:g} s;"
             " ticking on with the joints held: this run is no longer deterministic")
@@ -336,33 +343,31 @@ class SimulatorNode(Node):
 
     def on_setpoint(self, data):
         with self.lock:
-            self._on_setpoint(data)
-
-    def _on_setpoint(self, data):
-        try:
-            answered, setpoint = self._checked_setpoint(data)
-        except wire.BadMessage as problem:
-            self.counts["dropped_setpoints"] += 1
-            self.get_logger().warning(f"dropped a joint setpoint: {problem}; the joints stay "
-                                      "where they are (said once)", once=True)
-            return
-        self.counts["setpoints"] += 1
-        self.setpoint = setpoint
-        sent = self.outstanding.pop(answered, None)
-        if self.awaiting_first_answer:
-            if answered == 0:   # the start-up handshake, not a latency sample
-                self._start_clock()
-                if self.mode == "lockstep":
-                    self._advance()
-            return
-        if sent is not None:
-            latency = time.perf_counter() - sent
-            self.latencies.add(latency)
-            self.window.append(latency)
-            if answered < self.tick:
-                self.counts["late"] += 1
-        if self.mode == "lockstep" and answered == self.tick and self.started_wall is not None:
-            self._advance()
+            try:
+                answered, setpoint = self._checked_setpoint(data)
+            except wire.BadMessage as problem:
+                self.counts["dropped_setpoints"] += 1
+                self.get_logger().warning(f"dropped a joint setpoint: {problem}; the joints stay "
+                                          "where they are (said once)", once=True)
+                return
+            self.counts["setpoints"] += 1
+            self.setpoint = setpoint
+            sent = self.outstanding.pop(answered, None)
+            if self.awaiting_first_answer:
+                if answered == 0:   # the start-up handshake, not a latency sample
+                    self._start_clock()
+                    if self.mode == "lockstep":
+                        self._advance()
+                return
+            if sent is not None:
+                latency = time.perf_counter() - sent
+                self.latencies.add(latency)
+                self.window.append(latency)
+                if answered < self.tick:
+                    self.counts["late"] += 1
+            if self.mode == "lockstep" and answered == self.tick and self.started_wall is not None:
+                self.advanced_by_answer = self.tick
+                self._advance()
 
     # -- timing and end -------------------------------------------------------------------------
     def timing(self):
@@ -378,7 +383,7 @@ class SimulatorNode(Node):
                 "missed_overrun": self._overruns()}
 
     def _overruns(self):
-        return 0 if self.metronome is None else self.metronome.overruns
+        return self.metronome.overruns if self.metronome else 0
 
     def _missed(self):
         """Ticks never answered, and periods the simulator itself was late for."""
@@ -386,25 +391,22 @@ class SimulatorNode(Node):
 
     def _publish_timing(self):
         with self.lock:
-            self._publish_timing_locked()
-
-    def _publish_timing_locked(self):
-        now = time.perf_counter()
-        mark_wall, mark_tick = self._timing_mark
-        self._timing_mark = (now, self.tick)
-        window, self.window = np.array(self.window), []
-        msg = LoopTiming(mode=self.mode, ticks=self.tick + 1,
-                         missed_cycles=self._missed(), late_cycles=self.counts["late"],
-                         dropped_setpoints=self.counts["dropped_setpoints"])
-        wire.to_stamp(self.plant.state.time, msg.header.stamp)
-        msg.rate = (self.tick - mark_tick) / (now - mark_wall) if now > mark_wall else 0.0
-        if window.size:
-            msg.latency_p50, msg.latency_p99 = (float(v) for v in np.percentile(window, [50, 99]))
-            msg.latency_max = float(window.max())
-        else:
-            msg.latency_p50 = msg.latency_p99 = msg.latency_max = math.nan
-        self.timing_pub.publish(msg)
-        self.slow_published[topics.LOOP_TIMING] += 1
+            now = time.perf_counter()
+            mark_wall, mark_tick = self._timing_mark
+            self._timing_mark = (now, self.tick)
+            window, self.window = np.array(self.window), []
+            msg = LoopTiming(mode=self.mode, ticks=self.tick + 1,
+                             missed_cycles=self._missed(), late_cycles=self.counts["late"],
+                             dropped_setpoints=self.counts["dropped_setpoints"])
+            wire.to_stamp(self.plant.state.time, msg.header.stamp)
+            msg.rate = (self.tick - mark_tick) / (now - mark_wall) if now > mark_wall else 0.0
+            if window.size:
+                msg.latency_p50, msg.latency_p99 = map(float, np.percentile(window, [50, 99]))
+                msg.latency_max = float(window.max())
+            else:
+                msg.latency_p50 = msg.latency_p99 = msg.latency_max = math.nan
+            self.timing_pub.publish(msg)
+            self.slow_published[topics.LOOP_TIMING] += 1
 
     def _finish(self):
         if self.done:
@@ -419,8 +421,7 @@ class SimulatorNode(Node):
     def published(self):
         """Messages published so far, per topic."""
         return {topics.JOINT_STATES: self.tick + 1 + self.repeats,
-                topics.TIP_POSE: self.poses_sent,
-                topics.TRUE_WRENCH: self.wrench_pub.count,
+                topics.TIP_POSE: self.poses_sent, topics.TRUE_WRENCH: self.wrench_pub.count,
                 topics.TRUE_TIP_POSE: self.true_pose_pub.count, topics.CLOCK: self.clock_pub.count,
                 **self.slow_published}
 

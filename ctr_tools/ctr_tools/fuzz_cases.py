@@ -1,17 +1,12 @@
 """Random scenarios for ``ctr fuzz``: valid ones inside the documented ranges, invalid ones outside.
 
-A case is a pure function of its seed (:func:`make_case`), so every failure the fuzzer reports
-is reproduced by ``scripts/fuzz --replay SEED``. The fields generated are those
-:mod:`ctr_controller.scenario_sections` reads (``SECTIONS``); a field the reader does not know
-is never generated for a valid case.
-
-Valid cases draw every field from the range the scenario reader documents, narrowed where a
-short fuzz run needs it: the wall starts a few ticks of approach ahead of the tip so that most
-runs touch it, the run lasts 0.05-0.3 s of simulated time, a PRB model fitted on load has 6-20
-degrees of freedom, and a moving wall starts beyond its amplitude and is slower than the tip can
-back off (the reader refuses it otherwise). Invalid cases take a valid case and break one
-thing: a field out of its range or of the wrong type, a section missing or unknown, or the file
-itself (not UTF-8, cut short, empty, a directory).
+A case is a pure function of its seed (:func:`make_case`): ``scripts/fuzz --replay SEED``
+reproduces any failure. Valid cases draw the fields :mod:`ctr_controller.scenario_sections` reads
+(``SECTIONS``) from its documented ranges, narrowed for short runs: the wall a few ticks of
+approach ahead of the tip, 0.05-0.3 s of simulated time, PRB models of 6-20 DoF fitted on load,
+moving walls beyond their amplitude and slower than the tip can back off (the reader refuses
+them otherwise). Invalid cases break one thing of a valid one: a field's range or type, a
+section missing or unknown, or the file (not UTF-8, cut short, empty, a directory).
 """
 import copy
 import math
@@ -25,8 +20,7 @@ from ctr_controller.laws import ARCHITECTURES
 from ctr_controller.safety import FORCE_CEILING, TIP_SPEED
 from ctr_controller.scenario_sections import ESTIMATOR_METHODS, SECTIONS
 
-#: Shipped tubes (ctr_sim/data/tubes) and their lengths in m, so joints can be drawn without
-#: loading them.
+#: Shipped tubes (ctr_sim/data/tubes) and their lengths in m: joints drawn without loading them.
 SHIPPED_TUBES = {"ctr_inner": 0.027, "ctr_outer": 0.0265, "variable_curvature": 0.027,
                  "catheter": 0.050, "catheter_variable_stiffness": 0.050}
 #: The shipped PRB model (ctr_estimator/data/prb) of ``ctr_inner``: dof and q3 range in m.
@@ -35,13 +29,12 @@ KE_LIMITS = (1.0, 1e7)              # N/m, the fuzzed wall stiffness (log-unifor
 DURATION_LIMITS = (0.05, 0.3)       # s of simulated time per run
 MAX_TICKS = 400                     # ticks per run at most (duration x rate)
 RATE_LIMITS = (250.0, 2000.0)       # Hz
-#: The continuum estimator costs ~50 ms per tick (fuzz-findings.md): fewer and shorter runs.
+#: The continuum estimator costs the most per tick (up to 2 ms a solve): fewer, shorter runs.
 CONTINUUM_SHARE = 0.1
 CONTINUUM_MAX_TICKS = 100
 INVALID_FRACTION = 0.3
-#: DoF of a PRB model fitted on load (fixed length; variable length, a fit per length): models
-#: of fewer DoF misread most tubes so far that their scenarios are refused (safety.
-#: check_estimator), and a fit of up to 20 DoF takes well under a second.
+#: DoF of a PRB model fitted on load (fixed; variable length, a fit per length): fewer misread
+#: most tubes so far that safety.check_estimator refuses them; a 20-DoF fit takes under 1 s.
 FITTED_DOF = (8, 20)
 VARIABLE_DOF = (6, 12)
 MAX_MOTION = 2e-5                   # m, amplitude of a moving wall
