@@ -110,3 +110,25 @@ def test_realtime_graph_closes_the_loop(tmp_path, rclpy_context):
     assert timing["latency_p50"] is not None
     summary = graph.summary()
     assert summary["steps"] > 0 and summary["mode"] == "realtime"
+
+
+def test_lockstep_graph_with_the_spatial_plant_reproduces_ctr_sim_run(tmp_path, rclpy_context):
+    """``plant.model: spatial`` (a rotation-joint error, a wall tilted out of the plane) reaches
+    the simulator node through its wall parameter: the graph's truth is the spatial plant's."""
+    # errors small enough that the start reads no force (a misread one would make the node ramp
+    # in from it, which ctr sim run does not)
+    overrides = ["plant.model=spatial", "plant.rotation_error=0.0002", "plant.wall_tilt=0.05"]
+    scenario = load_scenario("case1-soft-a", overrides)
+    duration = 0.2
+    offline = run_scenario(scenario, duration)
+    planar = run_scenario("case1-soft-a", duration)
+    graph = InProcessGraph(scenario, "lockstep", duration, tmp_path, context=rclpy_context)
+    try:
+        assert graph.run(timeout=300), "the lockstep graph did not finish"
+    finally:
+        graph.close()
+    truth = rowlog.read_row_log(graph.parameters["simulator"]["truth_log"])
+    series = offline.timeseries
+    assert truth["true_force"] == pytest.approx(series["true_force_N"], rel=1e-6, abs=1e-12)
+    # and it is not the planar plant's (the test can tell the two apart)
+    assert np.max(np.abs(series["true_force_N"] - planar.timeseries["true_force_N"])) > 5e-7

@@ -63,21 +63,16 @@ def test_cylinder_axis_lies_along_the_shaft(yaw):
     assert axis == pytest.approx((math.cos(yaw), math.sin(yaw), 0.0), abs=1e-12)
 
 
-def test_force_band_is_the_normal_force_deviation():
-    rng = np.random.default_rng(1)
-    a = rng.normal(size=(3, 3))
-    covariance = a @ a.T * 1e-8
-    q2 = -0.3
-    samples = rng.multivariate_normal(np.zeros(3), covariance, 200_000)
-    normal = -(math.cos(q2) * samples[:, 0] - math.sin(q2) * samples[:, 1])
-    std = vs.normal_force_std({"covariance": covariance.ravel()}, q2)
-    assert std == pytest.approx(normal.std(), rel=0.01)
-    state = vs.ViewState(joints=(0.01, q2, 0.02), status={"estimated_force": 1e-3},
-                         estimate={"covariance": covariance.ravel()})
-    row = vs.force_row(state)
-    assert row["estimated_high"] - row["estimated_low"] == pytest.approx(2 * std)
-    assert vs.normal_force_std({"covariance": None}, q2) is None
-    assert "estimated_low" not in vs.force_row(vs.ViewState(joints=(0.01, q2, 0.02)))
+def test_force_band_is_the_sigma_the_controller_used():
+    status = {"estimated_force": 1e-3, "force_sigma": 2e-5}
+    row = vs.force_row(vs.ViewState(status=status))
+    assert (row["std"], row["estimated_low"], row["estimated_high"]) == pytest.approx(
+        (2e-5, 1e-3 - 2e-5, 1e-3 + 2e-5))
+    # no band while the sigma is unbounded (a tare learning) or unknown
+    for sigma in (math.inf, math.nan, None):
+        row = vs.force_row(vs.ViewState(status={**status, "force_sigma": sigma}))
+        assert row["std"] is None and "estimated_low" not in row
+    assert "estimated_low" not in vs.force_row(vs.ViewState())
 
 
 def test_address_option():
@@ -234,8 +229,8 @@ def test_values_are_the_runs(live):
         k = _at(status, row["t"])
         assert row["desired"] == status["desired_force"][k]
         assert row["estimated"] == status["estimated_force"][k]
-        # the band is the estimate's sigma along the normal (its own q2: within 1 %)
-        assert row["std"] == pytest.approx(status["force_sigma"][k], rel=1e-2)
+        # the band is the sigma of the estimate the controller used at that tick
+        assert row["std"] == status["force_sigma"][k]
     joints = [r for r in _rows(live, vf.JOINTS_PLOT) if r["t"] is not None]
     for row in joints:
         k = _at(truth, row["t"])

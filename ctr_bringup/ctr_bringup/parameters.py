@@ -134,11 +134,16 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
 
 def wall_options(scenario) -> dict:
     """The fields of the scenario's wall besides its position and stiffness (ctr_sim.wall.Wall,
-    as ``Scenario.wall`` builds it), for the simulator's ``wall`` parameter."""
+    as ``Scenario.wall`` builds it), and a spatial plant's (``ctr_sim.plant_spec.PLANT_KEYS``),
+    for the simulator's ``wall`` parameter."""
     amplitude, frequency = (float(v) for v in scenario.wall_motion)
-    return {"friction": float(scenario.friction), "amplitude": amplitude,
-            "frequency": frequency, "normal_angle": float(scenario.normal_angle),
-            "reference_y": float(scenario.free_tip()[1])}
+    fields = {"friction": float(scenario.friction), "amplitude": amplitude,
+              "frequency": frequency, "normal_angle": float(scenario.normal_angle),
+              "reference_y": float(scenario.free_tip()[1])}
+    if scenario.plant_model != "planar":
+        fields.update(model=scenario.plant_model, rotation_error=float(scenario.rotation_error),
+                      wall_tilt=float(scenario.wall_tilt))
+    return fields
 
 
 def write_parameter_files(parameters, run_dir, run_id: str = "", suffix: str = ""):

@@ -9,7 +9,7 @@ a JSON schema, so a client can read every channel from its advertisement):
 - ``/tip`` (foxglove.PoseInFrame, scene rate): the tracked tip pose in world;
 - ``/status`` (ctr.Status, JSON, scene rate): phase, working mode, contact, safety state;
 - ``/plot/force`` (ctr.Force, JSON, plot rate): desired, true and estimated normal force (N),
-  and the estimate's 1-sigma band when the estimate carries a covariance;
+  and the 1-sigma band of the estimate the controller used (its status's force_sigma);
 - ``/plot/position`` (ctr.Position, JSON, plot rate): tangential tip position and error (m);
 - ``/plot/joints`` (ctr.Joints, JSON, plot rate): q1 (m), q2 (rad), q3 (m).
 

@@ -52,8 +52,8 @@ DEFAULT_PORT = 8765
 NICENESS = 10
 GRAPH_POLL = 0.1      # s between looks at the graph while waiting for the loop's subscriptions
 STATUS_FIELDS = ("architecture", "working_mode", "phase", "estimated_force", "force_error",
-                 "position_error", "desired_force", "desired_position", "in_contact",
-                 "saturated", "stale_input")
+                 "position_error", "desired_force", "desired_position", "force_sigma",
+                 "in_contact", "saturated", "stale_input")
 
 
 class Viewer(Node):
@@ -159,9 +159,7 @@ class Viewer(Node):
             self.state.new.add("true_force")
 
     def _on_estimate(self, msg, _info):
-        covariance = getattr(msg, "covariance", None)  # once the estimate carries one
-        self.state.estimate = {"force_x": msg.force_x, "force_y": msg.force_y,
-                               "covariance": None if covariance is None else list(covariance)}
+        self.state.estimate = {"force_x": msg.force_x, "force_y": msg.force_y}
         self.state.estimate_stamp = wire.from_stamp(msg.header.stamp)
         self.state.new.add("estimate")
 

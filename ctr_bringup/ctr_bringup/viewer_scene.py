@@ -93,7 +93,7 @@ class ViewState:
     true_tip: tuple | None = None
     true_force: float | None = None        # normal force of the tip on the wall, N
     true_force_stamp: float | None = None
-    estimate: dict | None = None           # force_x, force_y (N, tube base), covariance or None
+    estimate: dict | None = None           # force_x, force_y (N, tube base)
     estimate_stamp: float | None = None
     status: dict | None = None             # ControllerStatus fields
     status_stamp: float | None = None
@@ -162,36 +162,17 @@ def scene(state: ViewState, wall_x: float, force_scale: float = FORCE_SCALE) -> 
                  arrows=arrows)
 
 
-def normal_force_std(estimate: dict | None, q2: float) -> float | None:
-    """Standard deviation (N) of the estimated normal force on the wall, from the estimate's
-    covariance (row-major over force_x, force_y[, torque_z] in the tube base frame), or None.
-
-    The normal force is ``-(cos q2 fx - sin q2 fy)`` (the tip's force on the wall along world X,
-    as the controller reads it), so its variance is ``n' S n`` with ``n = -(cos q2, -sin q2)``.
-    """
-    if estimate is None or estimate.get("covariance") is None:
-        return None
-    values = np.asarray(estimate["covariance"], dtype=float)
-    size = int(round(math.sqrt(values.size)))
-    if size < 2 or size * size != values.size:
-        return None
-    sigma = values.reshape(size, size)[:2, :2]
-    n = -np.array([math.cos(q2), -math.sin(q2)])
-    variance = float(n @ sigma @ n)
-    return math.sqrt(variance) if math.isfinite(variance) and variance >= 0.0 else None
-
-
 def force_row(state: ViewState) -> dict:
-    """Desired, true and estimated normal force (N) with the estimate's 1-sigma band."""
+    """Desired, true and estimated normal force (N) with the 1-sigma band of the estimate the
+    controller used this tick (``ControllerStatus.force_sigma``; none while it is not finite)."""
     status = state.status or {}
     row = {"t": state.status_stamp, "desired": status.get("desired_force"),
            "estimated": status.get("estimated_force"), "true": state.true_force,
            "t_true": state.true_force_stamp, "std": None}
-    if state.joints is not None and row["estimated"] is not None:
-        std = normal_force_std(state.estimate, state.joints[1])
-        if std is not None:
-            row.update(std=std, estimated_low=row["estimated"] - std,
-                       estimated_high=row["estimated"] + std)
+    std = status.get("force_sigma")
+    if row["estimated"] is not None and std is not None and math.isfinite(std):
+        row.update(std=std, estimated_low=row["estimated"] - std,
+                   estimated_high=row["estimated"] + std)
     return row
 
 

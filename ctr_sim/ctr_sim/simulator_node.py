@@ -161,9 +161,9 @@ class SimulatorNode(Node):
         self.tracker, self.wall = plant_options(declare(
             "tracker", "", "the tracker (ctr_sim.tracker): a preset name or JSON mapping of its "
             "fields (noise, angle_noise, rate, latency, dropout, outliers, seed); empty: ideal"),
-            declare("wall", "", "JSON mapping of the wall's other fields "
-                                   "(ctr_sim.wall.Wall: friction, amplitude, frequency, "
-                                   "normal_angle, reference_y); empty: a still plate"),
+            declare("wall", "", "JSON mapping of the wall's other fields and the plant's model "
+                                   "(ctr_sim.plant_spec.plant_options: friction, amplitude, "
+                                   "..., model: spatial); empty: a still plate"),
             self.wall_x, self.ke)
         self.rate = declare("rate", 1000.0, "tick rate", low=1.0, high=10000.0, unit="Hz")
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
