@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ctr_graph import topics
 from ctr_sim.validate import InputError
+from ctr_sim.wall import Wall
 
 # RTPS well-known ports (DDS-RTPS 2.x, sec. 9.6.1.1): PB + DG * domain + d1 is participant 0's
 # unicast discovery port; a free one means no participant of this machine uses the domain.
@@ -133,17 +134,18 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
 
 
 def wall_options(scenario) -> dict:
-    """The fields of the scenario's wall besides its position and stiffness (ctr_sim.wall.Wall,
-    as ``Scenario.wall`` builds it), and a spatial plant's (``ctr_sim.plant_spec.PLANT_KEYS``),
-    for the simulator's ``wall`` parameter."""
-    amplitude, frequency = (float(v) for v in scenario.wall_motion)
-    fields = {"friction": float(scenario.friction), "amplitude": amplitude,
-              "frequency": frequency, "normal_angle": float(scenario.normal_angle),
-              "reference_y": float(scenario.free_tip()[1])}
-    if scenario.plant_model != "planar":
-        fields.update(model=scenario.plant_model, rotation_error=float(scenario.rotation_error),
-                      wall_tilt=float(scenario.wall_tilt))
-    return fields
+    """The fields of the scenario's wall (``Scenario.wall``) besides its position and stiffness,
+    and a spatial plant's (``ctr_sim.plant_spec.PLANT_KEYS``), for the simulator's ``wall``
+    parameter."""
+    import dataclasses
+
+    wall, plant = scenario.wall(), {}
+    if not isinstance(wall, Wall):      # a spatial plant's wall around the planar one
+        plant = {"model": "spatial", "rotation_error": float(wall.rotation_error),
+                 "wall_tilt": float(wall.wall_tilt)}
+        wall = wall.wall
+    return {field.name: float(getattr(wall, field.name)) for field in dataclasses.fields(wall)
+            if field.name not in ("wall_x", "ke")} | plant
 
 
 def write_parameter_files(parameters, run_dir, run_id: str = "", suffix: str = ""):

@@ -180,10 +180,8 @@ class ControllerNode(Node):
         if decoded is None:
             self.bad_input.drop("a non-finite wrench estimate")
             return
-        sec, nanosec = values[0], values[1]
-        self.newest_estimate = max(self.newest_estimate, wire.stamp_seconds(sec, nanosec))
-        tick = wire.WRENCH_ESTIMATE_FIELDS.index("tick.sec")
-        self.pairing.add_estimate(wire.stamp_ns(values[tick], values[tick + 1]), decoded)
+        self.newest_estimate = max(self.newest_estimate, decoded[1])    # its pose's time
+        self.pairing.add_estimate(wire.stamp_ns(values[_TICK], values[_TICK + 1]), decoded)
         self._try_step()
 
     # -- the step -------------------------------------------------------------------------------
@@ -194,7 +192,7 @@ class ControllerNode(Node):
             self.estimate_sub.get_publisher_count() == 0
 
     def _try_step(self):
-        """Answer the newest tick once its estimate and that estimate's pose are here."""
+        """Answer the newest tick once the estimate answering it is here."""
         if not self.started:
             return
         if self.pairing.take_repeat():   # a start-up repeat: same answer
@@ -410,6 +408,7 @@ def _span(first, count):
 _WRENCH, _STIFFNESS, _DEFLECTION = _span("force_x", 3), _span("stiffness[0]", 9), _span("dx", 3)
 _COVARIANCE, _TIP = _span("covariance[0]", 9), _span("tip_x", 3)
 _MODEL_TIP = _span("model_tip_x", 3)
+_TICK = _AT["tick.sec"]
 
 
 def estimate_of(values, method):

@@ -42,7 +42,7 @@ from .stiffness import (
     constant_stiffness,
     prb_inverse_statics,
 )
-from .tare import FreeSpaceTare
+from .tare import FreeSpaceTare, learning_estimate
 from .wrench import WrenchEstimate, invalid_estimate, inverse_or_none, wrench_covariance
 
 METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
@@ -400,10 +400,7 @@ class ForceEstimator:
         if fresh and np.all(np.isfinite(pose[:2])):
             self.tare.add(pose - unloaded)
         stiffness = np.linalg.inv(self._continuum.compliance_at(q3, np.zeros(3), 0.0))
-        return WrenchEstimate(np.zeros(3), stiffness, pose - unloaded, True,
-                              "free-space tare, learning the zero-force offset", self.method,
-                              covariance=np.diag([math.inf, math.inf, 0.0]),
-                              normal_sigma=math.inf)
+        return learning_estimate(self.method, stiffness, pose - unloaded)
 
     def bound(self, estimate, tip_pose_base, joints):
         """One-sample Cramer-Rao bound (N) on the normal force for this method's model.

@@ -61,7 +61,7 @@ from ctr_sim.validate import InputError, number
 from .bounds import noise_information, normal_row
 from .continuum import ContinuumInverse
 from .residual_test import ResidualTest
-from .tare import FreeSpaceTare
+from .tare import FreeSpaceTare, learning_estimate
 from .touchdown import Touchdown
 from .wrench import WrenchEstimate
 
@@ -389,11 +389,8 @@ class ModelBasedEstimator:
 
     def _taring(self, joints, pose):
         """While the tare learns: no force known yet (sigma unbounded, the controller holds)."""
-        unloaded = self._free_state(float(joints[2]))
-        return WrenchEstimate(
-            np.zeros(3), np.linalg.inv(unloaded[1]), pose - unloaded[0], True,
-            "model: free-space tare, learning the zero-force offset", self.method,
-            covariance=np.diag([math.inf, math.inf, 0.0]), normal_sigma=math.inf)
+        tip, compliance = self._free_state(float(joints[2]))
+        return learning_estimate(self.method, np.linalg.inv(compliance), pose - tip)
 
     def _estimate(self, joints, pose):
         normal = normal_row(joints[1])

@@ -8,9 +8,13 @@ per component; every later pose is corrected by it. While the tare is learning, 
 reports an unbounded sigma, and the controller holds (``uncertain``): the tip does not move
 toward the wall before the offset is known.
 """
+import math
+
 import numpy as np
 
 from ctr_sim.validate import number
+
+from .wrench import WrenchEstimate
 
 #: Longest tare, s (beyond a second the joints' own drift would matter more than the noise).
 MAX_TARE = 2.0
@@ -61,3 +65,11 @@ class FreeSpaceTare:
     def apply(self, pose) -> np.ndarray:
         """The pose corrected by the offset (the offset is zero until the tare is done)."""
         return np.asarray(pose, dtype=float) - self.offset
+
+
+def learning_estimate(method: str, stiffness, deflection) -> WrenchEstimate:
+    """The estimate while the tare learns: no force known yet, sigma unbounded (the controller
+    holds), with the unloaded tube's ``stiffness`` and the measured ``deflection``."""
+    return WrenchEstimate(np.zeros(3), stiffness, deflection, True,
+                          "free-space tare, learning the zero-force offset", method,
+                          covariance=np.diag([math.inf, math.inf, 0.0]), normal_sigma=math.inf)

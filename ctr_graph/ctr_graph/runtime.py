@@ -414,7 +414,7 @@ class Viewed:
     def publish(self, message) -> None:
         self.publisher.publish(message)
         now = time.monotonic()
-        if now >= self._next_view and self.view.listened():
+        if now >= self._next_view:      # the copy itself sends only while listened to
             self._next_view = now + self.view_period
             self.view.publish(message)
 
