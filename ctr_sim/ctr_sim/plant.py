@@ -141,19 +141,10 @@ class SimulatedRobot:
         """Joint positions clipped to the hard stops."""
         return np.clip(np.asarray(joints, dtype=float), self.limits[:, 0], self.limits[:, 1])
 
-    def _slip_velocity(self, previous, time):
-        """Tip speed along the wall surface over the last tick (for the friction's sign)."""
-        if previous is None or not previous.in_contact or time <= previous.time:
-            return 0.0
-        alpha = self.wall.normal_angle
-        return (-math.sin(alpha) * (previous.tip[0] - self._before[0]) +
-                math.cos(alpha) * (previous.tip[1] - self._before[1])) / self.dt
-
     def _solve(self, time, joints, previous):
-        slip = 0.0 if previous is None else self._slip_velocity(previous, time)
+        # the last contact is also the friction's state: where the tip sticks (ctr_sim.wall)
         contact = self.wall.solve(self.robot, joints, time,
-                                  warm_start=None if previous is None else previous.contact,
-                                  slip_velocity=slip)
+                                  warm_start=None if previous is None else previous.contact)
         if not contact.converged:
             if previous is None:
                 return PlantState(time, joints, np.full(3, np.nan), np.full(3, np.nan), time,
@@ -164,7 +155,6 @@ class SimulatedRobot:
                               previous.contact, False)
             return held
         tip = np.array(contact.tip)
-        self._before = tip if previous is None else previous.tip
         sample = self.tracker.observe(time, tip)
         return PlantState(time, joints, tip, sample.pose, sample.time, contact.force,
                           contact.in_contact, True, contact, sample.fresh)

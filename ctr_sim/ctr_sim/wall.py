@@ -6,13 +6,24 @@ adds what a real retina does and a controller's model does not know:
 * ``motion``: the free surface moves, X_w(t) = X_w + A sin(2 pi f t) (breathing, pulse);
 * ``normal_angle``: the plate is tilted by alpha, its outward normal (toward the robot) at
   alpha from -X; it passes through (X_w, Y0), Y0 the unloaded tip's Y at the start;
-* ``friction``: Coulomb friction mu along the surface, opposing the tip's sliding velocity
-  (regularised over :data:`SLIP_SPEED` so that a tip at rest feels no chattering force).
+* ``friction``: Coulomb friction mu along the surface. A tip that touched the wall last tick
+  sticks where it was while the force stays in the Coulomb cone |F_t| <= mu F_n, and slides
+  along the cone's edge, the friction opposing the slide, once the stuck force leaves it
+  (:func:`_coulomb_contact`, the stick-then-slip return mapping of quasi-static friction).
+
+Deciding stick or slip from the force of this tick rather than from the last tick's slip
+velocity matters when the tip pushes into the wall nearly along its stiff axis: there the tube's
+cross-compliance C_nt is many times its normal one, and a friction force of fixed ratio t against
+the slide changes the normal compliance to 1/k_e + C_nn - t C_nt, which vanishes for |t| well
+below mu. Such a slide is self-locking (no solution with F_n > 0), and near it a solve that
+imposed the slide finds a normal force far off the last tick's, from ticks whose joints are at
+rest. The stuck solve's system is the tube's compliance plus the wall's, positive definite, so
+it has one answer continuous in the joints, and at rest it is the last tick's.
 
 A tilt is solved exactly by the robot's frictionless contact BVP in a world frame rotated by
 -alpha (the robot pivots about the world origin, so rotating the world is rotating q2); the
-friction needs a tip force off the normal and is solved by :func:`_friction_contact`, Newton on
-(m0, F) with the exact tangents of one RK4 shot.
+friction needs a tip force off the normal and is solved by :func:`_shoot_contact`, Newton on
+(m0, F_n) or (m0, F_n, F_t) with the exact tangents of one RK4 shot.
 """
 import math
 from dataclasses import dataclass
@@ -23,11 +34,13 @@ from . import _kernels
 from .robot import MAX_ITERATIONS, ContactSolution, Robot, base_to_world
 from .validate import number
 
-#: Sliding speed (m/s) over which Coulomb friction ramps to mu F: 1 um/s, well below the
-#: 100-500 um/s of a peel, so the sliding tip sees the full mu F.
+#: Sliding speed (m/s) over which the friction of a tip given as sliding ramps to mu F: 1 um/s,
+#: well below the 100-500 um/s of a peel, so the sliding tip sees the full mu F.
 SLIP_SPEED = 1e-6
 MAX_FRICTION = 1.0
 MAX_TILT = 0.5          # rad
+#: Times the RK4 grid may follow the contact force (ctr_sim.robot.exposed_steps) in one solve.
+MAX_REGRIDS = 3
 
 
 @dataclass(frozen=True)
@@ -61,20 +74,39 @@ class Wall:
 
     def solve(self, robot: Robot, joints, time: float, warm_start=None,
               slip_velocity: float = 0.0) -> ContactSolution:
-        """The contact of ``robot`` at ``joints`` with this wall at ``time`` (world frame)."""
+        """The contact of ``robot`` at ``joints`` with this wall at ``time`` (world frame).
+
+        Parameters
+        ----------
+        warm_start : ContactSolution, optional
+            The last tick's contact. With friction it is also the contact's state: a tip that
+            was in contact sticks where that solution left it, or slides from there
+            (:func:`_coulomb_contact`).
+        slip_velocity : float
+            Without an in-contact ``warm_start``: the speed (m/s, along the surface) of a tip
+            known to be sliding, which feels mu F tanh(v / SLIP_SPEED) against it; 0 touches
+            down without friction.
+        """
         q1, q2, q3 = (float(v) for v in joints)
         alpha = self.normal_angle
         if self.is_plain:
             return robot.solve_contact(q1, q2, q3, self.wall_x, self.ke, warm_start=warm_start)
         rotated = _rotate(warm_start, -alpha)
-        if self.friction > 0.0 and abs(slip_velocity) > 0.0:
+        plate = (q1, q2 - alpha, q3, self.surface(time), self.ke)
+        if self.friction > 0.0 and _touching(rotated):
+            solution = _coulomb_contact(robot, *plate, self.friction, rotated)
+        elif self.friction > 0.0 and slip_velocity != 0.0:
             tangential = -self.friction * math.tanh(slip_velocity / SLIP_SPEED)
-            solution = _friction_contact(robot, q1, q2 - alpha, q3, self.surface(time),
-                                         self.ke, tangential, rotated)
+            solution = _friction_contact(robot, *plate, tangential, rotated)
         else:
-            solution = robot.solve_contact(q1, q2 - alpha, q3, self.surface(time), self.ke,
-                                           warm_start=rotated)
+            solution = robot.solve_contact(*plate, warm_start=rotated)
         return _rotate(solution, alpha)
+
+
+def _touching(solution) -> bool:
+    """A converged contact with the tip on the wall: a point the tip can stick to."""
+    return (solution is not None and solution.converged and solution.in_contact and
+            solution.force > 0.0)
 
 
 def _rotate(solution, angle):
@@ -89,51 +121,147 @@ def _rotate(solution, angle):
                            solution.iterations, solution.wall_displacement)
 
 
-def _friction_contact(robot, q1, q2, q3, wall_x, ke, tangential, warm_start, xtol=1e-13):
+def plate_force(solution) -> tuple[float, float]:
+    """(normal, tangential) force of the wall on the tip in the plate's frame, N.
+
+    The normal force pushes along -X, the tangential one along +Y, of the frame in which the
+    plate is X = const (``solution`` in that frame: for a tilted wall, rotated by -alpha).
+    """
+    fx, fy, _ = solution.wrench_base
+    q2 = solution.tip[2] - solution.tip_base[2]
+    c, s = math.cos(q2), math.sin(q2)
+    return -(c * fx - s * fy), s * fx + c * fy
+
+
+def _coulomb_contact(robot, q1, q2, q3, wall_x, ke, mu, previous):
+    """Stick-or-slip contact on the plate X = wall_x, ``previous`` the last tick's contact.
+
+    First the tip stuck at the Y of ``previous``: (m0, F_n, F_t) with zero tip moment, the tip
+    on the displaced plate and at that Y. Inside the cone that is the answer; outside, the tip
+    slides with F_t = mu F_n sign(F_t of the stuck solve) (the friction resists the way the
+    stuck force says the tip would go). A slide with no F_n > 0 is self-locking: the tip stays
+    stuck.
+    """
+    start = robot.solve_contact(q1, q2, q3, wall_x, ke, warm_start=previous)
+    if not start.converged or not start.in_contact:
+        return start
+    normal, tangential = plate_force(previous)
+    stuck = _shoot_contact(robot, q1, q2, q3, wall_x, ke,
+                           (previous.base_moment, normal, tangential), anchor=previous.tip[1])
+    if not stuck.converged:
+        return stuck
+    normal, tangential = plate_force(stuck)
+    if normal > 0.0 and abs(tangential) <= mu * normal:
+        return stuck
+    slide = _shoot_contact(robot, q1, q2, q3, wall_x, ke,
+                           (stuck.base_moment, max(normal, start.force)),
+                           ratio=math.copysign(mu, tangential))
+    if not slide.converged or slide.force > 0.0:
+        return slide
+    return stuck if normal > 0.0 else start
+
+
+def _friction_contact(robot, q1, q2, q3, wall_x, ke, tangential, warm_start):
     """Contact on the plate X = wall_x whose force on the tip is F (-1, tangential) (world).
 
     Newton on (m0, F): tip moment zero and X_tip = wall_x + F / ke, as the robot's BVP but
     with the friction's share of the force in the tip load.
     """
-    exposed, _, params, free = robot.exposed(q3)
-    free_world = base_to_world(q1, q2, free[1], free[2], free[0])
-    if free_world[0] <= wall_x:
-        return robot.solve_contact(q1, q2, q3, wall_x, ke)
     start = robot.solve_contact(q1, q2, q3, wall_x, ke, warm_start=warm_start)
     if not start.converged or not start.in_contact:
         return start
+    solution = _shoot_contact(robot, q1, q2, q3, wall_x, ke, (start.base_moment, start.force),
+                              ratio=tangential)
+    if solution.converged and solution.force <= 0.0:
+        return start
+    return solution
+
+
+def _basis(q2, ratio, anchor):
+    """Rows d(m0, fx, fy)/d(unknown): (m0, F_n) sliding at F_t = ratio F_n, or (m0, F_n, F_t)
+    stuck (``anchor`` given); the plate-frame force (-F_n, F_t) turned into the base frame."""
     c, s = math.cos(q2), math.sin(q2)
-    # base-frame tip force per newton of normal force: world (-1, tangential) rotated by -q2
-    direction = np.array([-c + s * tangential, s + c * tangential])
-    columns = np.array([[1.0, 0.0, 0.0], [0.0, direction[0], direction[1]]])
-    m0, force = start.base_moment, start.force
-    grid = robot.grid(exposed, force)
-    scale = exposed.length ** 2 / params[1]
+    normal, tangent = np.array([-c, s]), np.array([s, c])
+    if anchor is None:
+        return np.array([[1.0, 0.0, 0.0], [0.0, *(normal + ratio * tangent)]])
+    return np.array([[1.0, 0.0, 0.0], [0.0, *normal], [0.0, *tangent]])
+
+
+def _shoot_contact(robot, q1, q2, q3, wall_x, ke, guess, ratio=0.0, anchor=None):
+    """Newton on the tip-loaded tube: tip moment zero, X_tip = wall_x + F_n / ke and, when
+    ``anchor`` is given, Y_tip = anchor (stuck; unknowns m0, F_n, F_t), else F_t = ratio F_n
+    (sliding; unknowns m0, F_n). ``guess`` holds the unknowns' start values; the RK4 grid
+    follows the force as the robot's own contact solve does."""
+    exposed, _, params, _ = robot.exposed(q3)
+    basis = _basis(q2, ratio, anchor)
+    plate = _Plate(q1, q2, wall_x, ke, anchor, exposed.length ** 2 / params[1])
+    unknowns, tip, shots, grid = np.array(guess, dtype=float), None, 0, None
+    for _ in range(MAX_REGRIDS):
+        load = unknowns @ basis
+        needed = robot.grid(exposed, math.hypot(load[1], load[2]))
+        if needed is grid:
+            break
+        grid = needed
+        unknowns, tip, used, failure = _newton(grid, params, basis, plate, unknowns)
+        shots += used
+        if failure:
+            return _not_converged(failure, shots)
+    _, fx, fy = unknowns @ basis
+    how = "sliding" if anchor is None else "sticking"
+    world = base_to_world(q1, q2, tip[1], tip[2], tip[0])
+    return ContactSolution(True, f"in contact ({how}, Coulomb friction)", True,
+                           float(unknowns[1]), world, (tip[1], tip[2], tip[0]),
+                           (float(fx), float(fy), 0.0), float(unknowns[0]), shots,
+                           float(unknowns[1]) / ke)
+
+
+@dataclass(frozen=True)
+class _Plate:
+    """The conditions of :func:`_newton`: joints q1, q2, the plate X = wall_x on its spring ke,
+    the stick point's Y (None: sliding) and the tip-moment scale S^2 / EI (to metres)."""
+
+    q1: float
+    q2: float
+    wall_x: float
+    ke: float
+    anchor: float | None
+    moment_scale: float
+
+    def residual(self, tip, tangents, normal_force):
+        """(residuals in m, their Jacobian in the unknowns) of one shot."""
+        c, s = math.cos(self.q2), math.sin(self.q2)
+        x = self.q1 + tip[1]
+        residual = [tip[3] * self.moment_scale, x * c - tip[2] * s - self.wall_x -
+                    normal_force / self.ke]
+        jacobian = [tangents[:, 3] * self.moment_scale, tangents[:, 1] * c - tangents[:, 2] * s]
+        jacobian[1][1] -= 1.0 / self.ke
+        if self.anchor is not None:
+            residual.append(x * s + tip[2] * c - self.anchor)
+            jacobian.append(tangents[:, 1] * s + tangents[:, 2] * c)
+        return np.array(residual), np.array(jacobian)
+
+
+def _newton(grid, params, basis, plate, unknowns, xtol=1e-13):
+    """Newton on one grid: (unknowns, tip state, shots, None or why it failed)."""
+    count = len(basis)
+    tip = None
     for shots in range(1, MAX_ITERATIONS + 1):
-        tip = _kernels.shoot(grid, params, m0, force * direction[0], force * direction[1],
-                             columns, 2, np.empty((0, _kernels.STATE)))
-        residual = np.array([tip[3] * scale,
-                             (q1 + tip[1]) * c - tip[2] * s - wall_x - force / ke])
-        jacobian = np.array([[tip[7] * scale, tip[11] * scale],
-                             [tip[5] * c - tip[6] * s, tip[9] * c - tip[10] * s - 1.0 / ke]])
+        tip = _kernels.shoot(grid, params, *(unknowns @ basis), basis, count,
+                             np.empty((0, _kernels.STATE)))
+        tangents = tip[_kernels.STATE:_kernels.STATE * (count + 1)].reshape(count,
+                                                                            _kernels.STATE)
+        residual, jacobian = plate.residual(tip, tangents, unknowns[1])
         try:
             step = np.linalg.solve(jacobian, -residual)
         except np.linalg.LinAlgError:
-            return _not_converged("friction contact: singular Newton system", shots)
-        m0, force = m0 + step[0], force + step[1]
-        if abs(step[1]) / ke + abs(step[0]) * abs(tip[5]) <= xtol:
-            break
-    else:
-        return _not_converged("friction contact did not converge", shots)
-    if not (math.isfinite(m0) and math.isfinite(force)):
-        return _not_converged("friction contact: non-finite Newton step", shots)
-    if force <= 0.0:
-        return start
-    fx, fy = force * direction
-    world = base_to_world(q1, q2, tip[1], tip[2], tip[0])
-    return ContactSolution(True, "in contact (sliding, Coulomb friction)", True, float(force),
-                           world, (tip[1], tip[2], tip[0]), (fx, fy, 0.0), float(m0), shots,
-                           float(force) / ke)
+            return unknowns, tip, shots, "friction contact: singular Newton system"
+        unknowns = unknowns + step
+        if not np.all(np.isfinite(unknowns)):
+            return unknowns, tip, shots, "friction contact: non-finite Newton step"
+        # the step's size as a tip displacement, m
+        if np.max(np.abs(jacobian[1:]) @ np.abs(step)) <= xtol:
+            return unknowns, tip, shots, None
+    return unknowns, tip, MAX_ITERATIONS, "friction contact did not converge"
 
 
 def _not_converged(message, shots):
