@@ -19,5 +19,6 @@ setup(
     license="Apache-2.0",
     entry_points={"console_scripts": [
         "ctr_viewer = ctr_bringup.viewer_node:main",
-        "ctr_estimator_controller = ctr_bringup.composed:main"]},
+        "ctr_estimator_controller = ctr_bringup.composed:main",
+        "ctr_control_loop = ctr_bringup.control_loop:main"]},
 )

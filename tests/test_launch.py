@@ -85,7 +85,8 @@ def test_launch_refuses_bad_arguments(tmp_path):
     for extra, field in ((["no-such-scenario"], "scenario"),
                          (["case1-soft-a", "--duration", "-1"], "--duration"),
                          (["case1-soft-a", "--domain-id", "999"], "--domain-id"),
-                         (["case1-soft-a", "--record", str(tmp_path)], "--record")):
+                         (["case1-soft-a", "--record", str(tmp_path)], "--record"),
+                         (["case1-soft-a", "--lockstep", "--compose", "loop"], "--compose")):
         run = subprocess.run(launch + extra, capture_output=True, text=True, timeout=60)
         assert run.returncode == 2, run.stderr
         assert field in run.stderr and run.stderr.count("\n") == 1, run.stderr
@@ -108,6 +109,35 @@ def test_composed_estimator_and_controller_reproduce_ctr_sim_run(tmp_path):
     for key in ("max_force_error", "contact_time", "max_true_force", "rms_position_error"):
         assert report[key] == pytest.approx(offline[key], rel=1e-6, abs=1e-12), key
     assert "[estimator+controller]" in run.stderr
+
+
+def test_the_composed_loop_answers_every_tick_in_it_and_equals_ctr_sim_run(tmp_path):
+    """--compose loop: simulator, estimator and controller in one process, one pass per tick
+    in real time. No tick waits for the middleware, so each is answered before the next and the
+    run equals ctr sim run (the simulated robot steps per tick, whatever the wall clock did);
+    the recorder still gets every message."""
+    duration = 1.0
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "launch.py"), "case1-soft-a", "--realtime",
+         "--compose", "loop", "--duration", str(duration), "--json", "--record",
+         str(tmp_path / "bag"), "--domain-id", str(fresh_domain_id()),
+         "--run-dir", str(tmp_path / "run")],
+        capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr[-3000:]
+    report = json.loads(run.stdout)
+    assert set(report["nodes"]) == {"simulator+estimator+controller"}
+    assert report["completed"] and report["deaths"] == []
+    timing = report["timing"]
+    assert timing["ticks"] == 1000 and timing["setpoints"] == 1000
+    assert timing["missed_unanswered"] == 0 and timing["late"] == 0
+    offline = run_scenario("case1-soft-a", duration).summary
+    assert report["steps"] == offline["steps"]
+    for key in ("max_force_error", "rms_force_error", "contact_time", "max_true_force",
+                "max_position_error"):
+        assert report[key] == pytest.approx(offline[key], rel=1e-6, abs=1e-12), key
+    for name in PER_TICK:
+        assert report["topics"][name]["recorded"] == report["topics"][name]["published"] == \
+            1000, name
 
 
 def test_launch_with_a_slow_noisy_tracker_reports_the_uncertainty(tmp_path):

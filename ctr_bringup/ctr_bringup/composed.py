@@ -1,15 +1,23 @@
-"""The estimator and the controller composed in one process: sensing and control without a hop.
+"""Loop nodes composed in one process: the hand-over between them by call, not by a hop.
 
-On a 2-core machine the real-time loop is bound by the middleware's CPU time: each message a
-Python node takes or sends costs ~100 us, and the loop's critical path is three hops (simulator
--> estimator -> controller -> simulator). Composed, the two nodes share one executor and one
-set of subscriptions: each joint reading is taken once and handed to the controller, then to
-the estimator (tip poses go to the estimator alone), and the estimate the estimator publishes is
-handed to the controller directly (it still goes out on ``/ctr/wrench_estimate`` for whoever
-listens). The loop is then two hops; every node keeps its own parameters, topics, services and logs.
+On this 2-core machine a Python node pays ~100-150 us of CPU for each message it takes (the
+middleware's receive thread and the wake-up of the executor), and the loop's critical path is
+three hops (simulator -> estimator -> controller -> simulator). Composed, nodes share a process
+and each in-process input (``ctr_graph.topics.COMPOSED_INPUTS``) is handed over by call, right
+after it went out on its topic for whoever else listens. Every node keeps its own parameters,
+topics, services and logs.
+
+``sensing`` (:class:`SensingAndControl`, ``ctr launch --compose``): the estimator and the
+controller. Each joint reading is taken once and handed to the controller, then to the estimator
+(tip poses go to the estimator alone); the estimate goes to the controller. Two hops remain.
+
+``loop`` (``ctr_bringup.control_loop.ControlLoop``, ``ctr launch --compose loop``): all
+three, as ros2_control runs hardware and controllers: the simulator's metronome thread measures,
+estimates, controls and applies the setpoint in one pass, with no middleware on the critical
+path. Real time only.
 
 ``ctr_estimator_controller --ros-args --params-file estimator.yaml --params-file controller.yaml``
-(``ctr launch --compose`` starts it so).
+and ``ctr_control_loop`` with the three files (``ctr launch`` starts them so).
 """
 from __future__ import annotations
 
@@ -26,32 +34,16 @@ class Tee:
         self.publisher.publish(data)
         self.deliver(data)
 
-    def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
+    def __getattr__(self, name):
+        return getattr(self.publisher, name)
 
 
-class SensingAndControl:
-    """An :class:`EstimatorNode` and a :class:`ControllerNode` wired to each other."""
+class Composition:
+    """Nodes in one process, spun by one executor (``ctr_graph.runtime.spin``: ``nodes``)."""
 
-    NODE_NAME = "estimator+controller"
-
-    def __init__(self, **kwargs):
-        from ctr_controller.controller_node import ControllerNode
-        from ctr_estimator.estimator_node import EstimatorNode
-
-        self.estimator = EstimatorNode(**kwargs)
-        self.controller = ControllerNode(subscribe_inputs=False, context=self.estimator.context,
-                                         **{k: v for k, v in kwargs.items() if k != "context"})
-        self.nodes = (self.estimator, self.controller)
-        self.context = self.estimator.context
-        # the controller first: a tick's joint reading must be there when its estimate arrives
-        first = {topics.JOINT_STATES: self.controller.on_joints}
-        for subscription in self.estimator.subscriptions:
-            if subscription.topic_name in first:
-                subscription.callback = _both(first[subscription.topic_name],
-                                              subscription.callback)
-        self.estimator.estimate_pub = Tee(self.estimator.estimate_pub,
-                                          self.controller.on_estimate)
+    def __init__(self, nodes):
+        self.nodes = tuple(nodes)
+        self.context = self.nodes[0].context
 
     @property
     def done(self) -> bool:
@@ -66,11 +58,34 @@ class SensingAndControl:
             node.close()
 
 
-def _both(first, second):
+def both(first, second):
+    """One callback that calls ``first``, then ``second``."""
     def call(data):
         first(data)
         second(data)
     return call
+
+
+class SensingAndControl(Composition):
+    """An :class:`EstimatorNode` and a :class:`ControllerNode` wired to each other."""
+
+    NODE_NAME = "estimator+controller"
+
+    def __init__(self, **kwargs):
+        from ctr_controller.controller_node import ControllerNode
+        from ctr_estimator.estimator_node import EstimatorNode
+
+        estimator = EstimatorNode(**kwargs)
+        controller = ControllerNode(subscribe_inputs=False, context=estimator.context,
+                                    **{k: v for k, v in kwargs.items() if k != "context"})
+        super().__init__((estimator, controller))
+        # the controller first: a tick's joint reading must be there when its estimate arrives
+        first = {topics.JOINT_STATES: controller.on_joints}
+        for subscription in estimator.subscriptions:
+            if subscription.topic_name in first:
+                subscription.callback = both(first[subscription.topic_name],
+                                              subscription.callback)
+        estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate)
 
 
 def main(args=None):

@@ -31,12 +31,21 @@ FRESH_DOMAINS = range(101, 233)
 #: Ticks between two Cramer-Rao bounds of a real-time estimator (each costs an RK4 shot, as much
 #: as the estimate: at 1 kHz on 2 cores the loop would not keep its rate).
 REALTIME_BOUND_EVERY = 20
-#: The process of the estimator and the controller composed (``ctr launch --compose``).
-COMPOSED = "estimator+controller"
+#: The nodes of each composition (``ctr launch --compose NAME``, ``ctr_bringup.composed``); the
+#: process is named after them ("estimator+controller").
+COMPOSITIONS = {"sensing": ("estimator", "controller"),
+                "loop": ("simulator", "estimator", "controller")}
 NODE_EXECUTABLES = {"simulator": ("ctr_simulator", "ctr_sim.simulator_node"),
                     "estimator": ("ctr_estimator", "ctr_estimator.estimator_node"),
                     "controller": ("ctr_controller", "ctr_controller.controller_node"),
-                    COMPOSED: ("ctr_estimator_controller", "ctr_bringup.composed")}
+                    "estimator+controller": ("ctr_estimator_controller", "ctr_bringup.composed"),
+                    "simulator+estimator+controller": ("ctr_control_loop",
+                                                       "ctr_bringup.control_loop")}
+
+
+def composed_process(composition: str) -> str:
+    """The name of the process of ``composition`` (a key of :data:`COMPOSITIONS`)."""
+    return "+".join(COMPOSITIONS[composition])
 
 
 # ------------------------------------------------------------------------------ set-up
@@ -77,11 +86,12 @@ def config_parameters(name: str, config_dir=CONFIG_DIR) -> dict:
 
 
 def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True,
-                    composed=False):
+                    composition=None):
     """Per-node ROS parameters for ``scenario`` (and the files they point to, in ``run_dir``).
 
     ``recording``: a recorder subscribes to every topic; ``monitored``: the launcher's monitor
-    listens to the loop timing. The simulator starts when all these subscriptions are there.
+    listens to the loop timing; ``composition``: a key of :data:`COMPOSITIONS` (nodes in one
+    process). The simulator starts when all these subscriptions are there.
     Returns {node name: parameter dict}: the node's file in :data:`CONFIG_DIR`, then what the
     scenario decides on top (the simulator gets the plant physics, the estimator the PRB file and
     method, the controller the scenario itself, written out with absolute paths).
@@ -104,7 +114,7 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
     _dump_yaml(scenario_file, data)
 
     lockstep = mode == "lockstep"
-    subscriptions = topics.required_subscriptions(mode, recording, monitored, composed)
+    subscriptions = topics.required_subscriptions(mode, recording, monitored, composition)
     limits = [float(v) for v in scenario.joint_limits.ravel()]
     simulator = {
         "tube_file": str(plant_tube_file), "wall_x": float(scenario.wall_x),
@@ -163,7 +173,7 @@ def write_parameter_files(parameters, run_dir, run_id: str = "", suffix: str = "
 def node_command(name, params_file, extra_parameters=(), run_id: str = ""):
     """argv that starts node ``name`` of run ``run_id`` (in its namespace: the run's identity,
     ``ctr_graph.topics.run_namespace``) with its parameter file (or files, for
-    :data:`COMPOSED`), by the venv's console script."""
+    a composed process), by the venv's console script."""
     script, module = NODE_EXECUTABLES[name]
     executable = Path(sys.executable).parent / script
     argv = [str(executable)] if executable.exists() else [sys.executable, "-m", module]

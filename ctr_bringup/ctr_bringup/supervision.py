@@ -17,7 +17,8 @@ from ctr_sim.validate import InputError
 from . import evaluation
 from .launcher_split import local_nodes, run_identity
 from .parameters import (
-    COMPOSED,
+    COMPOSITIONS,
+    composed_process,
     fresh_domain_id,
     node_command,
     node_parameters,
@@ -41,8 +42,6 @@ DEFAULT_RT_PRIORITY = 20
 #: s a launch looks for another graph on its domain before it starts (the graph's participants
 #: announce every 0.25 s with the fast-discovery profile: seen within ~0.3 s on an idle machine).
 DISCOVERY_WAIT = 2.0
-#: The nodes the composed process runs (``--compose``), each with its own parameter file.
-COMPOSED_NODES = ("estimator", "controller")
 #: A real-time run keeps its rate when it ticks at >= RATE_OK_FRACTION of the asked rate and
 #: misses at most MISSED_OK_FRACTION of its ticks (``rate_ok`` in the report).
 RATE_OK_FRACTION = 0.99
@@ -133,21 +132,27 @@ class Launch:
         # another graph on its domain within DISCOVERY_WAIT
         self.env.update(fast_discovery_env(self.env))
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET" if split else "LOCALHOST")
-        composed = getattr(args, "compose", False) and \
-            set(COMPOSED_NODES) <= set(self.local)
+        composition = getattr(args, "compose", None)
+        composed = COMPOSITIONS[composition] if composition else ()
+        if not set(composed) <= set(self.local):
+            raise InputError(f"--compose {composition}: needs the nodes {', '.join(composed)} "
+                             f"here (--nodes {','.join(self.local)})")
+        if composition == "loop" and args.mode != "realtime":
+            raise InputError("--compose loop: real time only (with --lockstep: --compose "
+                             "sensing, or separate nodes)")
         parameters = node_parameters(scenario, args.mode, self.duration, run_dir,
-                                     args.record is not None, composed=composed)
+                                     args.record is not None, composition=composition)
         self.stats_files = {name: [Path(p["stats_file"])] for name, p in parameters.items()}
         self.truth_file = Path(parameters["simulator"]["truth_log"])
         self.status_files = [Path(parameters["controller"]["status_log"])]
         files = write_parameter_files(parameters, run_dir, self.run_id)
         self.nodes = {name: Process(name, node_command(name, files[name], run_id=self.run_id),
                                     self.env, output)
-                      for name in self.local if not (composed and name in COMPOSED_NODES)}
+                      for name in self.local if name not in composed}
         if composed:
-            self.nodes[COMPOSED] = Process(COMPOSED, node_command(
-                COMPOSED, [files[n] for n in COMPOSED_NODES], run_id=self.run_id),
-                self.env, output)
+            name = composed_process(composition)
+            self.nodes[name] = Process(name, node_command(
+                name, [files[n] for n in composed], run_id=self.run_id), self.env, output)
         self.recorder = None
         if args.record is not None:
             argv = [str(Path(sys.executable).parent / "ctr"), "bag", "record", "-o", args.record,
@@ -213,7 +218,7 @@ class Launch:
         self.interrupted = True
 
     def _supervise(self, started):
-        simulator = self.nodes.get("simulator")
+        simulator = self.nodes.get("simulator") or self.nodes.get(composed_process("loop"))
         while True:
             if self.interrupted:
                 self.say("stopping (signal)")
@@ -268,9 +273,11 @@ class Launch:
         self._write_pids()
 
     def _stop_all(self):
-        for name in ("simulator", COMPOSED, "controller", "estimator"):
-            if name in self.nodes:
-                self.nodes[name].stop()
+        # the simulator first (nothing ticks into a graph going away), the estimator last
+        order = ("simulator", "controller", "estimator")
+        for process in sorted(self.nodes.values(),
+                              key=lambda p: min(map(order.index, p.name.split("+")))):
+            process.stop()
         if self.recorder is not None:
             time.sleep(0.1)
             self.recorder.stop(RECORDER_STOP_TIMEOUT)

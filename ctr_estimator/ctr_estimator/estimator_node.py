@@ -53,7 +53,10 @@ class EstimatorNode(Node):
 
     NODE_NAME = "estimator"
 
-    def __init__(self, **kwargs):
+    def __init__(self, subscribe_inputs=True, **kwargs):
+        """``subscribe_inputs`` False: joint states and tip poses come by call (``on_joints``,
+        ``on_pose``) from a simulator in the same process (``ctr_bringup.control_loop``).
+        ``kwargs`` go to ``Node``."""
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
         declare = lambda *a, **k: runtime.declare(self, *a, **k)  # noqa: E731
         prb_file = declare("prb_file", "", "PRB model YAML (ctr prb fit -o)")
@@ -90,9 +93,11 @@ class EstimatorNode(Node):
         self.deflection_pub = runtime.ListenedPublisher(
             self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream), always)
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
-                                 raw=True)
-        self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream, raw=True)
+        if subscribe_inputs:
+            self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
+                                     raw=True)
+            self.create_subscription(PoseStamped, topics.TIP_POSE, self.on_pose, stream,
+                                     raw=True)
         self.create_service(Trigger, "~/rezero", self.on_rezero)
         self.joint_wire = wire.joint_state_layout(topics.run_of(self.get_namespace()))
         self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)

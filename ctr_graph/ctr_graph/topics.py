@@ -104,8 +104,14 @@ LOOP_OUTPUTS = (WRENCH_ESTIMATE, JOINT_SETPOINT, CONTROLLER_STATUS)
 #: Every topic of a run: what the nodes publish and what users send in (recorded by --record).
 GRAPH_TOPICS = tuple(dict.fromkeys(
     [topic for name in NODE_NAMES for topic in PUBLISHES[name]] + [REFERENCE, "/rosout"]))
-#: What a controller composed with the estimator gets from it in-process, not from the graph.
-COMPOSED_INPUTS = (JOINT_STATES, WRENCH_ESTIMATE)
+#: The compositions of loop nodes in one process (``ctr launch --compose NAME``,
+#: ``ctr_bringup.composed``) and what each node there gets in-process, not from the graph:
+#: ``sensing`` the estimator and the controller (the estimator takes the joint states and
+#: hands them on); ``loop`` all three, one real-time thread from measurement to setpoint.
+COMPOSED_INPUTS = {
+    "sensing": {"controller": (JOINT_STATES, WRENCH_ESTIMATE)},
+    "loop": {"simulator": (JOINT_SETPOINT,), "estimator": (TIP_POSE, JOINT_STATES),
+             "controller": (JOINT_STATES, WRENCH_ESTIMATE)}}
 #: Slow topics the launcher's monitor listens to.
 MONITORED = (LOOP_TIMING, CONTACT_TIME)
 
@@ -135,18 +141,18 @@ def is_foreign(namespace: str, own_namespace: str) -> bool:
 
 
 def required_subscriptions(mode: str, recording: bool, monitored: bool,
-                           composed: bool = False) -> dict:
+                           composition: str | None = None) -> dict:
     """{topic: subscriptions} that must be matched before a run starts, from the wiring.
 
     ``recording``: a recorder subscribes to every published topic; ``monitored``: the launcher
-    listens to :data:`MONITORED`; ``composed``: the controller shares the estimator's process
-    and takes :data:`COMPOSED_INPUTS` from it (``ctr_bringup.composed``), not from the graph.
+    listens to :data:`MONITORED`; ``composition``: nodes share a process and take
+    :data:`COMPOSED_INPUTS` from each other there, not from the graph.
     """
+    in_process = COMPOSED_INPUTS[composition] if composition else {}
     counts = {topic: 0 for name in NODE_NAMES for topic in PUBLISHES[name]}
     for name in NODE_NAMES:
         for topic in SUBSCRIBES[name]:
-            if topic in counts and not (composed and name == "controller" and
-                                        topic in COMPOSED_INPUTS):
+            if topic in counts and topic not in in_process.get(name, ()):
                 counts[topic] += 1
     if check_mode(mode) == "lockstep":
         counts[CLOCK] += len(SIM_TIME_NODES)

@@ -8,15 +8,12 @@ a lost sample goes out as the last frame again, ``ctr_graph.pairing.TrackerSched
 evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and
 ``/clock``; the tube shape at ``shape_rate`` and the loop timing at 10 Hz.
 
-Modes (parameter ``mode``):
-
-``realtime``  a metronome thread ticks at ``rate`` on absolute wall-clock deadlines (no drift;
-              a deadline missed by whole periods skips them and counts them as missed);
-              whatever setpoint arrived last is applied.
-``lockstep``  the next tick happens when the setpoint answering this tick arrives (its stamp is
-              this tick's stamp), so a run is deterministic and equals ``ctr sim run``. With no
-              answer in ``lockstep_timeout`` s (wall time) it ticks on, joints held, and says so
-              (no longer deterministic); ``LOCKSTEP_GIVE_UP`` such ticks in a row end the run.
+Modes (parameter ``mode``): ``realtime``: a metronome thread ticks at ``rate`` on absolute
+wall-clock deadlines (no drift; a deadline missed by whole periods skips them and counts them as
+missed) and applies whatever setpoint arrived last. ``lockstep``: the next tick happens when the
+setpoint answering this tick (its stamp is this tick's) arrives, so a run is deterministic and
+equals ``ctr sim run``; with no answer in ``lockstep_timeout`` s (wall time) it ticks on, joints
+held, and says so; ``LOCKSTEP_GIVE_UP`` such ticks in a row end the run.
 
 The run starts when every count in ``required_subscriptions`` / ``required_publishers``
 ("topic=count") is met, so no tick goes unheard, and ends (exit code 0) after ``duration`` s of
@@ -57,7 +54,8 @@ class SimulatorNode(Node):
 
     NODE_NAME = "simulator"
 
-    def __init__(self, **kwargs):
+    def __init__(self, subscribe_inputs=True, **kwargs):
+        """``subscribe_inputs`` False: setpoints come by call (``ctr_bringup.control_loop``)."""
         super().__init__(self.NODE_NAME, namespace=topics.NAMESPACE, **kwargs)
         self.exit_code = 0
         self.done = False           # stop spinning (the duration was reached, or closing)
@@ -87,8 +85,8 @@ class SimulatorNode(Node):
         self.shape_pub = self.create_publisher(Path, topics.TUBE_SHAPE, topics.command_qos())
         self.timing_pub = self.create_publisher(LoopTiming, topics.LOOP_TIMING,
                                                 topics.command_qos())
-        self.setpoint_sub = self.create_subscription(JointState, topics.JOINT_SETPOINT,
-                                                     self.on_setpoint, stream, raw=True)
+        self.setpoint_sub = None if not subscribe_inputs else self.create_subscription(
+            JointState, topics.JOINT_SETPOINT, self.on_setpoint, stream, raw=True)
         # per-tick messages go out as CDR bytes (ctr_graph.wire): a fraction of rclpy's cost
         self.run_id = topics.run_of(self.get_namespace())
         self.joint_wire = wire.joint_state_layout(self.run_id)
@@ -116,7 +114,9 @@ class SimulatorNode(Node):
         self.truth = rowlog.RowLog(rowlog.TRUTH_LOG, self.truth_file)
         self._warm_up()
         self.tick_timer = None
-        self.lock = threading.Lock()    # the metronome thread and the callbacks share the plant
+        # the metronome thread and the callbacks share the plant; an answer may come by call
+        # within a tick (ctr_bringup.control_loop)
+        self.lock = threading.RLock()
         self.metronome = None
         self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
@@ -125,7 +125,8 @@ class SimulatorNode(Node):
             own_publishers={topics.JOINT_STATES: self.joint_pub, topics.TIP_POSE: self.pose_pub,
                             topics.TRUE_WRENCH: self.wrench_pub,
                             topics.TRUE_TIP_POSE: self.true_pose_pub, topics.CLOCK: self.clock_pub},
-            own_subscriptions={topics.JOINT_SETPOINT: self.setpoint_sub})
+            own_subscriptions={topics.JOINT_SETPOINT: self.setpoint_sub}
+            if subscribe_inputs else {})
         self.diagnostics = diagnostics.NodeDiagnostics(self, lambda: diagnostics.Snapshot(
             "running" if self.start_timer is None and not self.awaiting_first_answer else
             "waiting for the graph", self.tick + 1, self.rate if self.mode == "realtime" else None,
@@ -189,8 +190,7 @@ class SimulatorNode(Node):
 
     def _warm_up(self):
         """Run once what would stall the first touch and reports (kernels loading)."""
-        joints = self.plant.state.joints
-        robot = self.plant.robot
+        joints, robot = self.plant.state.joints, self.plant.robot
         robot.solve_contact(*joints, robot.free_tip(*joints)[0] - 1e-6, self.ke)
         if self._shape_every is not None:
             robot.shape(*joints, (-1e-4, 0.0, 0.0), self.shape_points)
@@ -205,16 +205,17 @@ class SimulatorNode(Node):
         self.start_timer = None
         self.started_wall = time.perf_counter()
         self._timing_mark = (self.started_wall, 0)
-        self._publish_tick()
         # Tick 0 is answered before the clock starts: then every node is up and spinning and
-        # every link matched, and no real-time tick goes unheard while they start.
-        self.awaiting_first_answer = self.gate.waits_for(topics.JOINT_SETPOINT)
+        # every link matched, and no real-time tick goes unheard while they start. The answer
+        # may come within the publish (a controller in this process).
+        awaiting = self.awaiting_first_answer = self.gate.waits_for(topics.JOINT_SETPOINT)
         self.get_logger().info("graph connected" + (": waiting for the answer to tick 0"
-                                                    if self.awaiting_first_answer else ""))
+                                                    if awaiting else ""))
         self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4),
                                             self._watchdog)
         self.create_timer(TIMING_PERIOD, self._publish_timing)
-        if not self.awaiting_first_answer:
+        self._publish_tick()
+        if not awaiting:
             self._start_clock()
 
     def _start_clock(self):
@@ -277,10 +278,10 @@ class SimulatorNode(Node):
                             self.pose_wire.pack(*wire.split_time(state.tracked_time), x, y,
                                                 *wire.planar_orientation(theta))
                             if frame else None)
-        self._publish_measurement()
         now = time.perf_counter()
         self._last_publish_wall = now
         self.outstanding[self.tick] = now
+        self._publish_measurement()
         # evaluation only, after the measurements: the loop does not wait for these
         self.wrench_pub.publish(self.wrench_wire.pack(sec, nanosec, -float(state.force), 0.0,
                                                       0.0))  # the wall pushes the tip to -X
@@ -385,8 +386,7 @@ class SimulatorNode(Node):
     def _overruns(self):
         return self.metronome.overruns if self.metronome else 0
 
-    def _missed(self):
-        """Ticks never answered, and periods the simulator itself was late for."""
+    def _missed(self):   # ticks never answered, and periods the simulator itself was late for
         return self.counts["missed_unanswered"] + self._overruns()
 
     def _publish_timing(self):

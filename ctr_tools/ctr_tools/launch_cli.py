@@ -58,9 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-id", default=None, metavar="ID",
                         help="identity of the run, given to every node (default: a fresh one; "
                              "required with --nodes)")
-    parser.add_argument("--compose", action="store_true",
-                        help="run the estimator and the controller in one process (one hop less "
-                             "in the loop, a third less middleware CPU; a death ends the run)")
+    parser.add_argument("--compose", nargs="?", const="sensing", choices=("sensing", "loop"),
+                        default=None, metavar="{sensing,loop}",
+                        help="nodes in one process, their inputs handed over by call (a death "
+                             "ends the run): 'sensing' (the default) the estimator and the "
+                             "controller, one hop less; 'loop' all three, one real-time pass per "
+                             "tick with no middleware in the loop (real time only)")
     parser.add_argument("--respawn", action="store_true",
                         help="restart a dead estimator or controller instead of stopping "
                              f"(at most {MAX_RESTARTS} times each)")
