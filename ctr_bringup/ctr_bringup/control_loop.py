@@ -6,6 +6,8 @@ simulator.yaml --params-file estimator.yaml --params-file controller.yaml`` (``c
 """
 from __future__ import annotations
 
+import os
+
 from ctr_graph import runtime
 from ctr_graph.errors import GraphInputError
 
@@ -57,7 +59,13 @@ def _locked(lock, callback):
     return call
 
 
+#: The middleware sends the loop's messages from a thread of its own (Fast DDS asynchronous
+#: publication), so a publish on the real-time thread only hands its message over.
+PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
+
+
 def main(args=None):
+    os.environ.setdefault(*PUBLICATION_MODE)   # before the middleware starts; a user's wins
     return runtime.run_node(ControlLoop, args)
 
 

@@ -11,6 +11,9 @@
   message (latency of one hop; CPU time of one publish plus one take, executor included).
 - The same loop with the estimator and the controller composed in one process (``--compose``).
 - Case 2 (``case2-soft``: q3 moves) the same way, with the recorder on: rate, p99, missed.
+- The loop composed in one process (``--compose loop``), case 1 and case 2 for 60 s each (3 s
+  with ``quick``) with the recorder on: rate, p50/p99/max latency, missed cycles, the loop
+  process's CPU time per tick, and whether the bag got every message.
 - The lockstep graph: ticks per second of wall time, and how closely it reproduces
   ``ctr sim run`` (relative difference of the max force error).
 """
@@ -60,6 +63,30 @@ def _composed_figures(timing, run_dir):
             "graph_composed_missed_cycles": timing["missed_cycles"],
             "graph_composed_cpu_us_per_tick": sum(
                 s["cpu_time_running_s"] for s in stats.values()) / ticks * 1e6}
+
+
+#: s of each composed-loop run: the real-time goal is 0 missed cycles over a minute, recorded.
+LOOP_DURATION = 60.0
+
+
+def _loop_figures(name, scenario, duration, tmp):
+    """The loop composed in one process (``--compose loop``), recorded, as ``graph_loop_*``."""
+    report = _launch("realtime", duration, tmp / f"loop-{name}", scenario, "--compose", "loop",
+                     "--record", str(tmp / f"loop-{name}-bag"))
+    timing = report["timing"]
+    stats = json.loads((tmp / f"loop-{name}" / "simulator.json").read_text())
+    per_tick = [entry for entry in report["topics"].values() if entry["published"] is not None]
+    prefix = f"graph_loop_{name}_"
+    return {prefix + "rate_hz": timing["rate"],
+            prefix + "latency_p50_ms": timing["latency_p50"] * 1e3,
+            prefix + "latency_p99_ms": timing["latency_p99"] * 1e3,
+            prefix + "latency_max_ms": timing["latency_max"] * 1e3,
+            prefix + "missed_cycles": timing["missed_cycles"],
+            prefix + "late_cycles": timing["late"],
+            prefix + "ticks": timing["ticks"],
+            prefix + "cpu_us_per_tick": stats["cpu_time_running_s"] / timing["ticks"] * 1e6,
+            prefix + "messages_not_recorded": sum(entry["published"] - (entry["recorded"] or 0)
+                                                  for entry in per_tick)}
 
 
 def _compute_baseline(ticks):
@@ -186,6 +213,9 @@ def run(quick=False):
         figures.update({"graph_case2_rate_hz": case2["rate"],
                         "graph_case2_latency_p99_ms": case2["latency_p99"] * 1e3,
                         "graph_case2_missed_cycles": case2["missed_cycles"]})
+        for name, scenario in (("case1", SCENARIO), ("case2", CASE2_SCENARIO)):
+            figures.update(_loop_figures(name, scenario, 3.0 if quick else LOOP_DURATION,
+                                         Path(tmp)))
         lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
         started = time.perf_counter()
         lockstep = _launch("lockstep", lockstep_duration, Path(tmp) / "lockstep")

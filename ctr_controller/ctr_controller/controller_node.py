@@ -114,9 +114,9 @@ class ControllerNode(Node):
                                  names={"phase": PHASES, "limits": LIMITS,
                                         "architecture": ARCHITECTURES})
 
-        stream = topics.stream_qos(self.mode)
-        self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, stream)
-        self.status_pub = runtime.Viewed(self, ControllerStatus, topics.CONTROLLER_STATUS, stream,
+        stream, out = topics.stream_qos(self.mode), topics.publisher_qos(self.mode)
+        self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, out)
+        self.status_pub = runtime.Viewed(self, ControllerStatus, topics.CONTROLLER_STATUS, out,
                                          always=self.mode == "lockstep")
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         self.estimate_sub = None

@@ -85,13 +85,13 @@ class EstimatorNode(Node):
         self.bad_input = runtime.BadInputGuard(self, self.counts)
         self.busy = 0.0                             # s spent estimating
 
-        stream = topics.stream_qos(self.mode)
-        self.estimate_pub = runtime.Viewed(self, WrenchEstimate, topics.WRENCH_ESTIMATE, stream)
+        stream, out = topics.stream_qos(self.mode), topics.publisher_qos(self.mode)
+        self.estimate_pub = runtime.Viewed(self, WrenchEstimate, topics.WRENCH_ESTIMATE, out)
         always = self.mode == "lockstep"   # readers there need the whole history
         self.wrench_pub = runtime.ListenedPublisher(
-            self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, stream), always)
+            self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, out), always)
         self.deflection_pub = runtime.ListenedPublisher(
-            self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, stream), always)
+            self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, out), always)
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         if subscribe_inputs:
             self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,

@@ -58,6 +58,9 @@ WALL_FRAME = "wall"            # on the wall's free surface (world X = wall_x), 
 JOINT_NAMES = ("q1", "q2", "q3")  # m, rad, m
 MODES = ("realtime", "lockstep")
 LOCKSTEP_DEPTH = 100
+#: Messages a real-time publisher keeps for sending (``publisher_qos``): 0.1 s at 1 kHz, so a
+#: sender that stalls that long loses none; its readers keep one.
+PUBLISHER_DEPTH = 100
 
 #: The graph's wiring, the one definition the nodes' start gate, the launcher, the recorder and the
 #: tests read: what each node (namespace /ctr) publishes and subscribes to.
@@ -179,6 +182,15 @@ def stream_qos(mode):
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def publisher_qos(mode):
+    """QoS of the nodes' per-tick publishers: :func:`stream_qos`, but in real time the writer
+    keeps the last :data:`PUBLISHER_DEPTH` messages, so a middleware that sends them from its
+    own thread (``ctr_bringup.control_loop``) never drops one it has not sent yet."""
+    qos = stream_qos(mode)
+    qos.depth = max(qos.depth, PUBLISHER_DEPTH)
+    return qos
 
 
 def latched_qos():

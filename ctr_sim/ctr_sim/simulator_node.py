@@ -73,15 +73,14 @@ class SimulatorNode(Node):
         self.setpoint = self.plant.setpoint.copy()
         self.total_ticks = int(round(self.duration * self.rate)) if self.duration > 0 else None
 
-        stream = topics.stream_qos(self.mode)
-        self.joint_pub = runtime.Viewed(self, JointState, topics.JOINT_STATES, stream)
-        self.pose_pub = runtime.Viewed(self, PoseStamped, topics.TIP_POSE, stream)
+        stream, out = topics.stream_qos(self.mode), topics.publisher_qos(self.mode)
+        self.joint_pub = runtime.Viewed(self, JointState, topics.JOINT_STATES, out)
+        self.pose_pub = runtime.Viewed(self, PoseStamped, topics.TIP_POSE, out)
         always = self.mode == "lockstep"   # readers there need the whole history
-        self.wrench_pub = runtime.Viewed(self, WrenchStamped, topics.TRUE_WRENCH, stream, always)
-        self.true_pose_pub = runtime.Viewed(self, PoseStamped, topics.TRUE_TIP_POSE, stream,
-                                            always)
+        self.wrench_pub = runtime.Viewed(self, WrenchStamped, topics.TRUE_WRENCH, out, always)
+        self.true_pose_pub = runtime.Viewed(self, PoseStamped, topics.TRUE_TIP_POSE, out, always)
         self.clock_pub = runtime.ListenedPublisher(
-            self.create_publisher(Clock, topics.CLOCK, stream), always)
+            self.create_publisher(Clock, topics.CLOCK, out), always)
         self.shape_pub = self.create_publisher(Path, topics.TUBE_SHAPE, topics.command_qos())
         self.timing_pub = self.create_publisher(LoopTiming, topics.LOOP_TIMING,
                                                 topics.command_qos())
