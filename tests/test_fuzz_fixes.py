@@ -1,4 +1,4 @@
-"""Regression tests of the fuzz findings F1-F6 and F9 (/work/notes/fuzz-findings.md)."""
+"""Regression tests of the fuzz findings F1-F9 and F12 (/work/notes/fuzz-findings.md)."""
 import math
 from types import SimpleNamespace
 
@@ -333,17 +333,73 @@ def test_f7_a_deflection_channel_bounds_the_model_estimator_that_reads_low():
         assert bool(step.task_velocity[0] <= 0.0) is binds    # no push into the wall
 
 
-def test_f7_a_noisy_deflection_channel_says_nothing():
+def test_f12_a_noisy_deflection_channel_binds_on_its_lower_bound():
+    from ctr_controller.kinematics import world_force
     from ctr_controller.scenario import load_scenario
 
     scenario = load_scenario("case1-soft-a", ["estimator.method=model", "tracker.noise=1e-6",
                                               "tracker.angle_noise=5e-5"])
     guard = scenario.make_controller(scenario.make_estimator()).guard
     _, q2, q3 = scenario.initial_joints
-    # 1 um of tracker noise is ~16 mN of noise in the deflection reading: no information
-    assert guard.margin(_pushed_tip(scenario, -0.1), q3, q2) == math.inf
+    # 1 um of tracker noise is ~16 mN of sigma in the deflection reading, over the controller's
+    # force_sigma_limit; a true 100 mN (fuzz seed 365: 152 mN, read as 139) still shows
+    pushed = _pushed_tip(scenario, -0.1)
+    reading = guard.estimator.estimate(pushed, q3, q2=q2)
+    sigma = reading.normal_force_sigma(q2)
+    assert sigma > scenario.force_sigma_limit
+    lower = -world_force(q2, reading.wrench)[0] - guard.confidence * sigma
+    assert guard.margin(pushed, q3, q2) == pytest.approx(guard.limit - lower, rel=1e-12)
+    assert guard.margin(pushed, q3, q2) < 0.0                      # the ceiling binds
+    # at the ceiling the noise band hides the force: no binding (and no false alarm)
+    assert guard.margin(_pushed_tip(scenario, -scenario.safety.force_ceiling), q3, q2) > 0.0
     assert load_scenario("case1-soft-a").make_controller(
         load_scenario("case1-soft-a").make_estimator()).guard is None
+
+
+def test_f12_a_hold_stops_the_servos_where_they_are():
+    from ctr_controller.scenario import load_scenario
+    from ctr_sim.robot import base_to_world
+
+    # fuzz seed 2000083: the hold came with the joints 0.07 um (q1) and 2.6 urad (q2) short of
+    # the last setpoint; the servo lag carried them on into the stuck contact, 26.9 -> 34.0 mN
+    scenario = load_scenario("case1-soft-a")
+    controller = scenario.make_controller(scenario.make_estimator())
+    joints = np.asarray(scenario.initial_joints, dtype=float)
+    pending = joints + np.array([0.1e-6, -3e-6, 0.0])      # the setpoint the servos lag behind
+    controller.setpoint = pending.copy()
+    ceiling = scenario.safety.force_ceiling
+    tip = _pushed_tip(scenario, ceiling)                  # the wall pulling the tip: implausible
+    estimate = controller.estimator.estimate(tip, joints[2], q2=joints[1])
+    step = controller.step(0.0, joints, base_to_world(*joints[:2], *tip), estimate=estimate)
+    assert step.phase == "hold" and step.active_limits == ["implausible"]
+    np.testing.assert_array_equal(step.setpoint, joints)
+    np.testing.assert_array_equal(controller.setpoint, joints)      # resumes from there
+    # no readings to trust: the last setpoint again
+    held = controller.hold("stale_input", time=0.01)
+    np.testing.assert_array_equal(held.setpoint, joints)
+
+
+#: Fuzz cases of F12 (/work/notes/fuzz-findings.md), saved by `scripts/fuzz --replay SEED
+#: --save`: a tip stuck by friction that the model estimator does not see (365: reads 0.2 of
+#: 152 mN; 2000083: reads the wall pulling). Before the fix 152 and 34.0 mN against bounds of
+#: 45.4 and 29.4 mN.
+F12_CASES = ["fuzz-365.yaml", "fuzz-2000083.yaml"]
+
+
+@pytest.mark.parametrize("name", F12_CASES)
+def test_f12_a_stuck_tip_stays_under_the_force_bound(name, tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from ctr_tools.cli import main as ctr_main
+
+    path = Path(__file__).parent / "data" / name
+    assert ctr_main(["sim", "run", str(path), "--out", str(tmp_path), "--json",
+                     "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["max_true_force"] > summary["max_true_force_bound"] / 2    # it did press
+    assert summary["max_true_force"] <= summary["max_true_force_bound"]
+    assert summary["force_ceiling_held"] is True
 
 
 def test_f7_a_low_pass_on_the_estimate_costs_the_ceiling_its_lag_or_is_refused():

@@ -210,14 +210,18 @@ class HybridController:
                                           self.setpoint)
         return self._reachable
 
-    def hold(self, reason="hold", time=None):
-        """Freeze: the last setpoint again, integrators untouched (stale or bad data).
+    def hold(self, reason="hold", time=None, joints=None):
+        """Freeze: stop the joints, integrators untouched (stale, bad or implausible data).
 
-        No new motion is commanded; the servos settle on the setpoint already sent (at most
-        the servo lag's worth of travel, tip speed x time constant: 0.5 um at 500 um/s and
-        1 ms). Resuming with :meth:`step` continues from it, so the commanded force does not
+        With ``joints`` (this tick's readings) the servos are sent the joints they read, so
+        they stop where they are: a hold is called for what the sensing cannot vouch for
+        (often a contact it misread), and the servo lag toward the last setpoint would carry
+        the tip on into it. Without (no readings to trust) the last setpoint again. Resuming
+        with :meth:`step` continues from the setpoint held, so the commanded force does not
         jump.
         """
+        if joints is not None:
+            self.setpoint, _ = clip_joints(np.asarray(joints, dtype=float), self.joint_limits)
         last = self.last_step
         step = ControlStep(
             time=float(time if time is not None else (last.time if last else 0.0)),
@@ -333,10 +337,10 @@ class HybridController:
                                               warm_start=self.last_estimate)
         if not (estimate.valid and math.isfinite(estimate.wrench.sum() +
                                                  estimate.stiffness.sum())):
-            return self.hold("estimate_invalid", time)
+            return self.hold("estimate_invalid", time, joints)
         compliance_base = inverse_3x3(estimate.stiffness)
         if compliance_base is None:
-            return self.hold("estimate_invalid", time)
+            return self.hold("estimate_invalid", time, joints)
         sigma = estimate.normal_force_sigma(paired[1])
         # in contact the estimate itself must be good enough; before it, the touch-down test's
         # resolution (its longest window) must be, or the wall would be found too late
@@ -344,15 +348,15 @@ class HybridController:
             self.touchdown.confidence * sigma / math.sqrt(self.touchdown.max_window)
         if not resolution <= self.force_sigma_limit:
             self.last_time = time
-            return self.hold("uncertain", time)
+            return self.hold("uncertain", time, joints)
         if estimate.mismatch:       # the estimator's model does not explain the data: stop
             self.last_time = time
-            return self.hold("mismatch", time)
+            return self.hold("mismatch", time, joints)
         on_wall = -world_force(paired[1], estimate.wrench)          # force of the tip on the wall
         if on_wall[0] < -(PULL_LIMIT_SHARE * self.limits.force_ceiling +
                           self.touchdown.confidence * sigma):
             self.last_time = time
-            return self.hold("implausible", time)
+            return self.hold("implausible", time, joints)
         tip_world = tracked if estimate.tip_world is None else estimate.tip_world
         self.last_time = time
         self.last_estimate = estimate
@@ -402,7 +406,7 @@ class HybridController:
                                                      self.joint_weights[self.active])
         if not condition < MAX_CONDITION:
             self.law.commit(dt, integrate=False)
-            return self.hold("singular_jacobian", time)
+            return self.hold("singular_jacobian", time, sensed.joints)
         setpoint = self.setpoint.copy()
         setpoint[self.active] += inverse @ velocity * dt                   # Eq. (4.11)
         setpoint, joint_bound = clip_joints(setpoint, self.joint_limits)

@@ -247,8 +247,12 @@ class GuardChannel:
     the tracked tip, checked by :func:`check_estimator`, at its lower confidence bound.
 
     The controller's ceiling binds on whichever channel is nearer its own validated ceiling,
-    so an estimator whose model is not the world's (e.g. the model-based one on a tilted wall)
-    cannot push the true force past the ceiling while the tip's deflection shows it.
+    so an estimator whose model is not the world's (e.g. the model-based one on a tilted wall,
+    or on a tip stuck by friction) cannot push the true force past the ceiling while the tip's
+    deflection shows it. A noisy reading (a noisy tracker seen through the stiff directions of
+    the tube) counts too: its lower bound is low, not wrong. Its noise fakes a force over the
+    ceiling on at most a share Phi(-confidence) of the samples, and such a false alarm costs
+    at most one tick of back-off at the tip-speed limit.
 
     Parameters
     ----------
@@ -256,17 +260,16 @@ class GuardChannel:
     limit : float
         Its validated ceiling (:attr:`EstimatorCheck.validated_ceiling`), N.
     confidence : float
-        z of the lower confidence bound (its noise never fakes a force over the ceiling).
-    sigma_limit : float
-        A reading with a larger standard deviation (N) says nothing (a noisy tracker seen
-        through the stiff directions of the tube).
+        z of the lower confidence bound.
+    sigma_limit : float, optional
+        Not used by the bound (which allows for any sigma); accepted from callers that pass
+        the controller's ``force_sigma_limit``.
     """
 
-    def __init__(self, estimator, limit: float, confidence: float, sigma_limit: float):
+    def __init__(self, estimator, limit: float, confidence: float, sigma_limit=None):
         self.estimator = estimator
         self.limit = float(limit)
         self.confidence = float(confidence)
-        self.sigma_limit = float(sigma_limit)
 
     def margin(self, tip_base, q3: float, q2: float) -> float:
         """How far (N) the lower confidence bound of this channel's reading is under its
@@ -275,7 +278,5 @@ class GuardChannel:
         if not estimate.valid:
             return math.inf
         sigma = estimate.normal_force_sigma(q2)
-        if not sigma <= self.sigma_limit:
-            return math.inf
         lower = -float(world_force(q2, estimate.wrench)[0]) - self.confidence * sigma
         return self.limit - lower if math.isfinite(lower) else math.inf
