@@ -26,27 +26,14 @@ import math
 
 import numpy as np
 
+from ctr_estimator.wrench import inverse_or_none as inverse_3x3  # noqa: F401 (the tick's K^-1)
+
 
 def world_force(q2, wrench_base):
     """World tip force (FX, FY) from the base-frame wrench (fx, fy, m)."""
     c, s = math.cos(q2), math.sin(q2)
     fx, fy = float(wrench_base[0]), float(wrench_base[1])
     return np.array([c * fx - s * fy, s * fx + c * fy])
-
-
-def inverse_3x3(matrix):
-    """Inverse of a 3x3 matrix by cofactors (a tenth of numpy's overhead); None if singular.
-
-    Used for the tip compliance K^-1 every tick.
-    """
-    (a, b, c), (d, e, f), (g, h, i) = np.asarray(matrix, dtype=float).tolist()
-    cofactor_a, cofactor_b, cofactor_c = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * cofactor_a + b * cofactor_b + c * cofactor_c
-    if det == 0.0 or not math.isfinite(det):
-        return None
-    return np.array([[cofactor_a, c * h - b * i, b * f - c * e],
-                     [cofactor_b, a * i - c * g, c * d - a * f],
-                     [cofactor_c, b * g - a * h, a * e - b * d]]) / det
 
 
 def world_compliance(q2, compliance_base):

@@ -43,7 +43,13 @@ from .stiffness import (
     prb_inverse_statics,
 )
 from .tare import FreeSpaceTare, learning_estimate
-from .wrench import WrenchEstimate, invalid_estimate, inverse_or_none, wrench_covariance
+from .wrench import (
+    WrenchEstimate,
+    invalid_estimate,
+    inverse_or_none,
+    least_squares_two,
+    wrench_covariance,
+)
 
 METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
 #: What a scenario's ``estimator.method`` may be: the deflection methods and the model-based one
@@ -262,13 +268,11 @@ class ForceEstimator:
         """w = K dp, or with a point contact the (fx, fy, 0) that best gives dp = K^-1 w."""
         if not self.point_contact:
             return stiffness @ deflection
-        try:
-            compliance = np.linalg.inv(stiffness)
-        except np.linalg.LinAlgError:
+        compliance = inverse_or_none(stiffness)
+        if compliance is None:
             return np.full(3, np.nan)
         weights = self._weights if not self.position_only else self._fit_weights()
-        force = np.linalg.lstsq(weights[:, None] * compliance[:, :2],
-                                weights * deflection, rcond=None)[0]
+        force = least_squares_two(weights[:, None] * compliance[:, :2], weights * deflection)
         return np.array([force[0], force[1], 0.0])
 
     def _known_normal(self, entry, deflection, q2, q3):

@@ -77,10 +77,47 @@ def invalid_estimate(deflection, method, message):
 
 
 def inverse_or_none(matrix):
+    """Inverse of a square matrix, None if singular; 2x2 and 3x3 by cofactors (a tenth of
+    numpy's overhead: the per-tick compliances and Fisher matrices)."""
+    matrix = np.asarray(matrix, dtype=float)
+    if matrix.shape == (2, 2):
+        (a, b), (c, d) = matrix.tolist()
+        det = a * d - b * c
+        return None if det == 0.0 or not math.isfinite(det) else \
+            np.array([[d, -b], [-c, a]]) / det
+    if matrix.shape == (3, 3):
+        (a, b, c), (d, e, f), (g, h, i) = matrix.tolist()
+        cofactor_a, cofactor_b, cofactor_c = e * i - f * h, f * g - d * i, d * h - e * g
+        det = a * cofactor_a + b * cofactor_b + c * cofactor_c
+        if det == 0.0 or not math.isfinite(det):
+            return None
+        return np.array([[cofactor_a, c * h - b * i, b * f - c * e],
+                         [cofactor_b, a * i - c * g, c * d - a * f],
+                         [cofactor_c, b * g - a * h, a * e - b * d]]) / det
     try:
         return np.linalg.inv(matrix)
     except np.linalg.LinAlgError:
         return None
+
+
+def least_squares_two(columns, values):
+    """x (2,) minimising |columns x - values| for a (3, 2) ``columns`` of full rank, by
+    Gram-Schmidt QR (as stable as numpy's lstsq for two columns, without its overhead);
+    NaN when the columns are dependent."""
+    (a1, a2), (b1, b2), (c1, c2) = np.asarray(columns, dtype=float).tolist()
+    v1, v2, v3 = (float(v) for v in values)
+    norm1 = math.sqrt(a1 * a1 + b1 * b1 + c1 * c1)
+    if norm1 == 0.0:
+        return np.full(2, np.nan)
+    q1 = (a1 / norm1, b1 / norm1, c1 / norm1)
+    r12 = q1[0] * a2 + q1[1] * b2 + q1[2] * c2
+    w = (a2 - r12 * q1[0], b2 - r12 * q1[1], c2 - r12 * q1[2])
+    r22 = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if not r22 > 1e-15 * math.sqrt(a2 * a2 + b2 * b2 + c2 * c2):
+        return np.full(2, np.nan)
+    x2 = (w[0] * v1 + w[1] * v2 + w[2] * v3) / (r22 * r22)
+    x1 = (q1[0] * v1 + q1[1] * v2 + q1[2] * v3 - r12 * x2) / norm1
+    return np.array([x1, x2])
 
 
 def wrench_covariance(stiffness, information, point_contact=False):
