@@ -158,9 +158,10 @@ def test_stale_data_holds_then_resumes(setup, spin_until, lost):
     hold_time = wire.from_stamp(first_hold)
     if lost == "estimator":     # no estimate, no step: the hold begins where the loss did
         assert hold_time == pytest.approx(wire.from_stamp(feed.setpoints[start].header.stamp))
+    # the hold sends the joints as read, so the servos stop there: no motion from then on
     during = [list(s.position) for s in feed.setpoints
-              if wire.from_stamp(s.header.stamp) >= hold_time - 1.5e-3]   # from the one before
-    assert len(during) > 10 and all(p == during[0] for p in during)   # no motion at all
+              if wire.from_stamp(s.header.stamp) >= hold_time]
+    assert len(during) > 10 and all(p == during[0] for p in during)
     # data returns: the loop resumes
     before = node.counts["steps"]
     for k in range(5):

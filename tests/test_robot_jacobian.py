@@ -113,11 +113,3 @@ def test_world_compliance_rotates_the_force_block():
     np.testing.assert_allclose(world_force(0.4, [1e-3, -2e-3, 5e-6]), rot @ [1e-3, -2e-3],
                                rtol=1e-13)
 
-
-def test_inverse_3x3_matches_numpy_and_flags_singular():
-    from ctr_controller.kinematics import inverse_3x3
-
-    matrix = np.random.default_rng(7).normal(size=(3, 3)) + np.diag([3.0, 40.0, 1e-3])
-    np.testing.assert_allclose(inverse_3x3(matrix), np.linalg.inv(matrix), rtol=1e-12,
-                               atol=1e-12)
-    assert inverse_3x3(np.ones((3, 3))) is None

@@ -24,12 +24,12 @@ from collections import deque
 import numpy as np
 
 from ctr_estimator.touchdown import Touchdown
+from ctr_estimator.wrench import inverse_or_none
 from ctr_sim.robot import world_to_base
 from ctr_sim.validate import InputError, choice, number
 
 from .environment import EnvironmentEstimator
 from .kinematics import (
-    inverse_3x3,
     reachable_y,
     tip_jacobian,
     world_compliance,
@@ -338,7 +338,7 @@ class HybridController:
         if not (estimate.valid and math.isfinite(estimate.wrench.sum() +
                                                  estimate.stiffness.sum())):
             return self.hold("estimate_invalid", time, joints)
-        compliance_base = inverse_3x3(estimate.stiffness)
+        compliance_base = inverse_or_none(estimate.stiffness)
         if compliance_base is None:
             return self.hold("estimate_invalid", time, joints)
         sigma = estimate.normal_force_sigma(paired[1])

@@ -235,11 +235,11 @@ class ControllerNode(Node):
             self.get_logger().warning(
                 f"t = {tick:.4f} s: the newest estimate's tip pose is "
                 f"{1e3 * (tick - self.newest_estimate):.1f} ms old (timeout "
-                f"{self.stale_timeout * 1e3:g} ms): holding the last setpoint")
+                f"{self.stale_timeout * 1e3:g} ms): holding the joints where they are")
         self.counts["holds"] += 1
         self.pairing.mark_answered(wire.stamp_ns(*wire.split_time(tick)))
-        self._publish(self.controller.hold("stale_input", tick), tick, self.joints[2],
-                      stale=True)
+        self._publish(self.controller.hold("stale_input", tick, self.joints[1]), tick,
+                      self.joints[2], stale=True)
 
     def _publish(self, step, tick, arrival, stale):
         if self.last_answer > -math.inf:

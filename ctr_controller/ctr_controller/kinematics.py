@@ -26,8 +26,6 @@ import math
 
 import numpy as np
 
-from ctr_estimator.wrench import inverse_or_none as inverse_3x3  # noqa: F401 (the tick's K^-1)
-
 
 def world_force(q2, wrench_base):
     """World tip force (FX, FY) from the base-frame wrench (fx, fy, m)."""

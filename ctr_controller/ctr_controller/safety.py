@@ -261,12 +261,9 @@ class GuardChannel:
         Its validated ceiling (:attr:`EstimatorCheck.validated_ceiling`), N.
     confidence : float
         z of the lower confidence bound.
-    sigma_limit : float, optional
-        Not used by the bound (which allows for any sigma); accepted from callers that pass
-        the controller's ``force_sigma_limit``.
     """
 
-    def __init__(self, estimator, limit: float, confidence: float, sigma_limit=None):
+    def __init__(self, estimator, limit: float, confidence: float):
         self.estimator = estimator
         self.limit = float(limit)
         self.confidence = float(confidence)

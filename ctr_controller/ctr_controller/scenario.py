@@ -324,7 +324,7 @@ class Scenario(ScenarioSections):
             limit = self.checked_limits(second).estimate_limit
         except InputError:
             return None
-        return GuardChannel(second, limit, self.touchdown_confidence, self.force_sigma_limit)
+        return GuardChannel(second, limit, self.touchdown_confidence)
 
     def with_changes(self, **sections):
         """A copy with sections replaced or updated, e.g. ``estimator={"method": "continuum"}``."""
