@@ -241,10 +241,13 @@ def run_node(factory, args=None):
     node = None
     try:
         node = factory()
-        # what exists now (modules, models, caches) is never garbage: keep the collector's
-        # pauses out of the ticks
+        # what exists now (modules, models, caches) is never garbage; and no cyclic collector
+        # while it runs: its passes over what the run allocates took 1-2 ms (the middle
+        # generation) and 20-60 ms (the oldest) on a 1 kHz loop. The ticks leave almost no
+        # cycles to collect (``scripts/soak`` reports each node's memory growth).
         gc.collect()
         gc.freeze()
+        gc.disable()
         spin(node)
         return getattr(node, "exit_code", 0)
     except (ValueError, OSError) as err:  # bad input (GraphInputError, the numerics' InputError)
