@@ -1,7 +1,8 @@
 """Soak test of the real-time graph: memory growth per node and missed cycles over a long run.
 
-``scripts/soak --minutes 10 [--scenario NAME] [--out DIR]`` runs ``scripts/launch.py SCENARIO
---duration 60*MINUTES --run-dir DIR/run --json``, reads the node pids from ``DIR/run/pids.json``
+``scripts/soak --minutes 10 [--scenario NAME] [--out DIR] [--compose loop]`` runs
+``scripts/launch.py SCENARIO --duration 60*MINUTES --run-dir DIR/run --json`` (``--compose``
+passed on), reads the node pids from ``DIR/run/pids.json``
 and samples each node's resident memory (``VmRSS`` of ``/proc/PID/status``) every
 ``--interval`` s. It writes ``DIR/soak.json`` (and prints it with ``--json``) and
 ``DIR/soak.png`` (RSS against time per node).
@@ -213,6 +214,8 @@ def main(argv=None):
                         help="RSS sampling period in s (default 2)")
     parser.add_argument("--record", action="store_true",
                         help="record a bag as well (DIR/bag), as a real session would")
+    parser.add_argument("--compose", choices=("sensing", "loop"), default=None,
+                        help="run the nodes composed as ctr launch --compose does")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)
@@ -229,7 +232,8 @@ def main(argv=None):
     except InputError as err:
         print(f"soak: error: {err}", file=sys.stderr)
         return 2
-    extra = ("--record", str(out / "bag")) if args.record else ()
+    extra = (("--record", str(out / "bag")) if args.record else ()) + \
+        (("--compose", args.compose) if args.compose else ())
     report = soak(args.minutes, args.scenario, out, args.interval, not args.no_progress, extra)
     print(json.dumps(report) if args.json else _human(report))
     return 0 if report["launcher_exit_code"] == 0 else 1
