@@ -18,9 +18,10 @@ class ControlLoop(Composition):
     """A :class:`SimulatorNode`, an :class:`EstimatorNode` and a :class:`ControllerNode` wired
     into one real-time pass per tick.
 
-    The simulator's metronome thread runs the pass holding the simulator's lock; every other
-    callback of the three nodes (references, services, parameters, timers) runs on the executor
-    thread and takes the same lock, so no callback sees a node in the middle of a tick.
+    The simulator's metronome thread runs the pass holding the simulator's lock. The other
+    callbacks (references, services, parameters, timers) run on the executor thread; the
+    estimator's and the controller's are wrapped to take the same lock, as the simulator's own
+    that touch the plant do, so no callback sees a node in the middle of a tick.
     """
 
     NODE_NAME = "simulator+estimator+controller"
