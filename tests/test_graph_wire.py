@@ -277,3 +277,35 @@ def test_tracker_schedule_is_the_trackers():
     assert TrackerSchedule(5, 2).fresh(frame, frame)   # lossless: every frame is new
     with pytest.raises(ValueError, match="period_ticks"):
         TrackerSchedule(0)
+
+
+_SPIN_AND_REPORT_GC = """
+import gc, sys
+from rclpy.node import Node
+from ctr_graph import runtime
+
+class Probe(Node):
+    NODE_NAME = "gc_probe"
+    def __init__(self):
+        super().__init__(self.NODE_NAME)
+        self.done = False
+        self.create_timer(0.01, self.check)
+    def check(self):
+        print("enabled" if gc.isenabled() else "disabled", "frozen", gc.get_freeze_count() > 0)
+        self.done = True
+    def close(self):
+        self.destroy_node()
+
+sys.exit(runtime.run_node(Probe))
+"""
+
+
+def test_a_node_spins_with_the_cyclic_collector_off_and_its_start_frozen():
+    """run_node: the collector's passes (1-2 ms, 20-60 ms in a 1 kHz loop) never run in ticks."""
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", _SPIN_AND_REPORT_GC], capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == ["disabled", "frozen", "True"]
