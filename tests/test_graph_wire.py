@@ -309,3 +309,13 @@ def test_a_node_spins_with_the_cyclic_collector_off_and_its_start_frozen():
                          text=True, timeout=60)
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.split() == ["disabled", "frozen", "True"]
+
+
+def test_real_time_publishers_keep_what_they_have_not_sent_and_readers_only_the_newest():
+    from rclpy.qos import HistoryPolicy
+
+    realtime = topics.publisher_qos("realtime")
+    assert realtime.history == HistoryPolicy.KEEP_LAST and realtime.depth == \
+        topics.PUBLISHER_DEPTH >= 100    # 0.1 s of a 1 kHz stream
+    assert topics.stream_qos("realtime").depth == 1
+    assert topics.publisher_qos("lockstep").depth == topics.stream_qos("lockstep").depth
