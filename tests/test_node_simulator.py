@@ -260,6 +260,36 @@ def test_realtime_runs_its_duration_and_reports_timing(tmp_path, rclpy_context, 
     assert truth["stamp_ns"].size == 60 and np.all(truth["solver_ok"] == 1.0)
 
 
+def test_an_answer_within_the_publish_starts_the_clock_at_once(tmp_path, rclpy_context,
+                                                               executor, spin_until):
+    """A controller in the same process (ctr_bringup.control_loop) answers tick 0 inside the
+    publish of its joint reading: the clock starts then, with no start-up repeat, and every
+    tick is answered within itself (none late)."""
+    from ctr_bringup.composed import Tee
+
+    _, values = sim_parameters(tmp_path, mode="realtime", rate=200.0, duration=0.2,
+                               required_publishers=[f"{topics.JOINT_SETPOINT}=1"])
+    sim = SimulatorNode(subscribe_inputs=False, context=rclpy_context,
+                        parameter_overrides=parameter_overrides(values))
+    setpoints = sim.create_publisher(JointState, topics.JOINT_SETPOINT,
+                                     topics.stream_qos("realtime"))   # the gate counts it
+
+    def answer(data):
+        sec, nanosec, position = wire.decode_joint_state(sim.joint_wire, data)
+        sim.on_setpoint(sim.joint_wire.pack(sec, nanosec, *position))
+
+    sim.joint_pub = Tee(sim.joint_pub, answer)
+    executor.add_node(sim)
+    try:
+        assert spin_until(executor, lambda: sim.done, timeout=20)
+        timing = sim.timing()
+    finally:
+        sim.destroy_publisher(setpoints)
+        sim.close()
+    assert sim.repeats == 0 and timing["ticks"] == 40
+    assert timing["answered"] == 39 and timing["late"] == 0 and timing["missed_unanswered"] == 0
+
+
 @pytest.mark.parametrize("change, field", [
     ({"ke": -1.0}, "ke"),
     ({"mode": "fast"}, "mode"),
