@@ -198,6 +198,18 @@ class Launch:
         return self.stderr.read()[-4000:]
 
 
+def _first_hold(time_s, phases):
+    """Times of the first run of consecutive hold steps (a loaded machine may add one-tick holds
+    later, after the loop resumed)."""
+    held = []
+    for t, phase in zip(time_s, phases):
+        if phase == "hold":
+            held.append(t)
+        elif held:
+            break
+    return held
+
+
 def _phases(path):
     """(time s, phase names, columns) of a controller status log."""
     log = rowlog.read_row_log(path)
@@ -217,7 +229,7 @@ def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
     assert "node 'estimator' died" in launch.log() and "restarting 'estimator'" in launch.log()
     assert report["completed"]
     time_s, phases, log = _phases(launch.run_dir / "controller.0.log")
-    held = [t for t, p in zip(time_s, phases) if p == "hold"]
+    held = _first_hold(time_s, phases)
     assert held and held[0] >= 1.0, "the controller did not hold while the estimator was dead"
     resumed = [t for t, p in zip(time_s, phases) if t > held[-1] and p == "contact"]
     assert resumed, "the loop did not resume after the restart"

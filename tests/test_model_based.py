@@ -124,7 +124,6 @@ def test_ei_two_percent_is_flagged():
     assert summary["mismatch_flagged"] is True
 
 
-
 def test_a_declared_force_tolerance_makes_sigma_cover_ei_two_percent():
     """A 2 % EI error scales the force by 1.02, which the tracker tells from k_e only after ~2 s
     of contact: declared (estimator.force_tolerance), sigma covers it; the bound stays the
@@ -137,6 +136,7 @@ def test_a_declared_force_tolerance_makes_sigma_cover_ei_two_percent():
     assert summaries[0.02]["crlb_rms_force"] == pytest.approx(summaries[0.0]["crlb_rms_force"],
                                                               rel=0.2)
     assert summaries[0.02]["max_true_force"] <= load_scenario("case1-soft-a").safety.force_ceiling
+
 
 def test_moving_wall_is_flagged_within_half_a_second_of_contact():
     summary = run_scenario(load_scenario("case1-soft-a", model_sets(

@@ -46,8 +46,10 @@ class Feed:
                                                         topics.SET_ARCHITECTURE)
         self.plant = SCENARIO.make_plant()
         self.estimator = SCENARIO.make_estimator()
+        self.readings = {}      # stamp ns -> the joints published then
 
     def publish_joints(self, time, joints):
+        self.readings[round(time * 1e9)] = [float(v) for v in joints]
         msg = JointState(name=list(topics.JOINT_NAMES), position=[float(v) for v in joints])
         wire.to_stamp(time, msg.header.stamp)
         self.joints_pub.publish(msg)
@@ -162,6 +164,13 @@ def test_stale_data_holds_then_resumes(setup, spin_until, lost):
     during = [list(s.position) for s in feed.setpoints
               if wire.from_stamp(s.header.stamp) >= hold_time]
     assert len(during) > 10 and all(p == during[0] for p in during)
+    assert during[0] == pytest.approx(feed.readings[wire.stamp_ns(first_hold.sec,
+                                                                  first_hold.nanosec)],
+                                      abs=1e-15)
+    if lost == "tracker":   # steps ran up to the hold: the servos had not reached the last one
+        before = [list(s.position) for s in feed.setpoints
+                  if wire.from_stamp(s.header.stamp) < hold_time][-1]
+        assert during[0] != pytest.approx(before, abs=1e-12)
     # data returns: the loop resumes
     before = node.counts["steps"]
     for k in range(5):

@@ -77,7 +77,7 @@ class FoxgloveStream:
 
     def send_plots(self, state: vs.ViewState, new: set) -> None:
         """The plot rows whose sources changed (``new``: stream names of :class:`ViewState`)."""
-        if new & {"status", "true_force", "estimate"}:
+        if new & {"status", "true_force"}:
             self._json(FORCE_PLOT, vs.force_row(state))
         if new & {"tip", "true_tip", "status"}:
             self._json(POSITION_PLOT, vs.position_row(state))

@@ -39,7 +39,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ctr_graph import runtime, topics, wire
 from ctr_graph.session import Tap
-from ctr_interfaces.msg import ControllerStatus, WrenchEstimate
+from ctr_interfaces.msg import ControllerStatus
 from tf2_msgs.msg import TFMessage
 
 from . import viewer_ros, viewer_scene
@@ -116,7 +116,6 @@ class Viewer(Node):
         add(topics.view_topic(topics.TIP_POSE), PoseStamped, qos, self._on_tip)
         add(topics.view_topic(topics.TRUE_TIP_POSE), PoseStamped, qos, self._on_true_tip)
         add(topics.view_topic(topics.TRUE_WRENCH), WrenchStamped, qos, self._on_true_wrench)
-        add(topics.view_topic(topics.WRENCH_ESTIMATE), WrenchEstimate, qos, self._on_estimate)
         add(topics.view_topic(topics.CONTROLLER_STATUS), ControllerStatus, qos, self._on_status)
         add(topics.view_topic(topics.JOINT_STATES), JointState, qos, self._on_joints)
         self.get_logger().info("the loop's subscriptions are there: viewing")
@@ -157,11 +156,6 @@ class Viewer(Node):
             self.state.true_force = float(force)
             self.state.true_force_stamp = wire.from_stamp(msg.header.stamp)
             self.state.new.add("true_force")
-
-    def _on_estimate(self, msg, _info):
-        self.state.estimate = {"force_x": msg.force_x, "force_y": msg.force_y}
-        self.state.estimate_stamp = wire.from_stamp(msg.header.stamp)
-        self.state.new.add("estimate")
 
     def _on_status(self, msg, _info):
         status = {name: getattr(msg, name) for name in STATUS_FIELDS}

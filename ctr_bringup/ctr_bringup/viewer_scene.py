@@ -93,8 +93,6 @@ class ViewState:
     true_tip: tuple | None = None
     true_force: float | None = None        # normal force of the tip on the wall, N
     true_force_stamp: float | None = None
-    estimate: dict | None = None           # force_x, force_y (N, tube base)
-    estimate_stamp: float | None = None
     status: dict | None = None             # ControllerStatus fields
     status_stamp: float | None = None
     tube: np.ndarray | None = None         # (n, 3) world points of /ctr/tube_shape

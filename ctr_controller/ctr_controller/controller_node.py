@@ -18,9 +18,9 @@ Safety on the graph:
 
 - Stale data: on every joint reading, if the newest estimate's tip pose is older than
   ``stale_timeout`` (in stamps, so tracker latency counts; a lost tracker and a lost estimator
-  both age it), the node answers with ``HybridController.hold`` (the last setpoint again, no
-  motion toward the tissue), reports ``stale_input`` and ``phase: hold``, and resumes when it is
-  fresh again.
+  both age it), the node answers with ``HybridController.hold`` (the joints as read, so the
+  servos stop where they are), reports ``stale_input`` and ``phase: hold``, and resumes when it
+  is fresh again.
 - (Re)start and resume: the first setpoint is the measured joints; when the node starts in
   contact or resumes after a hold, the reference ramps from the present force and tip position to
   the scenario's over ``ramp_time``, so the commanded force does not jump. ``contact_time``

@@ -80,7 +80,7 @@ SUBSCRIBES = {
 #: at most :data:`VIEW_RATE` messages per second of wall time, sent only while someone reads it
 #: (``ctr_graph.runtime.Viewed``): a viewer reads the copies, so it neither wakes the 1 kHz
 #: evaluation publishers nor adds a reader to the loop's own streams.
-VIEWED = (TIP_POSE, TRUE_TIP_POSE, TRUE_WRENCH, WRENCH_ESTIMATE, CONTROLLER_STATUS, JOINT_STATES)
+VIEWED = (TIP_POSE, TRUE_TIP_POSE, TRUE_WRENCH, CONTROLLER_STATUS, JOINT_STATES)
 VIEW_PREFIX = "/ctr/view"
 VIEW_RATE = 200.0   # Hz
 

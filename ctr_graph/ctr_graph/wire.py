@@ -144,7 +144,7 @@ class Layout:
         for position, index in enumerate(order):
             offset, code = self.offsets[index], self.structs[index].format[1:]
             if runs:
-                start, codes, end, first = runs[-1]
+                _, codes, end, _ = runs[-1]
                 gap = self.template[end:offset]
                 if offset >= end and not any(gap):  # packing writes pad bytes as zeros
                     codes.append(f"{len(gap)}x{code}" if gap else code)

@@ -16,6 +16,7 @@ import argparse
 import sys
 
 from ctr_bringup.launcher import launch as run_launch
+from ctr_bringup.parameters import COMPOSITIONS
 from ctr_bringup.supervision import DEFAULT_RT_PRIORITY, MAX_RESTARTS
 from ctr_bringup.viewer_foxglove import DEFAULT_ADDRESS, parse_address
 from ctr_tools.cli_util import InputError, Parser, add_json_flag, emit, finite_float, output_dir
@@ -58,8 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-id", default=None, metavar="ID",
                         help="identity of the run, given to every node (default: a fresh one; "
                              "required with --nodes)")
-    parser.add_argument("--compose", nargs="?", const="sensing", choices=("sensing", "loop"),
-                        default=None, metavar="{sensing,loop}",
+    parser.add_argument("--compose", nargs="?", const="sensing", choices=tuple(COMPOSITIONS),
+                        default=None, metavar="{" + ",".join(COMPOSITIONS) + "}",
                         help="nodes in one process, their inputs handed over by call (a death "
                              "ends the run): 'sensing' (the default) the estimator and the "
                              "controller, one hop less; 'loop' all three, one real-time pass per "

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ctr_bringup.parameters import COMPOSITIONS
 from ctr_sim.validate import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -214,7 +215,7 @@ def main(argv=None):
                         help="RSS sampling period in s (default 2)")
     parser.add_argument("--record", action="store_true",
                         help="record a bag as well (DIR/bag), as a real session would")
-    parser.add_argument("--compose", choices=("sensing", "loop"), default=None,
+    parser.add_argument("--compose", choices=tuple(COMPOSITIONS), default=None,
                         help="run the nodes composed as ctr launch --compose does")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
