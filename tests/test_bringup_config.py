@@ -4,7 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from ctr_bringup.parameters import CONFIG_DIR, config_parameters, node_parameters
+from ctr_bringup.parameters import (
+    COMPOSED_LOOP_WAIT,
+    CONFIG_DIR,
+    config_parameters,
+    node_parameters,
+)
 from ctr_controller.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,3 +43,12 @@ def test_a_bad_config_file_is_named(tmp_path):
     with pytest.raises(ValueError, match="simulator.yaml"):
         config_parameters("simulator", tmp_path)
     assert (CONFIG_DIR / "simulator.yaml").is_file()
+
+
+def test_the_metronome_spins_only_where_the_whole_loop_shares_its_process(tmp_path):
+    scenario = load_scenario("case1-soft-a")
+    waits = {composition: node_parameters(scenario, "realtime", 1.0, tmp_path, False,
+                                          composition=composition)["simulator"]["wait"]
+             for composition in (None, "sensing", "loop")}
+    assert waits == {None: "sleep", "sensing": "sleep", "loop": COMPOSED_LOOP_WAIT}
+    assert COMPOSED_LOOP_WAIT == "spin" and config_parameters("simulator")["wait"] == "sleep"

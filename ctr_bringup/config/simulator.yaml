@@ -11,6 +11,7 @@
     servo_time_constant: 0.001      # s, first-order lag of the joint servos
     rate: 1000.0                    # Hz, tick rate
     mode: realtime                  # realtime | lockstep
+    wait: sleep                     # realtime: the metronome sleeps | spins between ticks
     duration: 0.0                   # s of simulated time, 0: until stopped
     lockstep_timeout: 10.0          # s of wall time a lockstep tick waits for its answer
     shape_rate: 30.0                # Hz of /ctr/tube_shape, 0: off

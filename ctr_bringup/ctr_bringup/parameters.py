@@ -35,6 +35,10 @@ REALTIME_BOUND_EVERY = 20
 #: process is named after them ("estimator+controller").
 COMPOSITIONS = {"sensing": ("estimator", "controller"),
                 "loop": ("simulator", "estimator", "controller")}
+#: How the simulator's metronome waits (``ctr_graph.runtime.Metronome``) in the loop's one
+#: process: spinning keeps the loop's CPU warm and a pass takes about half the time. Apart, the
+#: estimator and the controller need that CPU; it sleeps (``config/simulator.yaml``).
+COMPOSED_LOOP_WAIT = "spin"
 NODE_EXECUTABLES = {"simulator": ("ctr_simulator", "ctr_sim.simulator_node"),
                     "estimator": ("ctr_estimator", "ctr_estimator.estimator_node"),
                     "controller": ("ctr_controller", "ctr_controller.controller_node"),
@@ -126,6 +130,8 @@ def node_parameters(scenario, mode, duration, run_dir, recording, monitored=True
         "required_publishers": [f"{t}=1" for t in topics.LOOP_OUTPUTS],
         "stats_file": str(run_dir / "simulator.json"),
         "truth_log": str(run_dir / "truth.log")}
+    if composition == "loop":
+        simulator["wait"] = COMPOSED_LOOP_WAIT
     estimator = {
         "prb_file": str(Path(prb_file).resolve()), "method": scenario.estimator_method,
         "eta": float(scenario.eta), "mode": mode, "tracker": tracker,

@@ -10,7 +10,8 @@ evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and
 
 Modes (parameter ``mode``): ``realtime``: a metronome thread ticks at ``rate`` on absolute
 wall-clock deadlines (no drift; a deadline missed by whole periods skips them and counts them as
-missed) and applies whatever setpoint arrived last. ``lockstep``: the next tick happens when the
+missed; it sleeps or spins in between, parameter ``wait``) and applies whatever setpoint arrived
+last. ``lockstep``: the next tick happens when the
 setpoint answering this tick (its stamp is this tick's) arrives, so a run is deterministic and
 equals ``ctr sim run``; with no answer in ``lockstep_timeout`` s (wall time) it ticks on, joints
 held, and says so; ``LOCKSTEP_GIVE_UP`` such ticks in a row end the run.
@@ -167,6 +168,9 @@ class SimulatorNode(Node):
             self.wall_x, self.ke)
         self.rate = declare("rate", 1000.0, "tick rate", low=1.0, high=10000.0, unit="Hz")
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
+        self.wait = declare("wait", "sleep", "realtime: how the metronome waits for a tick "
+                            "(ctr_graph.runtime.Metronome; spin keeps a CPU busy)",
+                            choices=runtime.METRONOME_WAITS)
         self.duration = declare("duration", 0.0, "simulated time to run, 0: until stopped",
                                 low=0.0, high=1e6, unit="s")
         self.lockstep_timeout = declare("lockstep_timeout", 10.0,
@@ -226,7 +230,7 @@ class SimulatorNode(Node):
             self.destroy_timer(self.tick_timer)
             self.tick_timer = None
             self.metronome = runtime.Metronome(self.dt, self._advance, self.lock,
-                                               self.started_wall)
+                                               self.started_wall, self.wait)
 
     # -- ticks ----------------------------------------------------------------------------------
     def _watchdog(self):
@@ -316,8 +320,7 @@ class SimulatorNode(Node):
 
     def _publish_shape(self, state):
         x, y = self.plant.robot.shape(*state.joints, state.contact.wrench_base, self.shape_points)
-        x = np.concatenate(([0.0], x))   # from the entry port along the shaft
-        y = np.concatenate(([0.0], y))
+        x, y = np.concatenate(([0.0], x)), np.concatenate(([0.0], y))   # from the entry port
         heading = np.append(np.arctan2(np.diff(y), np.diff(x)), state.tip[2])
         sec, nanosec = wire.split_time(state.time)
         values = [sec, nanosec]
@@ -380,13 +383,11 @@ class SimulatorNode(Node):
                 "latency_max": latencies.max if latencies.count else None,
                 "answered": latencies.count,
                 "missed_cycles": self._missed(), **self.counts,
-                "missed_overrun": self._overruns()}
-
-    def _overruns(self):
-        return self.metronome.overruns if self.metronome else 0
+                "missed_overrun": self._missed() - self.counts["missed_unanswered"]}
 
     def _missed(self):   # ticks never answered, and periods the simulator itself was late for
-        return self.counts["missed_unanswered"] + self._overruns()
+        return self.counts["missed_unanswered"] + (self.metronome.overruns if self.metronome
+                                                   else 0)
 
     def _publish_timing(self):
         with self.lock:

@@ -1,0 +1,67 @@
+"""ctr_graph.runtime.Metronome: absolute deadlines, and a spinning wait that changes CPU."""
+import os
+import threading
+import time
+
+import pytest
+
+from ctr_graph.runtime import Metronome
+
+PERIOD = 1e-3
+CPUS = sorted(os.sched_getaffinity(0))
+
+
+def _run(calls, wait):
+    """(metronome, start, [(perf_counter, affinity, overruns)] of its first ``calls`` calls)."""
+    seen, done, made = [], threading.Event(), []
+
+    def tick():
+        seen.append((time.perf_counter(), os.sched_getaffinity(0), made[0].overruns))
+        if len(seen) == calls:
+            done.set()
+
+    start = time.perf_counter()
+    lock = threading.Lock()
+    with lock:      # no call before the metronome is known here
+        made.append(Metronome(PERIOD, tick, lock, start, wait))
+    assert done.wait(10.0), f"{len(seen)} of {calls} calls in 10 s"
+    made[0].stop()
+    return made[0], start, seen[:calls]
+
+
+@pytest.mark.parametrize("wait", ["sleep", "spin"])
+def test_no_call_comes_before_its_deadline(wait):
+    metronome, start, seen = _run(50, wait)
+    assert not metronome.thread.is_alive()
+    for k, (called, _, skipped) in enumerate(seen):   # a late call skips whole periods
+        deadline = start + (k + 1 + skipped) * PERIOD
+        assert called >= deadline, (k, called - deadline)
+
+
+@pytest.mark.skipif(len(CPUS) < 2, reason="one CPU: a spinning metronome sleeps")
+def test_a_spinning_metronome_takes_each_allowed_cpu_in_turn(monkeypatch):
+    monkeypatch.setattr(Metronome, "SPIN_CPU_PERIOD", 5 * PERIOD)
+    metronome, _, seen = _run(5 * 2 * len(CPUS), "spin")
+    assert metronome.wait == "spin"
+    on = [affinity for _, affinity, _ in seen]
+    assert all(len(cpus) == 1 for cpus in on), on
+    turns = [on[k] for k in range(0, len(on), 5)]
+    assert all(on[k] == turns[k // 5] for k in range(len(on))), on   # 5 calls on each CPU
+    assert [next(iter(cpus)) for cpus in turns] == CPUS * 2
+    assert os.sched_getaffinity(0) == set(CPUS)     # the caller's own affinity is untouched
+
+
+@pytest.mark.skipif(len(CPUS) < 2, reason="needs a second CPU to leave out")
+def test_with_one_cpu_allowed_it_sleeps():
+    os.sched_setaffinity(0, {CPUS[0]})
+    try:
+        metronome, _, seen = _run(5, "spin")
+    finally:
+        os.sched_setaffinity(0, set(CPUS))
+    assert metronome.wait == "sleep"
+    assert all(affinity == {CPUS[0]} for _, affinity, _ in seen)
+
+
+def test_an_unknown_wait_is_refused_by_name():
+    with pytest.raises(ValueError, match=r"wait: expected one of sleep, spin, got 'poll'"):
+        Metronome(PERIOD, lambda: None, threading.Lock(), time.perf_counter(), "poll")
