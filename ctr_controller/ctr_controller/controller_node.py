@@ -115,7 +115,8 @@ class ControllerNode(Node):
                                         "architecture": ARCHITECTURES})
 
         stream, out = topics.stream_qos(self.mode), topics.publisher_qos(self.mode)
-        self.setpoint_pub = self.create_publisher(JointState, topics.JOINT_SETPOINT, out)
+        self.setpoint_pub = runtime.Sender(self.create_publisher(JointState, topics.JOINT_SETPOINT,
+                                                                  out))
         self.status_pub = runtime.Viewed(self, ControllerStatus, topics.CONTROLLER_STATUS, out,
                                          always=self.mode == "lockstep")
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways

@@ -86,7 +86,8 @@ class EstimatorNode(Node):
         self.busy = 0.0                             # s spent estimating
 
         stream, out = topics.stream_qos(self.mode), topics.publisher_qos(self.mode)
-        self.estimate_pub = self.create_publisher(WrenchEstimate, topics.WRENCH_ESTIMATE, out)
+        self.estimate_pub = runtime.Sender(self.create_publisher(WrenchEstimate,
+                                                                  topics.WRENCH_ESTIMATE, out))
         always = self.mode == "lockstep"   # readers there need the whole history
         self.wrench_pub = runtime.ListenedPublisher(
             self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, out), always)

@@ -392,6 +392,28 @@ class Metronome:
         self.thread.join(timeout)
 
 
+class Sender:
+    """An rclpy publisher that sends CDR bytes (``ctr_graph.wire``) straight to the middleware.
+
+    ``Publisher.publish`` checks the message's type and takes the handle's use count on every
+    call: ~2 us of a 1 kHz pass per message. The nodes destroy their publishers only after their
+    last publish (the metronome stopped). Messages of other types go through ``publish``.
+    """
+
+    def __init__(self, publisher):
+        self.publisher = publisher
+        self._send = publisher.handle.publish_raw
+
+    def publish(self, message) -> None:
+        if type(message) is bytes:
+            self._send(message)
+        else:
+            self.publisher.publish(message)
+
+    def __getattr__(self, name):
+        return getattr(self.publisher, name)
+
+
 class ListenedPublisher:
     """A publisher of a topic that may have no reader: it publishes only while one listens.
 
@@ -405,7 +427,7 @@ class ListenedPublisher:
     LISTEN_CHECK = 0.05
 
     def __init__(self, publisher, always: bool = False):
-        self.publisher = publisher
+        self.publisher = Sender(publisher)
         self.always = always
         self.count = 0
         self._listened = always
@@ -440,7 +462,8 @@ class Viewed:
         from .topics import VIEW_RATE, stream_qos, view_topic
 
         publisher = node.create_publisher(msg_type, topic, qos)
-        self.publisher = publisher if always is None else ListenedPublisher(publisher, always)
+        self.publisher = Sender(publisher) if always is None else \
+            ListenedPublisher(publisher, always)
         self.view = ListenedPublisher(node.create_publisher(msg_type, view_topic(topic),
                                                             stream_qos("realtime")))
         self.view_period = 1.0 / VIEW_RATE
