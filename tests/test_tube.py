@@ -1,4 +1,6 @@
 """Tube description: YAML parsing as people write it, validation, exposed part."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -64,3 +66,22 @@ def test_exposed_part_keeps_the_distal_profiles():
                        full.flexural_rigidity([0.03, 0.04, 0.05]), rtol=1e-12)
     with pytest.raises(InputError, match="q3"):
         inner_tube().exposed(0.03)
+
+
+@pytest.mark.parametrize("name", shipped_tubes())
+def test_an_exposed_part_is_the_tube_its_fields_validate_to(name):
+    """exposed() skips the validation of a part (it runs every tick q3 moves): each part must
+    be the tube the validating constructor builds from the same fields."""
+    tube = load_tube(name)
+    for q3 in (1e-4 * tube.length, 0.5 * tube.length, np.float64(0.9 * tube.length),
+               tube.length, tube.length * (1 + 1e-13)):
+        part = tube.exposed(q3)
+        fields = {field.name: getattr(part, field.name) for field in dataclasses.fields(Tube)}
+        assert Tube(**fields) == part
+        assert part.length == min(float(q3), tube.length)
+        assert part.flexural_rigidity_base == pytest.approx(
+            float(tube.flexural_rigidity(tube.length - part.length)), rel=1e-14)
+    with pytest.raises(InputError, match=r"q3: expected a number in \(0, "):
+        tube.exposed(float("nan"))
+    with pytest.raises(InputError, match="q3: expected a number, got 'x'"):
+        tube.exposed("x")

@@ -161,13 +161,27 @@ class Tube:
         The exposed part keeps the precurvature and EI of the tube's last metres, so its base
         values are those of this tube at s = S - exposed_length.
         """
-        exposed_length = min(number(exposed_length, "q3", 0.0, self.length * (1.0 + 1e-12),
-                                    low_open=True, unit="m (the tube length)"), self.length)
-        start = self.length - exposed_length
-        radius = (None, None) if self.is_straight else (
-            float(1.0 / self.precurvature(start)), self.radius_tip)
-        return Tube(exposed_length, float(self.flexural_rigidity(start)),
-                    self.flexural_rigidity_tip, radius[0], radius[1], self.name)
+        length = self.length
+        if not (isinstance(exposed_length, float) and
+                0.0 < exposed_length <= length * LENGTH_SLACK):
+            exposed_length = number(exposed_length, "q3", 0.0, length * LENGTH_SLACK,
+                                    low_open=True, unit="m (the tube length)")
+        exposed_length = min(float(exposed_length), length)
+        start = length - exposed_length
+        ei_slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / length
+        radius_base = None if self.is_straight else \
+            self.radius_base + (self.radius_tip - self.radius_base) / length * start
+        # a part of a valid tube is valid (EI and radius in their ranges, a shorter length):
+        # not checked again, since the robot and the estimator cut one every tick q3 moves
+        part = object.__new__(Tube)
+        for name, value in (("length", exposed_length),
+                            ("flexural_rigidity_base", self.flexural_rigidity_base +
+                             ei_slope * start),
+                            ("flexural_rigidity_tip", self.flexural_rigidity_tip),
+                            ("radius_base", radius_base), ("radius_tip", self.radius_tip),
+                            ("name", self.name)):
+            object.__setattr__(part, name, value)
+        return part
 
     def kernel_parameters(self) -> np.ndarray:
         """Packed parameters for the compiled integrator: [S, EI0, dEI/ds, r0, dr/ds, curved]."""
@@ -179,6 +193,8 @@ class Tube:
                          self.radius_base, r_slope, 1.0])
 
 
+#: q3 may exceed the tube length by this factor (rounding), and is then the tube length.
+LENGTH_SLACK = 1.0 + 1e-12
 TUBE_DIR = Path(__file__).parent / "data" / "tubes"
 
 
