@@ -144,3 +144,26 @@ def test_point_contact_damps_tracker_noise(fixed):
 def test_tracker_noise_is_checked(fixed):
     with pytest.raises(InputError, match="tracker_noise"):
         ForceEstimator(fixed, point_contact=True, tracker_noise=(0.0, 1e-3))
+
+
+def test_prefetch_builds_the_next_length_cells_and_changes_no_estimate(variable, fixed):
+    """The composed loop builds a moving q3's next PRB cell between ticks: the estimates along
+    a q3 ramp are those of an estimator that builds each cell when it is first needed."""
+    ahead, plain = ForceEstimator(variable), ForceEstimator(variable)
+    resolution = ahead.length_resolution
+    wrench = np.array([3e-3, 1e-3, 0.0])
+    built = []
+    for q3 in 0.02 + resolution * np.arange(0.0, 6.0, 0.5):     # two ticks per cell
+        before = len(ahead._per_length)
+        built.append((ahead.prefetch(q3), len(ahead._per_length) - before))
+        pose = _pose(q3, wrench)
+        assert ahead.estimate(pose, q3).wrench.tolist() == plain.estimate(pose, q3).wrench.tolist()
+    assert all(count == int(did) for did, count in built), built   # one cell per call at most
+    # the cell ahead of each new cell was ready when the ramp reached it
+    assert set(plain._per_length) <= set(ahead._per_length)
+    assert len(ahead._per_length) > len(plain._per_length)
+    high = variable.length_range[1]
+    edge = ForceEstimator(variable)
+    # the cell above is the edge's own (clipped), then the one below: then nothing to do
+    assert [edge.prefetch(high) for _ in range(3)] == [True, True, False]
+    assert ForceEstimator(fixed).prefetch(0.027) is False    # one length: nothing to build

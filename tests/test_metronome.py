@@ -11,7 +11,7 @@ PERIOD = 1e-3
 CPUS = sorted(os.sched_getaffinity(0))
 
 
-def _run(calls, wait):
+def _run(calls, wait, idle=None, lock=None):
     """(metronome, start, [(perf_counter, affinity, overruns)] of its first ``calls`` calls)."""
     seen, done, made = [], threading.Event(), []
 
@@ -21,9 +21,9 @@ def _run(calls, wait):
             done.set()
 
     start = time.perf_counter()
-    lock = threading.Lock()
+    lock = lock or threading.Lock()
     with lock:      # no call before the metronome is known here
-        made.append(Metronome(PERIOD, tick, lock, start, wait))
+        made.append(Metronome(PERIOD, tick, lock, start, wait, idle))
     assert done.wait(10.0), f"{len(seen)} of {calls} calls in 10 s"
     made[0].stop()
     return made[0], start, seen[:calls]
@@ -65,3 +65,17 @@ def test_with_one_cpu_allowed_it_sleeps():
 def test_an_unknown_wait_is_refused_by_name():
     with pytest.raises(ValueError, match=r"wait: expected one of sleep, spin, got 'poll'"):
         Metronome(PERIOD, lambda: None, threading.Lock(), time.perf_counter(), "poll")
+
+
+@pytest.mark.skipif(len(CPUS) < 2, reason="one CPU: a spinning metronome sleeps")
+@pytest.mark.parametrize("wait", ["sleep", "spin"])
+def test_idle_work_runs_in_a_spinning_wait_only_once_a_period_holding_the_lock(wait):
+    idled, lock = [], threading.Lock()
+    _, _, seen = _run(40, wait, lambda: idled.append((time.perf_counter(), lock.locked())), lock)
+    if wait == "sleep":
+        assert idled == []
+        return
+    assert idled and all(held for _, held in idled)
+    calls = [called for called, _, _ in seen]
+    for (first, _), (second, _) in zip(idled, idled[1:]):   # a call between two idle calls
+        assert any(first < called < second for called in calls)

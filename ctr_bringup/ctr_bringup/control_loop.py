@@ -51,6 +51,7 @@ class ControlLoop(Composition):
         simulator.pose_pub = Tee(simulator.pose_pub, estimator.on_pose)
         estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate)
         controller.setpoint_pub = Tee(controller.setpoint_pub, simulator.on_setpoint)
+        simulator.idle = estimator.prefetch     # a moving q3's next PRB model, between ticks
 
 
 def _locked(lock, callback):

@@ -191,6 +191,22 @@ class ForceEstimator:
             self._per_length.popitem(last=False)
         return entry
 
+    def prefetch(self, q3) -> bool:
+        """Build the per-length entry of a ``length_resolution`` cell next to ``q3``'s ahead of
+        need, the first of the two that is missing, so a moving q3 finds it built. One build
+        (~0.2 ms) per call, for the slack of a real-time loop; False when there was none to do.
+        """
+        if not isinstance(self.model, VariableLengthPRB) or self.length_resolution == 0.0:
+            return False
+        low, high = self.model.length_range
+        key = self._model_length(q3)
+        for neighbour in (key + self.length_resolution, key - self.length_resolution):
+            cell = self._model_length(min(max(neighbour, low), high))
+            if cell not in self._per_length:
+                self._at(cell)
+                return True
+        return False
+
     def _prb_or_none(self, q3):
         """The PRB model for a continuum warm start, when q3 is inside its range."""
         try:

@@ -249,6 +249,17 @@ class EstimatorNode(Node):
         self.counts["estimates"] += 1
         self.busy += time.perf_counter() - started
 
+    def prefetch(self) -> bool:
+        """What the estimator can build ahead for the newest q3 (``ForceEstimator.prefetch``):
+        the composed loop runs it in the slack of its ticks. False when there was nothing."""
+        prefetch = getattr(self.estimator, "prefetch", None)
+        if prefetch is None or not self.joints:
+            return False
+        try:
+            return prefetch(float(self.joints[-1][1][2]))
+        except InputError:      # q3 outside the model's lengths: the estimate says so
+            return False
+
     def on_rezero(self, request, response):
         if self.last_deflection is None:
             response.success = False

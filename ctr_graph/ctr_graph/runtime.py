@@ -335,20 +335,25 @@ class Metronome:
     busy and warm. A thread that never leaves its CPU at SCHED_FIFO is stopped by the kernel for
     the rest of each second once it used ``/proc/sys/kernel/sched_rt_runtime_us`` of it (50 ms
     a second by default), so a spinning metronome moves to the next allowed CPU every
-    :attr:`SPIN_CPU_PERIOD` s; with one CPU it sleeps.
+    :attr:`SPIN_CPU_PERIOD` s; with one CPU it sleeps. A spinning metronome calls ``idle()``
+    (holding ``lock``; one bounded piece of work that may be done ahead) once per period when
+    at least :attr:`IDLE_SLACK` of it is left.
     """
 
     #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
     SWITCH_INTERVAL = 5e-4
     #: s a spinning metronome stays on one CPU.
     SPIN_CPU_PERIOD = 0.1
+    #: Share of a period that must be left for ``idle()``.
+    IDLE_SLACK = 0.5
 
-    def __init__(self, period: float, tick, lock, start: float, wait: str = "sleep"):
+    def __init__(self, period: float, tick, lock, start: float, wait: str = "sleep",
+                 idle=None):
         import sys
 
         if wait not in METRONOME_WAITS:
             raise ValueError(f"wait: expected one of {', '.join(METRONOME_WAITS)}, got {wait!r}")
-        self.period, self.tick, self.lock = period, tick, lock
+        self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
         self.overruns = 0
         self.stopped = False
         self._deadline = start + period
@@ -384,6 +389,10 @@ class Metronome:
 
     def _spin(self):
         deadline, clock = self._deadline, time.perf_counter
+        if self.idle is not None and deadline - clock() > self.IDLE_SLACK * self.period:
+            with self.lock:
+                if not self.stopped:
+                    self.idle()
         while clock() < deadline:
             pass
 

@@ -117,7 +117,7 @@ class SimulatorNode(Node):
         # the metronome thread and the callbacks share the plant; an answer may come by call
         # within a tick (ctr_bringup.control_loop)
         self.lock = threading.RLock()
-        self.metronome = None
+        self.metronome, self.idle = None, None    # idle: the metronome's (ControlLoop sets it)
         self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
         self.gate = StartGate(
@@ -230,7 +230,7 @@ class SimulatorNode(Node):
             self.destroy_timer(self.tick_timer)
             self.tick_timer = None
             self.metronome = runtime.Metronome(self.dt, self._advance, self.lock,
-                                               self.started_wall, self.wait)
+                                               self.started_wall, self.wait, self.idle)
 
     # -- ticks ----------------------------------------------------------------------------------
     def _watchdog(self):
