@@ -1,11 +1,11 @@
-"""ctr_graph.runtime.Metronome: absolute deadlines, and a spinning wait that changes CPU."""
+"""ctr_graph.metronome.Metronome: absolute deadlines, and a spinning wait that changes CPU."""
 import os
 import threading
 import time
 
 import pytest
 
-from ctr_graph.runtime import Metronome
+from ctr_graph.metronome import Metronome
 
 PERIOD = 1e-3
 CPUS = sorted(os.sched_getaffinity(0))

@@ -2,6 +2,7 @@
 real-time ticking, setpoint checks, parameter checks."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -288,6 +289,27 @@ def test_an_answer_within_the_publish_starts_the_clock_at_once(tmp_path, rclpy_c
         sim.close()
     assert sim.repeats == 0 and timing["ticks"] == 40
     assert timing["answered"] == 39 and timing["late"] == 0 and timing["missed_unanswered"] == 0
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one CPU: the metronome sleeps")
+def test_a_spinning_metronome_sends_the_tube_shape_in_its_slack(tmp_path, rclpy_context,
+                                                               executor, make_node, spin_until):
+    """With ``idle`` set (ctr_bringup.control_loop) the tube shape waits for the slack after
+    its tick: every shape due is sent there, none within a tick."""
+    _, values = sim_parameters(tmp_path, mode="realtime", rate=200.0, duration=0.3,
+                               wait="spin", shape_rate=50.0)
+    sim, probe = start(rclpy_context, executor, make_node, values, mode="realtime")
+    sent_in_slack = []
+    sim.idle = lambda: sent_in_slack.append(sim.publish_shape())
+    try:
+        assert spin_until(executor, lambda: sim.done, timeout=20)
+        spin_until(executor, lambda: len(probe.got["shape"]) >= 15, timeout=2)
+        published = sim.published[topics.TUBE_SHAPE]
+    finally:
+        sim.close()
+    assert sim.metronome.wait == "spin"
+    assert published == sum(sent_in_slack) == 15           # ticks 0, 4, ..., 56 of 60
+    assert len(probe.got["shape"]) == 15
 
 
 @pytest.mark.parametrize("change, field", [

@@ -51,7 +51,8 @@ class ControlLoop(Composition):
         simulator.pose_pub = Tee(simulator.pose_pub, estimator.on_pose)
         estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate)
         controller.setpoint_pub = Tee(controller.setpoint_pub, simulator.on_setpoint)
-        simulator.idle = estimator.prefetch     # a moving q3's next PRB model, between ticks
+        # between ticks: the tube shape, else a moving q3's next PRB model
+        simulator.idle = lambda: simulator.publish_shape() or estimator.prefetch()
 
 
 def _locked(lock, callback):

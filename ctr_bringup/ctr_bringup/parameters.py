@@ -35,7 +35,7 @@ REALTIME_BOUND_EVERY = 20
 #: process is named after them ("estimator+controller").
 COMPOSITIONS = {"sensing": ("estimator", "controller"),
                 "loop": ("simulator", "estimator", "controller")}
-#: How the simulator's metronome waits (``ctr_graph.runtime.Metronome``) in the loop's one
+#: How the simulator's metronome waits (``ctr_graph.metronome.Metronome``) in the loop's one
 #: process: spinning keeps the loop's CPU warm and a pass takes about half the time. Apart, the
 #: estimator and the controller need that CPU; it sleeps (``config/simulator.yaml``).
 COMPOSED_LOOP_WAIT = "spin"

@@ -192,14 +192,11 @@ class ForceEstimator:
         return entry
 
     def prefetch(self, q3) -> bool:
-        """Build the per-length entry of a ``length_resolution`` cell next to ``q3``'s ahead of
-        need, the first of the two that is missing, so a moving q3 finds it built. One build
-        (~0.2 ms) per call, for the slack of a real-time loop; False when there was none to do.
-        """
+        """Build ahead the first missing per-length entry of the cells next to ``q3``'s, for a
+        moving q3: one build (~0.2 ms) in a real-time loop's slack; False: none was missing."""
         if not isinstance(self.model, VariableLengthPRB) or self.length_resolution == 0.0:
             return False
-        low, high = self.model.length_range
-        key = self._model_length(q3)
+        key, low, high = self._model_length(q3), *self.model.length_range
         for neighbour in (key + self.length_resolution, key - self.length_resolution):
             cell = self._model_length(min(max(neighbour, low), high))
             if cell not in self._per_length:

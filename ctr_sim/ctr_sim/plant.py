@@ -171,3 +171,10 @@ class SimulatedRobot:
         joints = self.state.joints + self.servo_gain * (self.setpoint - self.state.joints)
         self.state = self._solve(self.state.time + self.dt, joints, self.state)
         return self.state
+
+    def shape(self, state: PlantState, points: int):
+        """World (X, Y, heading) from the entry port along the shaft and ``points`` stations of
+        the loaded tube of ``state``; the last heading is the tip's."""
+        x, y = self.robot.shape(*state.joints, state.contact.wrench_base, points)
+        x, y = np.concatenate(([0.0], x)), np.concatenate(([0.0], y))
+        return x, y, np.append(np.arctan2(np.diff(y), np.diff(x)), state.tip[2])

@@ -1,20 +1,20 @@
 """The simulator node: the robot, its servos, the wall and the tracker (``ctr_sim.plant``) on ROS.
 
-Each tick it applies the newest joint setpoint through the servo lag and limits, solves the
-contact BVP (warm-started), and publishes, in this order, the measurements the controller may use
+Each tick it applies the newest joint setpoint through the servo lag and limits, solves the contact
+BVP (warm-started), and publishes, in this order, the measurements the controller may use
 (``/ctr/joint_states`` every tick; ``/ctr/tip_pose`` when the tracker delivers a sample: noisy,
-delayed, stamped with the time the pose was true, a zero quaternion for a position-only tracker;
-a lost sample goes out as the last frame again, ``ctr_graph.pairing.TrackerSchedule``), then the
-evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and
-``/clock``; the tube shape at ``shape_rate`` and the loop timing at 10 Hz.
+delayed, stamped with the time the pose was true, a zero quaternion for a position-only tracker; a
+lost sample goes out as the last frame again, ``ctr_graph.pairing.TrackerSchedule``), then the
+evaluation-only truth (``/ctr/true_wrench``, ``/ctr/true_tip_pose``) and ``/clock``; the tube shape
+at ``shape_rate`` and the loop timing at 10 Hz.
 
 Modes (parameter ``mode``): ``realtime``: a metronome thread ticks at ``rate`` on absolute
 wall-clock deadlines (no drift; a deadline missed by whole periods skips them and counts them as
 missed; it sleeps or spins in between, parameter ``wait``) and applies whatever setpoint arrived
-last. ``lockstep``: the next tick happens when the
-setpoint answering this tick (its stamp is this tick's) arrives, so a run is deterministic and
-equals ``ctr sim run``; with no answer in ``lockstep_timeout`` s (wall time) it ticks on, joints
-held, and says so; ``LOCKSTEP_GIVE_UP`` such ticks in a row end the run.
+last. ``lockstep``: the next tick happens when the setpoint answering this tick (its stamp is this
+tick's) arrives, so a run is deterministic and equals ``ctr sim run``; with no answer in
+``lockstep_timeout`` s (wall time) it ticks on, joints held, and says so; ``LOCKSTEP_GIVE_UP`` such
+ticks in a row end the run.
 
 The run starts when every count in ``required_subscriptions`` / ``required_publishers``
 ("topic=count") is met, so no tick goes unheard, and ends (exit code 0) after ``duration`` s of
@@ -34,7 +34,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ctr_graph import diagnostics, rowlog, runtime, topics, wire
+from ctr_graph import diagnostics, metronome, rowlog, runtime, topics, wire
 from ctr_graph.pairing import TrackerSchedule
 from ctr_graph.startgate import StartGate
 from ctr_interfaces.msg import LoopTiming
@@ -70,10 +70,8 @@ class SimulatorNode(Node):
         tracker = self.plant.tracker
         self.schedule = TrackerSchedule(tracker.period_ticks, tracker.latency_ticks,
                                         tracker.model.dropout > 0.0)
-        self.poses_sent = 0
         self.setpoint = self.plant.setpoint.copy()
         self.total_ticks = int(round(self.duration * self.rate)) if self.duration > 0 else None
-
         stream, out = topics.stream_qos(self.mode), topics.publisher_qos(self.mode)
         self.joint_pub = runtime.Viewed(self, JointState, topics.JOINT_STATES, out)
         self.pose_pub = runtime.Viewed(self, PoseStamped, topics.TIP_POSE, out)
@@ -93,9 +91,7 @@ class SimulatorNode(Node):
         self.pose_wire = wire.planar_pose_layout(topics.WORLD_FRAME)
         self.wrench_wire = wire.planar_wrench_layout(topics.WORLD_FRAME)
         self.clock_wire = wire.clock_layout()
-        self.shape_wire = wire.planar_path_layout(topics.WORLD_FRAME,
-                                                        self.shape_points + 1)
-
+        self.shape_wire = wire.planar_path_layout(topics.WORLD_FRAME, self.shape_points + 1)
         self.tick = -1                  # index of the last published tick
         self.started_wall = None
         self.outstanding = {}           # tick -> wall time its measurements went out
@@ -103,7 +99,7 @@ class SimulatorNode(Node):
         self.window = []                # latencies since the last LoopTiming
         self.unanswered = []            # the first 1000 ticks never answered, for diagnosis
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
-        self.repeats = 0                # start-up repeats of tick 0's measurements
+        self.repeats = self.poses_sent = 0    # start-up repeats of tick 0's measurements; poses
         self._last_publish_wall = None
         self.advanced_by_answer = 0     # lockstep: the last tick an answer advanced from
         self.counts = {"missed_unanswered": 0, "late": 0,
@@ -115,9 +111,9 @@ class SimulatorNode(Node):
         self._warm_up()
         self.tick_timer = None
         # the metronome thread and the callbacks share the plant; an answer may come by call
-        # within a tick (ctr_bringup.control_loop)
+        # within a tick, and idle work for the slack after it (ctr_bringup.control_loop)
         self.lock = threading.RLock()
-        self.metronome, self.idle = None, None    # idle: the metronome's (ControlLoop sets it)
+        self.metronome = self.idle = self.shape_due = None
         self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
         self.gate = StartGate(
@@ -169,8 +165,8 @@ class SimulatorNode(Node):
         self.rate = declare("rate", 1000.0, "tick rate", low=1.0, high=10000.0, unit="Hz")
         self.mode = declare("mode", "realtime", "time mode", choices=topics.MODES)
         self.wait = declare("wait", "sleep", "realtime: how the metronome waits for a tick "
-                            "(ctr_graph.runtime.Metronome; spin keeps a CPU busy)",
-                            choices=runtime.METRONOME_WAITS)
+                            "(ctr_graph.metronome; spin keeps a CPU busy)",
+                            choices=metronome.Metronome.WAITS)
         self.duration = declare("duration", 0.0, "simulated time to run, 0: until stopped",
                                 low=0.0, high=1e6, unit="s")
         self.lockstep_timeout = declare("lockstep_timeout", 10.0,
@@ -214,8 +210,7 @@ class SimulatorNode(Node):
         awaiting = self.awaiting_first_answer = self.gate.waits_for(topics.JOINT_SETPOINT)
         self.get_logger().info("graph connected" + (": waiting for the answer to tick 0"
                                                     if awaiting else ""))
-        self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4),
-                                            self._watchdog)
+        self.tick_timer = self.create_timer(min(0.05, self.lockstep_timeout / 4), self._watchdog)
         self.create_timer(TIMING_PERIOD, self._publish_timing)
         self._publish_tick()
         if not awaiting:
@@ -229,8 +224,8 @@ class SimulatorNode(Node):
         if self.mode == "realtime":
             self.destroy_timer(self.tick_timer)
             self.tick_timer = None
-            self.metronome = runtime.Metronome(self.dt, self._advance, self.lock,
-                                               self.started_wall, self.wait, self.idle)
+            self.metronome = metronome.Metronome(self.dt, self._advance, self.lock,
+                                                 self.started_wall, self.wait, self.idle)
 
     # -- ticks ----------------------------------------------------------------------------------
     def _watchdog(self):
@@ -299,7 +294,9 @@ class SimulatorNode(Node):
                        solver_ok=state.solver_ok, q1=q1, q2=q2, q3=q3, setpoint_q1=setpoint_q1,
                        setpoint_q2=setpoint_q2, setpoint_q3=setpoint_q3)
         if self._shape_every is not None and self.tick % self._shape_every == 0:
-            self._publish_shape(state)
+            self.shape_due = state
+            if self.idle is None:
+                self.publish_shape()
         self._expire(self.tick - ANSWER_WINDOW)
         if not state.solver_ok:
             self.get_logger().warning(f"t = {state.time:.4f} s: contact BVP did not converge; "
@@ -318,10 +315,12 @@ class SimulatorNode(Node):
             if len(self.unanswered) < 1000:
                 self.unanswered.append(tick)
 
-    def _publish_shape(self, state):
-        x, y = self.plant.robot.shape(*state.joints, state.contact.wrench_base, self.shape_points)
-        x, y = np.concatenate(([0.0], x)), np.concatenate(([0.0], y))   # from the entry port
-        heading = np.append(np.arctan2(np.diff(y), np.diff(x)), state.tip[2])
+    def publish_shape(self) -> bool:
+        """Publish the due tube shape (the metronome's slack does, ``idle`` set); False: none."""
+        state, self.shape_due = self.shape_due, None
+        if state is None:
+            return False
+        x, y, heading = self.plant.shape(state, self.shape_points)
         sec, nanosec = wire.split_time(state.time)
         values = [sec, nanosec]
         for xi, yi, qz, qw in zip(x.tolist(), y.tolist(), np.sin(0.5 * heading).tolist(),
@@ -329,6 +328,7 @@ class SimulatorNode(Node):
             values += (sec, nanosec, xi, yi, qz, qw)
         self.shape_pub.publish(self.shape_wire.pack(*values))
         self.slow_published[topics.TUBE_SHAPE] += 1
+        return True
 
     # -- setpoints ------------------------------------------------------------------------------
     def _checked_setpoint(self, data):

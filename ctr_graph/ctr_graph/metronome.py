@@ -1,0 +1,86 @@
+"""The real-time clock of the simulator: calls on absolute wall-clock deadlines, on a thread."""
+import os
+import threading
+import time
+
+
+class Metronome:
+    """Calls ``tick()`` every ``period`` s on absolute wall-clock deadlines, on a thread.
+
+    rclpy timers drift (the next call is due a period after the last one ran) and the
+    EventsExecutor has no guard conditions, so a thread keeps the deadlines. A deadline missed by
+    whole periods skips them (counted in ``overruns``) rather than catching up in a burst.
+    ``lock`` is held around each call.
+
+    ``wait``: ``"sleep"`` until the deadline, or ``"spin"`` on the clock. On this machine (a
+    virtual one) a thread whose CPU went idle or ran another thread between two calls runs the
+    next call about twice as slowly (caches, and the host's wake-up); spinning keeps its CPU
+    busy and warm. A thread that never leaves its CPU at SCHED_FIFO is stopped by the kernel for
+    the rest of each second once it used ``/proc/sys/kernel/sched_rt_runtime_us`` of it (50 ms
+    a second by default), so a spinning metronome moves to the next allowed CPU every
+    :attr:`SPIN_CPU_PERIOD` s; with one CPU it sleeps. A spinning metronome calls ``idle()``
+    (holding ``lock``; one bounded piece of work that may be done ahead) once per period when
+    at least :attr:`IDLE_SLACK` of it is left.
+    """
+
+    #: How it may wait for its next deadline.
+    WAITS = ("sleep", "spin")
+    #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
+    SWITCH_INTERVAL = 5e-4
+    #: s a spinning metronome stays on one CPU.
+    SPIN_CPU_PERIOD = 0.1
+    #: Share of a period that must be left for ``idle()``.
+    IDLE_SLACK = 0.5
+
+    def __init__(self, period: float, tick, lock, start: float, wait: str = "sleep",
+                 idle=None):
+        import sys
+
+        if wait not in self.WAITS:
+            raise ValueError(f"wait: expected one of {', '.join(self.WAITS)}, got {wait!r}")
+        self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
+        self.overruns = 0
+        self.stopped = False
+        self._deadline = start + period
+        self.cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        self.wait = wait if len(self.cpus) > 1 else "sleep"
+        sys.setswitchinterval(self.SWITCH_INTERVAL)
+        self.thread = threading.Thread(target=self._run, daemon=True, name="metronome")
+        self.thread.start()
+
+    def _run(self):
+        wait = self._spin if self.wait == "spin" else self._sleep
+        cpu_turn = max(1, int(round(self.SPIN_CPU_PERIOD / self.period)))
+        calls = 0
+        while not self.stopped:
+            if self.wait == "spin" and calls % cpu_turn == 0:
+                os.sched_setaffinity(0, {self.cpus[(calls // cpu_turn) % len(self.cpus)]})
+            wait()
+            with self.lock:
+                if self.stopped:
+                    return
+                late = int((time.perf_counter() - self._deadline) / self.period)
+                if late > 0:
+                    self.overruns += late
+                    self._deadline += late * self.period
+                self.tick()
+            self._deadline += self.period
+            calls += 1
+
+    def _sleep(self):
+        left = self._deadline - time.perf_counter()
+        if left > 0.0:
+            time.sleep(left)
+
+    def _spin(self):
+        deadline, clock = self._deadline, time.perf_counter
+        if self.idle is not None and deadline - clock() > self.IDLE_SLACK * self.period:
+            with self.lock:
+                if not self.stopped:
+                    self.idle()
+        while clock() < deadline:
+            pass
+
+    def stop(self, timeout: float = 1.0) -> None:
+        self.stopped = True
+        self.thread.join(timeout)
