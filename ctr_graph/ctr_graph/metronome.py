@@ -27,8 +27,9 @@ class Metronome:
     WAITS = ("sleep", "spin")
     #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
     SWITCH_INTERVAL = 5e-4
-    #: s a spinning metronome stays on one CPU.
-    SPIN_CPU_PERIOD = 0.1
+    #: s a spinning metronome stays on one CPU: half the kernel's real-time period (1 s); each
+    #: move costs the next call ~0.5 ms (cold caches).
+    SPIN_CPU_PERIOD = 0.5
     #: Share of a period that must be left for ``idle()``.
     IDLE_SLACK = 0.5
 
