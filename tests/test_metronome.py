@@ -77,5 +77,27 @@ def test_idle_work_runs_in_a_spinning_wait_only_once_a_period_holding_the_lock(w
         return
     assert idled and all(held for _, held in idled)
     calls = [called for called, _, _ in seen]
+    idled = [entry for entry in idled if entry[0] < calls[-1]]   # the calls looked at
     for (first, _), (second, _) in zip(idled, idled[1:]):   # a call between two idle calls
         assert any(first < called < second for called in calls)
+
+
+def test_it_counts_its_calls_and_their_time():
+    work = 2e-4
+    calls, lock = [], threading.Lock()
+
+    def tick():
+        time.sleep(work)
+        calls.append(1)
+
+    clock = Metronome(PERIOD, tick, lock, time.perf_counter())
+    deadline = time.perf_counter() + 10.0
+    while len(calls) < 20 and time.perf_counter() < deadline:
+        time.sleep(1e-3)
+    clock.stop()
+    assert clock.calls == len(calls) >= 20
+    assert work <= clock.mean_call < 10.0 and clock.busy == pytest.approx(
+        clock.mean_call * clock.calls)
+    unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
+    assert unstarted.mean_call is None and unstarted.calls == 0
+    unstarted.stop(timeout=0.0)     # it wakes in 60 s, finds itself stopped and ends

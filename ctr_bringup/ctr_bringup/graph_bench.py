@@ -13,7 +13,8 @@
 - Case 2 (``case2-soft``: q3 moves) the same way, with the recorder on: rate, p99, missed.
 - The loop composed in one process (``--compose loop``), case 1 and case 2 for 60 s each (3 s
   with ``quick``) with the recorder on: rate, p50/p99/max latency, missed cycles, the loop
-  process's CPU time per tick, and whether the bag got every message.
+  process's CPU time per tick (its metronome spins: a whole CPU), the mean time of one pass,
+  and whether the bag got every message.
 - The lockstep graph: ticks per second of wall time, and how closely it reproduces
   ``ctr sim run`` (relative difference of the max force error).
 """
@@ -85,6 +86,7 @@ def _loop_figures(name, scenario, duration, tmp):
             prefix + "late_cycles": timing["late"],
             prefix + "ticks": timing["ticks"],
             prefix + "cpu_us_per_tick": stats["cpu_time_running_s"] / timing["ticks"] * 1e6,
+            prefix + "pass_us": timing["pass_mean"] * 1e6,
             prefix + "messages_not_recorded": sum(entry["published"] - (entry["recorded"] or 0)
                                                   for entry in per_tick)}
 

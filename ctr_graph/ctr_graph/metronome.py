@@ -41,6 +41,7 @@ class Metronome:
             raise ValueError(f"wait: expected one of {', '.join(self.WAITS)}, got {wait!r}")
         self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
         self.overruns = 0
+        self.calls, self.busy = 0, 0.0      # calls of tick() and the s they took
         self.stopped = False
         self._deadline = start + period
         self.cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -52,21 +53,27 @@ class Metronome:
     def _run(self):
         wait = self._spin if self.wait == "spin" else self._sleep
         cpu_turn = max(1, int(round(self.SPIN_CPU_PERIOD / self.period)))
-        calls = 0
         while not self.stopped:
-            if self.wait == "spin" and calls % cpu_turn == 0:
-                os.sched_setaffinity(0, {self.cpus[(calls // cpu_turn) % len(self.cpus)]})
+            if self.wait == "spin" and self.calls % cpu_turn == 0:
+                os.sched_setaffinity(0, {self.cpus[(self.calls // cpu_turn) % len(self.cpus)]})
             wait()
             with self.lock:
                 if self.stopped:
                     return
-                late = int((time.perf_counter() - self._deadline) / self.period)
+                started = time.perf_counter()
+                late = int((started - self._deadline) / self.period)
                 if late > 0:
                     self.overruns += late
                     self._deadline += late * self.period
                 self.tick()
+                self.busy += time.perf_counter() - started
             self._deadline += self.period
-            calls += 1
+            self.calls += 1
+
+    @property
+    def mean_call(self):
+        """Mean s of one ``tick()`` so far (None before the first)."""
+        return self.busy / self.calls if self.calls else None
 
     def _sleep(self):
         left = self._deadline - time.perf_counter()

@@ -381,8 +381,8 @@ class SimulatorNode(Node):
                 "rate": self.tick / elapsed if elapsed > 0 else None,
                 "latency_p50": latencies.percentile(50), "latency_p99": latencies.percentile(99),
                 "latency_max": latencies.max if latencies.count else None,
-                "answered": latencies.count,
-                "missed_cycles": self._missed(), **self.counts,
+                "answered": latencies.count, "missed_cycles": self._missed(), **self.counts,
+                "pass_mean": getattr(self.metronome, "mean_call", None),
                 "missed_overrun": self._missed() - self.counts["missed_unanswered"]}
 
     def _missed(self):   # ticks never answered, and periods the simulator itself was late for
