@@ -6,7 +6,8 @@
   node spends per tick.
 - The baseline, measured here in this process: the same per-tick work without ROS (plant,
   estimate and control law, as ``ctr sim run`` does it) -> how much of the nodes' CPU time is
-  the middleware's.
+  the middleware's; and the same work called by a 1 kHz metronome that sleeps or spins between
+  calls -> what an idle CPU costs the call after it (``graph_compute_sleep_over_spin_ratio``).
 - What one middleware hop costs: a ping-pong between two processes with the graph's QoS and
   message (latency of one hop; CPU time of one publish plus one take, executor included).
 - The same loop with the estimator and the controller composed in one process (``--compose``).
@@ -91,24 +92,63 @@ def _loop_figures(name, scenario, duration, tmp):
                                                   for entry in per_tick)}
 
 
-def _compute_baseline(ticks):
-    """CPU time per tick of plant + estimator + controller in one process (no ROS)."""
+def _loop_step():
+    """One tick of plant + estimator + controller in this process (no ROS), as a call."""
     from ctr_controller.scenario import load_scenario
     from ctr_sim.robot import world_to_base
 
     scenario = load_scenario(SCENARIO)
     plant, estimator = scenario.make_plant(), scenario.make_estimator()
     controller = scenario.make_controller(scenario.make_estimator())
-    state = plant.state
+
+    def step():
+        state = plant.state
+        tip_base = world_to_base(state.joints, state.tracked_tip)
+        estimate = estimator.estimate(tip_base, state.joints[2])
+        plant.step(controller.step(state.time, state.joints, state.tracked_tip,
+                                   estimate=estimate, tracked_time=state.tracked_time).setpoint)
+    return step
+
+
+def _compute_baseline(ticks):
+    """CPU time per tick of plant + estimator + controller, back to back."""
+    step = _loop_step()
     for k in range(ticks + 100):
         if k == 100:
             started = time.process_time()
-        tip_base = world_to_base(state.joints, state.tracked_tip)
-        estimate = estimator.estimate(tip_base, state.joints[2])
-        step = controller.step(state.time, state.joints, state.tracked_tip, estimate=estimate,
-                               tracked_time=state.tracked_time)
-        state = plant.step(step.setpoint)
+        step()
     return (time.process_time() - started) / ticks * 1e6
+
+
+def _paced_compute(ticks, blocks=10):
+    """Mean wall time in us of the same tick called by a 1 kHz metronome
+    (``ctr_graph.metronome``) that sleeps, and one that spins, between calls: what an idle CPU
+    costs the call after it. The two take turns in ``blocks`` blocks of ``ticks / blocks``
+    calls, so that a host whose speed drifts slows both alike."""
+    import threading
+
+    from ctr_graph.metronome import Metronome
+
+    step = _loop_step()
+    for _ in range(100):
+        step()
+    busy = {"sleep": 0.0, "spin": 0.0}
+    for _ in range(blocks):
+        for wait in busy:
+            done = threading.Event()
+            calls = [0]
+
+            def tick():
+                step()
+                calls[0] += 1
+                if calls[0] == ticks // blocks:
+                    done.set()
+
+            metronome = Metronome(1e-3, tick, threading.Lock(), time.perf_counter(), wait)
+            done.wait(60.0)
+            metronome.stop()
+            busy[wait] += metronome.busy / metronome.calls / blocks
+    return {wait: mean * 1e6 for wait, mean in busy.items()}
 
 
 _PONG = """
@@ -232,6 +272,11 @@ def run(quick=False):
         abs(lockstep["max_force_error"] - offline["max_force_error"]) / offline["max_force_error"]
     baseline = _compute_baseline(300 if quick else 2000)
     figures["graph_compute_baseline_us_per_tick"] = baseline
+    for wait, mean in _paced_compute(600 if quick else 6000).items():
+        figures[f"graph_compute_after_{wait}_us_per_tick"] = mean
+    figures["graph_compute_sleep_over_spin_ratio"] = \
+        figures["graph_compute_after_sleep_us_per_tick"] / \
+        figures["graph_compute_after_spin_us_per_tick"]
     total = sum(figures[f"graph_cpu_{n}_us_per_tick"]
                 for n in ("simulator", "estimator", "controller"))
     figures["graph_cpu_total_us_per_tick"] = total
