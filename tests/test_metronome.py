@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from ctr_graph.metronome import Metronome
+from ctr_graph.metronome import Metronome, SlackQueue, run_now
 
 PERIOD = 1e-3
 CPUS = sorted(os.sched_getaffinity(0))
@@ -67,19 +67,32 @@ def test_an_unknown_wait_is_refused_by_name():
         Metronome(PERIOD, lambda: None, threading.Lock(), time.perf_counter(), "poll")
 
 
-@pytest.mark.skipif(len(CPUS) < 2, reason="one CPU: a spinning metronome sleeps")
 @pytest.mark.parametrize("wait", ["sleep", "spin"])
-def test_idle_work_runs_in_a_spinning_wait_only_once_a_period_holding_the_lock(wait):
+def test_idle_work_follows_each_call_holding_the_lock_with_the_next_deadline(wait):
     idled, lock = [], threading.Lock()
-    _, _, seen = _run(40, wait, lambda: idled.append((time.perf_counter(), lock.locked())), lock)
-    if wait == "sleep":
-        assert idled == []
-        return
-    assert idled and all(held for _, held in idled)
+    _, start, seen = _run(40, wait, lambda deadline: idled.append(
+        (time.perf_counter(), lock.locked(), deadline)), lock)
     calls = [called for called, _, _ in seen]
-    idled = [entry for entry in idled if entry[0] < calls[-1]]   # the calls looked at
-    for (first, _), (second, _) in zip(idled, idled[1:]):   # a call between two idle calls
-        assert any(first < called < second for called in calls)
+    assert len(idled) >= len(calls) and all(held for _, held, _ in idled)
+    for k, (called, _, skipped) in enumerate(seen):     # after call k, before call k + 1
+        idle_time, _, deadline = idled[k]
+        assert called < idle_time and (k + 1 == len(calls) or idle_time < calls[k + 1])
+        assert deadline == pytest.approx(start + (k + 2 + skipped) * PERIOD, abs=1e-9)
+
+
+def test_the_slack_queue_runs_its_calls_in_order_by_a_deadline_and_stays_bounded():
+    ran = []
+    queue = SlackQueue(limit=3)
+    for k in range(5):
+        queue.add(ran.append, k)
+    assert ran == [0, 1] and len(queue.calls) == 3        # over the limit: the oldest ran
+    queue.drain(until=time.perf_counter() - 1.0)            # no time left: nothing runs
+    assert ran == [0, 1]
+    queue.add(lambda **kw: ran.append(kw), value=5)
+    queue.drain()
+    assert ran == [0, 1, 2, 3, 4, {"value": 5}] and not queue.calls
+    run_now(ran.append, 6)
+    assert ran[-1] == 6
 
 
 def test_it_counts_its_calls_and_their_time():

@@ -2,7 +2,6 @@
 real-time ticking, setpoint checks, parameter checks."""
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -291,25 +290,33 @@ def test_an_answer_within_the_publish_starts_the_clock_at_once(tmp_path, rclpy_c
     assert timing["answered"] == 39 and timing["late"] == 0 and timing["missed_unanswered"] == 0
 
 
-@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one CPU: the metronome sleeps")
-def test_a_spinning_metronome_sends_the_tube_shape_in_its_slack(tmp_path, rclpy_context,
-                                                               executor, make_node, spin_until):
-    """With ``idle`` set (ctr_bringup.control_loop) the tube shape waits for the slack after
-    its tick: every shape due is sent there, none within a tick."""
+@pytest.mark.parametrize("wait", ["sleep", "spin"])
+def test_outputs_queued_for_the_slack_go_out_between_ticks_in_order(tmp_path, rclpy_context,
+                                                                    executor, make_node,
+                                                                    spin_until, wait):
+    """With ``after_tick`` a queue the metronome drains after each tick (ctr_bringup.
+    control_loop), the truth, ``/clock`` and the tube shape wait for the slack: every one goes
+    out, in tick order, and the truth log has every tick."""
+    from ctr_graph.metronome import SlackQueue
+
     _, values = sim_parameters(tmp_path, mode="realtime", rate=200.0, duration=0.3,
-                               wait="spin", shape_rate=50.0)
+                               wait=wait, shape_rate=50.0)
     sim, probe = start(rclpy_context, executor, make_node, values, mode="realtime")
-    sent_in_slack = []
-    sim.idle = lambda: sent_in_slack.append(sim.publish_shape())
+    slack, drained = SlackQueue(), []
+    sim.after_tick = slack.add
+    sim.idle = lambda deadline: (drained.append(len(slack.calls)), slack.drain(deadline))
     try:
         assert spin_until(executor, lambda: sim.done, timeout=20)
-        spin_until(executor, lambda: len(probe.got["shape"]) >= 15, timeout=2)
-        published = sim.published[topics.TUBE_SHAPE]
+        spin_until(executor, lambda: False, timeout=0.2)
+        published = sim.published
     finally:
         sim.close()
-    assert sim.metronome.wait == "spin"
-    assert published == sum(sent_in_slack) == 15           # ticks 0, 4, ..., 56 of 60
-    assert len(probe.got["shape"]) == 15
+    assert max(drained) >= 1 and not slack.calls        # queued, then sent in the slack
+    assert published[topics.TUBE_SHAPE] == 15            # ticks 0, 4, ..., 56 of 60
+    assert published[topics.CLOCK] == published[topics.TRUE_WRENCH] == 60
+    stamps = [wire.from_stamp(m.clock) for m in probe.got["clock"]]   # a reader keeping 1
+    assert stamps and stamps == sorted(stamps)
+    assert rowlog.read_row_log(values["truth_log"])["stamp_ns"].size == 60
 
 
 @pytest.mark.parametrize("change, field", [

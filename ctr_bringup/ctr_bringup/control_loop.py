@@ -7,9 +7,11 @@ simulator.yaml --params-file estimator.yaml --params-file controller.yaml`` (``c
 from __future__ import annotations
 
 import os
+import time
 
 from ctr_graph import runtime
 from ctr_graph.errors import GraphInputError
+from ctr_graph.metronome import SlackQueue
 
 from .composed import Composition, Tee, both
 
@@ -22,6 +24,11 @@ class ControlLoop(Composition):
     callbacks (references, services, parameters, timers) run on the executor thread; the
     estimator's and the controller's are wrapped to take the same lock, as the simulator's own
     that touch the plant do, so no callback sees a node in the middle of a tick.
+
+    What the loop does not wait for (the truth, the controller's status and log, the streams
+    for tools, the tube shape) is queued (:class:`~ctr_graph.metronome.SlackQueue`) and sent in
+    the slack after the tick; with half a period still left the estimator then builds a moving
+    q3's next PRB model (``ForceEstimator.prefetch``).
     """
 
     NODE_NAME = "simulator+estimator+controller"
@@ -51,8 +58,33 @@ class ControlLoop(Composition):
         simulator.pose_pub = Tee(simulator.pose_pub, estimator.on_pose)
         estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate)
         controller.setpoint_pub = Tee(controller.setpoint_pub, simulator.on_setpoint)
-        # between ticks: the tube shape, else a moving q3's next PRB model
-        simulator.idle = lambda: simulator.publish_shape() or estimator.prefetch()
+        self.slack = SlackQueue()
+        for node in self.nodes:
+            node.after_tick = self.slack.add
+        simulator.idle = self._between_ticks
+
+    def _between_ticks(self, deadline):
+        simulator, estimator, _ = self.nodes
+        self.slack.drain(deadline - DRAIN_MARGIN)
+        if deadline - time.perf_counter() > PREFETCH_SLACK * simulator.dt:
+            estimator.prefetch()
+
+    def close(self) -> None:
+        """Stop the ticks, send what waits in the slack, then close the nodes."""
+        simulator = self.nodes[0]
+        with simulator.lock:
+            simulator.done = True
+            if simulator.metronome is not None:
+                simulator.metronome.stopped = True
+            self.slack.drain()
+        super().close()
+
+
+#: s before a deadline at which the slack's queue stops (its longest call, the tube shape, takes
+#: ~0.3 ms: it may end a little late, never by a period).
+DRAIN_MARGIN = 1e-4
+#: Share of a period that must be left for a PRB prefetch (~0.2 ms).
+PREFETCH_SLACK = 0.5
 
 
 def _locked(lock, callback):

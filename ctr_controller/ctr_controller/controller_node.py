@@ -42,6 +42,7 @@ from sensor_msgs.msg import JointState
 from ctr_estimator.estimator import WrenchEstimate as Estimate
 from ctr_graph import diagnostics, rowlog, runtime, topics, wire
 from ctr_graph.isolation import ForeignWatch
+from ctr_graph.metronome import run_now
 from ctr_graph.pairing import TickPairing
 from ctr_interfaces.msg import ControllerStatus, TaskReference, WrenchEstimate
 from ctr_interfaces.srv import SetArchitecture, SetReference
@@ -135,6 +136,7 @@ class ControllerNode(Node):
         self.create_service(SetReference, topics.SET_REFERENCE, self.on_set_reference)
         self.create_service(SetArchitecture, topics.SET_ARCHITECTURE, self.on_set_architecture)
         self.status_msg = ControllerStatus(working_mode=self.controller.working_mode)
+        self.after_tick = run_now   # the status and the log: ControlLoop queues them
         self.status_msg.header.frame_id = topics.WORLD_FRAME
         self._declare_live_parameters(declare)
         status = self.status_msg
@@ -253,19 +255,23 @@ class ControllerNode(Node):
         self.setpoint_pub.publish(self.last_setpoint)
         latency = time.perf_counter() - arrival
         self.latencies.add(latency)
+        # what the loop does not wait for (ctr_bringup.control_loop: after the tick)
         if self.status_pub.listened():
-            self._publish_status(step, sec, nanosec, stale, latency)
-        self.log.add(stamp_ns=wire.stamp_ns(sec, nanosec), desired_force=step.desired_force,
-                     estimated_force=step.estimated_force, commanded_force=step.commanded_force,
-                     desired_position=step.desired_position, phase=step.phase,
-                     limits=step.active_limits, ke_estimate=step.ke_estimate,
-                     architecture=self.controller.architecture, force_sigma=step.force_sigma,
-                     force_bound=step.force_bound, mismatch=step.mismatch)
+            self.after_tick(self._publish_status, step, sec, nanosec, stale, latency,
+                            self.counts["missed"], self.counts["steps"],
+                            self.controller.architecture)
+        self.after_tick(self.log.add, stamp_ns=wire.stamp_ns(sec, nanosec),
+                        desired_force=step.desired_force, estimated_force=step.estimated_force,
+                        commanded_force=step.commanded_force,
+                        desired_position=step.desired_position, phase=step.phase,
+                        limits=step.active_limits, ke_estimate=step.ke_estimate,
+                        architecture=self.controller.architecture, force_sigma=step.force_sigma,
+                        force_bound=step.force_bound, mismatch=step.mismatch)
 
-    def _publish_status(self, step, sec, nanosec, stale, latency):
+    def _publish_status(self, step, sec, nanosec, stale, latency, missed, steps, architecture):
         status = self.status_msg
         status.header.stamp.sec, status.header.stamp.nanosec = sec, nanosec
-        status.architecture = self.controller.architecture
+        status.architecture = architecture
         status.phase = step.phase
         status.estimated_force = step.estimated_force
         status.force_error = step.force_error
@@ -281,8 +287,7 @@ class ControllerNode(Node):
         status.active_limits = list(step.active_limits)
         status.stale_input = stale
         status.loop_latency = latency
-        status.missed_cycles = self.counts["missed"]
-        status.step = self.counts["steps"]
+        status.missed_cycles, status.step = missed, steps
         self.status_pub.publish(status)
 
     # -- commands -------------------------------------------------------------------------------

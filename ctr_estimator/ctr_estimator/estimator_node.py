@@ -33,6 +33,7 @@ from std_srvs.srv import Trigger
 
 from ctr_graph import diagnostics, runtime, topics, wire
 from ctr_graph.isolation import ForeignWatch
+from ctr_graph.metronome import run_now
 from ctr_graph.pairing import TrackerSchedule
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 from ctr_sim.plant_spec import named_or_mapping
@@ -93,6 +94,7 @@ class EstimatorNode(Node):
             self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH, out), always)
         self.deflection_pub = runtime.ListenedPublisher(
             self.create_publisher(TipDeflection, topics.TIP_DEFLECTION, out), always)
+        self.after_tick = run_now   # the two streams for tools: ControlLoop queues them
         # per-tick messages as CDR bytes (ctr_graph.wire), both ways
         if subscribe_inputs:
             self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, stream,
@@ -244,10 +246,13 @@ class EstimatorNode(Node):
             *stamp, fx, fy, torque, *(float(k) for k in estimate.stiffness.ravel()), dx, dy,
             dtheta, q3, int(estimate.iterations), *tick, bool(fresh), *tip_world,
             *uncertainty_values(estimate, float(paired[1]))))
-        self.wrench_pub.publish(self.wrench_wire.pack(*stamp, fx, fy, torque))
-        self.deflection_pub.publish(self.deflection_wire.pack(*stamp, dx, dy, dtheta))
+        self.after_tick(self._publish_for_tools, stamp, (fx, fy, torque), (dx, dy, dtheta))
         self.counts["estimates"] += 1
         self.busy += time.perf_counter() - started
+
+    def _publish_for_tools(self, stamp, wrench, deflection):
+        self.wrench_pub.publish(self.wrench_wire.pack(*stamp, *wrench))
+        self.deflection_pub.publish(self.deflection_wire.pack(*stamp, *deflection))
 
     def prefetch(self) -> bool:
         """What the estimator can build ahead for the newest q3 (``ForceEstimator.prefetch``):

@@ -1,7 +1,9 @@
-"""The real-time clock of the simulator: calls on absolute wall-clock deadlines, on a thread."""
+"""The real-time clock of the simulator: calls on absolute wall-clock deadlines, on a thread,
+and the calls that can wait for the slack after one (:class:`SlackQueue`)."""
 import os
 import threading
 import time
+from collections import deque
 
 
 class Metronome:
@@ -18,9 +20,10 @@ class Metronome:
     busy and warm. A thread that never leaves its CPU at SCHED_FIFO is stopped by the kernel for
     the rest of each second once it used ``/proc/sys/kernel/sched_rt_runtime_us`` of it (50 ms
     a second by default), so a spinning metronome moves to the next allowed CPU every
-    :attr:`SPIN_CPU_PERIOD` s; with one CPU it sleeps. A spinning metronome calls ``idle()``
-    (holding ``lock``; one bounded piece of work that may be done ahead) once per period when
-    at least :attr:`IDLE_SLACK` of it is left.
+    :attr:`SPIN_CPU_PERIOD` s; with one CPU it sleeps.
+
+    ``idle(deadline)``, when given, is called after each call, holding ``lock``: work that can
+    wait, to be done before the next deadline (``time.perf_counter``) or left for a later period.
     """
 
     #: How it may wait for its next deadline.
@@ -30,8 +33,6 @@ class Metronome:
     #: s a spinning metronome stays on one CPU: half the kernel's real-time period (1 s); each
     #: move costs the next call ~0.5 ms (cold caches).
     SPIN_CPU_PERIOD = 0.5
-    #: Share of a period that must be left for ``idle()``.
-    IDLE_SLACK = 0.5
 
     def __init__(self, period: float, tick, lock, start: float, wait: str = "sleep",
                  idle=None):
@@ -67,8 +68,10 @@ class Metronome:
                     self._deadline += late * self.period
                 self.tick()
                 self.busy += time.perf_counter() - started
-            self._deadline += self.period
-            self.calls += 1
+                self._deadline += self.period
+                self.calls += 1
+                if self.idle is not None:   # also after a last call that stopped it
+                    self.idle(self._deadline)
 
     @property
     def mean_call(self):
@@ -82,13 +85,40 @@ class Metronome:
 
     def _spin(self):
         deadline, clock = self._deadline, time.perf_counter
-        if self.idle is not None and deadline - clock() > self.IDLE_SLACK * self.period:
-            with self.lock:
-                if not self.stopped:
-                    self.idle()
         while clock() < deadline:
             pass
 
     def stop(self, timeout: float = 1.0) -> None:
         self.stopped = True
         self.thread.join(timeout)
+
+
+def run_now(call, *args, **kwargs):
+    """What a node does with a call that could wait for the slack, outside a composed loop."""
+    call(*args, **kwargs)
+
+
+class SlackQueue:
+    """Calls that can wait for the slack after a tick: a composed loop's evaluation and tool
+    outputs (``ctr_bringup.control_loop``). :meth:`add` queues one (a node's ``after_tick``),
+    :meth:`drain` runs them in order until a deadline. With more than ``limit`` waiting the
+    oldest runs at once: a slow second delays them, it cannot grow the queue or drop one.
+    """
+
+    def __init__(self, limit: int = 2000):
+        self.calls, self.limit = deque(), int(limit)
+
+    def add(self, call, *args, **kwargs) -> None:
+        self.calls.append((call, args, kwargs))
+        if len(self.calls) > self.limit:
+            self._run_oldest()
+
+    def drain(self, until: float = float("inf")) -> None:
+        """Run the waiting calls in order while ``time.perf_counter() < until``."""
+        clock = time.perf_counter
+        while self.calls and clock() < until:
+            self._run_oldest()
+
+    def _run_oldest(self):
+        call, args, kwargs = self.calls.popleft()
+        call(*args, **kwargs)

@@ -111,9 +111,10 @@ class SimulatorNode(Node):
         self._warm_up()
         self.tick_timer = None
         # the metronome thread and the callbacks share the plant; an answer may come by call
-        # within a tick, and idle work for the slack after it (ctr_bringup.control_loop)
+        # within a tick, and the outputs nobody waits for may go after it (ControlLoop)
         self.lock = threading.RLock()
-        self.metronome = self.idle = self.shape_due = None
+        self.metronome = self.idle = None
+        self.after_tick = metronome.run_now
         self.awaiting_first_answer = False
         self.start_timer = self.create_timer(0.02, self._try_start)
         self.gate = StartGate(
@@ -281,6 +282,15 @@ class SimulatorNode(Node):
         self.outstanding[self.tick] = now
         self._publish_measurement()
         # evaluation only, after the measurements: the loop does not wait for these
+        self.after_tick(self._publish_truth, state, self.plant.setpoint, sec, nanosec)
+        if self._shape_every is not None and self.tick % self._shape_every == 0:
+            self.after_tick(self._publish_shape, state)
+        self._expire(self.tick - ANSWER_WINDOW)
+        if not state.solver_ok:
+            self.get_logger().warning(f"t = {state.time:.4f} s: contact BVP did not converge; "
+                                      "holding the last good state (said once)", once=True)
+
+    def _publish_truth(self, state, setpoint, sec, nanosec):
         self.wrench_pub.publish(self.wrench_wire.pack(sec, nanosec, -float(state.force), 0.0,
                                                       0.0))  # the wall pushes the tip to -X
         x, y, theta = state.tip
@@ -288,19 +298,11 @@ class SimulatorNode(Node):
                                                        *wire.planar_orientation(theta)))
         self.clock_pub.publish(self.clock_wire.pack(sec, nanosec))
         q1, q2, q3 = state.joints
-        setpoint_q1, setpoint_q2, setpoint_q3 = self.plant.setpoint
+        setpoint_q1, setpoint_q2, setpoint_q3 = setpoint
         self.truth.add(stamp_ns=wire.stamp_ns(sec, nanosec), true_force=state.force,
                        true_tip_x=x, true_tip_y=y, plant_in_contact=state.in_contact,
                        solver_ok=state.solver_ok, q1=q1, q2=q2, q3=q3, setpoint_q1=setpoint_q1,
                        setpoint_q2=setpoint_q2, setpoint_q3=setpoint_q3)
-        if self._shape_every is not None and self.tick % self._shape_every == 0:
-            self.shape_due = state
-            if self.idle is None:
-                self.publish_shape()
-        self._expire(self.tick - ANSWER_WINDOW)
-        if not state.solver_ok:
-            self.get_logger().warning(f"t = {state.time:.4f} s: contact BVP did not converge; "
-                                      "holding the last good state (said once)", once=True)
 
     def _publish_measurement(self):
         self.joint_pub.publish(self.measurement[0])
@@ -315,11 +317,7 @@ class SimulatorNode(Node):
             if len(self.unanswered) < 1000:
                 self.unanswered.append(tick)
 
-    def publish_shape(self) -> bool:
-        """Publish the due tube shape (the metronome's slack does, ``idle`` set); False: none."""
-        state, self.shape_due = self.shape_due, None
-        if state is None:
-            return False
+    def _publish_shape(self, state):
         x, y, heading = self.plant.shape(state, self.shape_points)
         sec, nanosec = wire.split_time(state.time)
         values = [sec, nanosec]
@@ -328,7 +326,6 @@ class SimulatorNode(Node):
             values += (sec, nanosec, xi, yi, qz, qw)
         self.shape_pub.publish(self.shape_wire.pack(*values))
         self.slow_published[topics.TUBE_SHAPE] += 1
-        return True
 
     # -- setpoints ------------------------------------------------------------------------------
     def _checked_setpoint(self, data):
