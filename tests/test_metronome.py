@@ -88,6 +88,8 @@ def test_the_slack_queue_runs_its_calls_in_order_by_a_deadline_and_stays_bounded
     assert ran == [0, 1] and len(queue.calls) == 3        # over the limit: the oldest ran
     queue.drain(until=time.perf_counter() - 1.0)            # no time left: nothing runs
     assert ran == [0, 1]
+    queue.drain(most=2)
+    assert ran == [0, 1, 2, 3]
     queue.add(lambda **kw: ran.append(kw), value=5)
     queue.drain()
     assert ran == [0, 1, 2, 3, 4, {"value": 5}] and not queue.calls

@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import time
 
-from ctr_graph import runtime
+from ctr_graph import runtime, topics
 from ctr_graph.errors import GraphInputError
 from ctr_graph.metronome import SlackQueue
 
@@ -76,13 +76,19 @@ class ControlLoop(Composition):
             simulator.done = True
             if simulator.metronome is not None:
                 simulator.metronome.stopped = True
-            self.slack.drain()
+            # in slices: the middleware's own thread sends them, and a writer keeps only the
+            # last topics.PUBLISHER_DEPTH it has not sent (a call sends one message a topic)
+            while self.slack.calls:
+                self.slack.drain(most=topics.PUBLISHER_DEPTH // 2)
+                time.sleep(CLOSE_PAUSE)
         super().close()
 
 
 #: s before a deadline at which the slack's queue stops (its longest call, the tube shape, takes
 #: ~0.3 ms: it may end a little late, never by a period).
 DRAIN_MARGIN = 1e-4
+#: s for the middleware's sender thread after each slice of what the slack held at the end.
+CLOSE_PAUSE = 5e-3
 #: Share of a period that must be left for a PRB prefetch (~0.2 ms).
 PREFETCH_SLACK = 0.5
 

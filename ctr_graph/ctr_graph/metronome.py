@@ -113,11 +113,13 @@ class SlackQueue:
         if len(self.calls) > self.limit:
             self._run_oldest()
 
-    def drain(self, until: float = float("inf")) -> None:
-        """Run the waiting calls in order while ``time.perf_counter() < until``."""
-        clock = time.perf_counter
-        while self.calls and clock() < until:
+    def drain(self, until: float = float("inf"), most: int | None = None) -> None:
+        """Run the waiting calls in order while ``time.perf_counter() < until`` (``most`` of
+        them at most)."""
+        clock, left = time.perf_counter, len(self.calls) if most is None else most
+        while self.calls and left > 0 and clock() < until:
             self._run_oldest()
+            left -= 1
 
     def _run_oldest(self):
         call, args, kwargs = self.calls.popleft()
