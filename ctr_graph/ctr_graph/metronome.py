@@ -1,6 +1,7 @@
 """The real-time clock of the simulator: calls on absolute wall-clock deadlines, on a thread,
 and the calls that can wait for the slack after one (:class:`SlackQueue`)."""
 import os
+import sys
 import threading
 import time
 from collections import deque
@@ -36,8 +37,6 @@ class Metronome:
 
     def __init__(self, period: float, tick, lock, start: float, wait: str = "sleep",
                  idle=None):
-        import sys
-
         if wait not in self.WAITS:
             raise ValueError(f"wait: expected one of {', '.join(self.WAITS)}, got {wait!r}")
         self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
