@@ -147,7 +147,7 @@ def _paced_compute(ticks, blocks=10):
             metronome = Metronome(1e-3, tick, threading.Lock(), time.perf_counter(), wait)
             done.wait(60.0)
             metronome.stop()
-            busy[wait] += metronome.busy / metronome.calls / blocks
+            busy[wait] += metronome.mean_call / blocks
     return {wait: mean * 1e6 for wait, mean in busy.items()}
 
 

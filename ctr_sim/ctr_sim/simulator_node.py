@@ -99,7 +99,8 @@ class SimulatorNode(Node):
         self.window = []                # latencies since the last LoopTiming
         self.unanswered = []            # the first 1000 ticks never answered, for diagnosis
         self.slow_published = {topics.TUBE_SHAPE: 0, topics.LOOP_TIMING: 0}
-        self.repeats = self.poses_sent = 0    # start-up repeats of tick 0's measurements; poses
+        self.repeats = 0                # start-up repeats of tick 0's measurements
+        self.poses_sent = 0
         self._last_publish_wall = None
         self.advanced_by_answer = 0     # lockstep: the last tick an answer advanced from
         self.counts = {"missed_unanswered": 0, "late": 0,
@@ -380,11 +381,10 @@ class SimulatorNode(Node):
                 "latency_max": latencies.max if latencies.count else None,
                 "answered": latencies.count, "missed_cycles": self._missed(), **self.counts,
                 "pass_mean": getattr(self.metronome, "mean_call", None),
-                "missed_overrun": self._missed() - self.counts["missed_unanswered"]}
+                "missed_overrun": getattr(self.metronome, "overruns", 0)}
 
     def _missed(self):   # ticks never answered, and periods the simulator itself was late for
-        return self.counts["missed_unanswered"] + (self.metronome.overruns if self.metronome
-                                                   else 0)
+        return self.counts["missed_unanswered"] + getattr(self.metronome, "overruns", 0)
 
     def _publish_timing(self):
         with self.lock:

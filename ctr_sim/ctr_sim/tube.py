@@ -21,6 +21,8 @@ from .validate import InputError, number, read_yaml, shipped_names, shipped_or_p
 
 #: Arc lengths accepted, in m: up to a 2 m catheter, down to the shortest exposed part (1 um).
 LENGTH_RANGE = (1e-6, 2.0)
+#: q3 may exceed the tube length by this factor (rounding), and is then the tube length.
+LENGTH_SLACK = 1.0 + 1e-12
 #: Most precurvature, as the unloaded bending angle S / r_min in rad (two full turns): a radius
 #: below S / MAX_PRECURVATURE_ANGLE is refused, as the RK4 steps it would need grow like S / r.
 MAX_PRECURVATURE_ANGLE = 4.0 * math.pi
@@ -193,8 +195,6 @@ class Tube:
                          self.radius_base, r_slope, 1.0])
 
 
-#: q3 may exceed the tube length by this factor (rounding), and is then the tube length.
-LENGTH_SLACK = 1.0 + 1e-12
 TUBE_DIR = Path(__file__).parent / "data" / "tubes"
 
 
