@@ -185,6 +185,36 @@ def test_tracker_latency_pairs_the_pose_with_its_joints(soft):
     assert unpaired > 3 * paired
 
 
+def test_a_pose_whose_tick_has_no_joint_reading_is_held_not_misread(soft):
+    """On the graph a joint reading can be lost (the controller node steps on the ticks it
+    answers and reads the others it receives): a delayed pose of such a tick is held rather
+    than read with a neighbouring tick's joints; the next pose of a read tick steps again."""
+    scenario = soft.with_changes(tracker={"latency": 3e-3})
+    plant = scenario.make_plant()
+    controller = scenario.make_controller(scenario.make_estimator())
+    states = [plant.state]
+    for _ in range(400):
+        step = controller.step(states[-1].time, states[-1].joints, states[-1].tracked_tip,
+                               tracked_time=states[-1].tracked_time)
+        states.append(plant.step(step.setpoint))
+    assert step.phase == "contact"
+    readings = controller.joint_readings.readings
+    for lost in states[-4:-2]:        # the ticks of the next two delayed poses
+        readings.remove(next(entry for entry in readings if entry[0] == lost.time))
+    state = states[-1]
+    for _ in range(2):
+        step = controller.step(state.time, state.joints, state.tracked_tip,
+                               tracked_time=state.tracked_time)
+        assert step.phase == "hold" and step.active_limits == ["unpaired"]
+        np.testing.assert_array_equal(step.setpoint, state.joints)
+        state = plant.step(step.setpoint)
+    assert state.tracked_time == states[-2].time
+    step = controller.step(state.time, state.joints, state.tracked_tip,
+                           tracked_time=state.tracked_time)
+    assert step.phase == "contact"
+    assert step.estimated_force == pytest.approx(states[-2].force, abs=30e-6)
+
+
 def test_above_the_ceiling_it_backs_off_at_the_speed_limit():
     """Starting pressed in past the ceiling (a disturbance): retract, never faster than allowed."""
     scenario = load_scenario("case1-hard")

@@ -60,8 +60,8 @@ class Feed:
         estimate = self.estimator.estimate(world_to_base(state.joints, state.tracked_tip),
                                            state.joints[2])
         if with_estimate:
-            msg = WrenchEstimate(method=estimate.method, q3=float(state.joints[2]),
-                                 iterations=estimate.iterations)
+            msg = WrenchEstimate(method=estimate.method, iterations=estimate.iterations)
+            msg.q1, msg.q2, msg.q3 = self.readings[round(state.tracked_time * 1e9)]
             msg.header.frame_id = "tube_base"
             wire.to_stamp(state.tracked_time, msg.header.stamp)
             msg.force_x, msg.force_y, msg.torque_z = (float(v) for v in estimate.wrench)

@@ -120,7 +120,7 @@ def test_a_late_pose_is_paired_with_the_joints_of_its_time(graph, spin_until):
     readings = [base + np.array([1e-5 * k, 0.0, 0.0]) for k in range(4)]
     for k, joints in enumerate(readings):
         probe.send_joints(1e-3 * k, joints)
-    assert spin_until(executor, lambda: len(node.joints) == 4, timeout=10)
+    assert spin_until(executor, lambda: len(node.joints.readings) == 4, timeout=10)
     tip = pressed_tip(readings[1])
     probe.send_pose(1e-3, tip)              # the tracker is two ticks late
     assert spin_until(executor, lambda: probe.estimates, timeout=10)
@@ -137,6 +137,27 @@ def test_a_late_pose_is_paired_with_the_joints_of_its_time(graph, spin_until):
     probe.send_joints(5e-3, base)
     assert spin_until(executor, lambda: len(probe.estimates) == 2, timeout=10)
     assert wire.from_stamp(probe.estimates[1].header.stamp) == pytest.approx(5e-3)
+
+
+def test_a_pose_whose_joint_reading_was_lost_is_not_read_with_another(graph, spin_until):
+    """Read with a neighbouring tick's joints, a pose in contact is off by their motion through
+    the shaft's lever: it is counted unpaired and read as a lost frame."""
+    node, probe, executor = graph
+    base = SCENARIO.initial_joints
+    readings = {k: base + np.array([1e-5 * k, 1e-4 * k, 0.0]) for k in (0, 1, 3)}
+    for k, joints in readings.items():       # the reading of tick 2 was lost
+        probe.send_joints(1e-3 * k, joints)
+    assert spin_until(executor, lambda: len(node.joints.readings) == 3, timeout=10)
+    probe.send_pose(2e-3, pressed_tip(base + np.array([2e-5, 2e-4, 0.0])))
+    assert spin_until(executor, lambda: node.counts["unpaired"] == 1, timeout=10)
+    spin_until(executor, lambda: probe.estimates, timeout=0.3)
+    assert probe.estimates == []
+    tip = pressed_tip(readings[3])
+    probe.send_pose(3e-3, tip)
+    assert spin_until(executor, lambda: probe.estimates, timeout=10)
+    right = SCENARIO.make_estimator().estimate(world_to_base(readings[3], tip), base[2])
+    assert wire.from_stamp(probe.estimates[0].header.stamp) == pytest.approx(3e-3)
+    assert probe.estimates[0].dx == pytest.approx(right.deflection[0], rel=1e-9)
 
 
 def test_bad_input_never_reaches_the_output(graph, spin_until, capfd):

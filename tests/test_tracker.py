@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from ctr_sim.plant import SimulatedRobot
-from ctr_sim.tracker import PRESETS, Tracker, TrackerModel, tracker_model
+from ctr_sim.tracker import (
+    MAX_LATENCY,
+    PRESETS,
+    JointReadings,
+    Tracker,
+    TrackerModel,
+    tracker_model,
+)
 from ctr_sim.tube import inner_tube
 from ctr_sim.validate import InputError
 
@@ -27,6 +34,24 @@ def test_rate_and_latency_deliver_every_nth_sample_late():
         assert sample.time <= k * 1e-3 + 1e-12
         assert sample.pose[0] == pytest.approx(sample.time * 1e3)   # the pose of its instant
     assert out[10].pose[0] == 4.0 and not out[10].fresh
+
+
+def test_a_pose_is_read_with_the_joints_of_its_own_tick_or_none():
+    readings = JointReadings(1e-3)
+    for k in (0, 1, 3, 4):                   # the reading of tick 2 was lost
+        readings.add(k * 1e-3, np.full(3, float(k)))
+    assert readings.at(1e-3)[0] == 1.0 and readings.at(3e-3 + 1e-7)[0] == 3.0
+    assert readings.at(2e-3) is None         # not tick 1's (nor 3's) instead
+    assert readings.at(-1e-3) is None and readings.at(5e-3) is None
+    assert readings.newest[0] == 4e-3
+    # a pose read again between tracker samples keeps its joints once they are pushed out
+    readings.at(1e-3)
+    for k in range(5, 5 + readings.readings.maxlen):
+        readings.add(k * 1e-3, np.full(3, float(k)))
+    assert readings.readings.maxlen * 1e-3 > MAX_LATENCY
+    assert readings.at(1e-3)[0] == 1.0 and readings.at(3e-3) is None
+    readings.clear()
+    assert readings.newest is None and readings.at(1e-3) is None
 
 
 def test_dropout_loses_samples_at_the_requested_rate():

@@ -19,13 +19,13 @@ the estimator's PRB follows the exposed length by Eq. 2.18), ``redundant`` moves
 a weighted pseudo-inverse.
 """
 import math
-from collections import deque
 
 import numpy as np
 
 from ctr_estimator.touchdown import Touchdown
 from ctr_estimator.wrench import inverse_or_none
 from ctr_sim.robot import world_to_base
+from ctr_sim.tracker import JointReadings
 from ctr_sim.validate import InputError, choice, number
 
 from .environment import EnvironmentEstimator
@@ -180,7 +180,7 @@ class HybridController:
         self.touchdown.reset()
         if hasattr(self.estimator, "reset"):
             self.estimator.reset()
-        self._joint_history = deque(maxlen=256)
+        self.joint_readings = JointReadings(self.nominal_dt)
         self._guard_margin = math.inf
 
     def set_architecture(self, name):
@@ -248,13 +248,6 @@ class HybridController:
         """The estimator's wrench for a base-frame tip pose, warm-started from the last one."""
         return self.estimator.estimate(tip_base, q3, warm_start=self.last_estimate)
 
-    def _joints_at(self, time):
-        """Joint reading at (the last tick not after) ``time``, for a delayed tip pose."""
-        for stamp, joints in reversed(self._joint_history):
-            if stamp <= time + 1e-9:
-                return joints
-        return self._joint_history[0][1]
-
     def _reference(self, time, dt, override):
         """(value sample, rate sample): rates at mid-tick make the feed-forward 2nd-order exact."""
         if override is not None:
@@ -268,7 +261,7 @@ class HybridController:
 
     # -- the tick -------------------------------------------------------------------------------
     def step(self, time, joints, tracked_tip_world, estimate=None, reference=None,
-             tracked_time=None, tracked_fresh=True):
+             tracked_time=None, tracked_fresh=True, tracked_joints=None):
         """One control tick; returns a :class:`ControlStep` whose ``setpoint`` goes to the servos.
 
         Parameters
@@ -285,12 +278,16 @@ class HybridController:
             This tick's reference; else the override, else the scenario trajectories.
         tracked_time : float, optional
             Time at which the tracked pose was true; the joints of that tick are then paired
-            with it for the estimate (tracker latency).
+            with it for the estimate (tracker latency). A tick not stepped has no reading:
+            its pose is held (``unpaired``), never read with another tick's joints.
         tracked_fresh : bool
             The tracker delivered this pose at this tick (False between its samples).
+        tracked_joints : array_like (3,), optional
+            The joint reading the estimator read the pose with (it comes with ``estimate``):
+            paired instead of looking ``tracked_time`` up.
         """
         sensed = self._sense(time, joints, tracked_tip_world, estimate, tracked_time,
-                             tracked_fresh)
+                             tracked_fresh, tracked_joints)
         if isinstance(sensed, ControlStep):
             return sensed
         self._update_phase(time, sensed.tip_world[0], sensed.normal_force, sensed.sigma,
@@ -320,7 +317,8 @@ class HybridController:
         return self._joint_command(time, sensed, velocity, compliance, active_limits, command,
                                    value, desired_force)
 
-    def _sense(self, time, joints, tracked_tip_world, estimate, tracked_time, tracked_fresh):
+    def _sense(self, time, joints, tracked_tip_world, estimate, tracked_time, tracked_fresh,
+               tracked_joints):
         """The estimate of this tick and what the law needs of it, or a hold ControlStep."""
         joints = np.asarray(joints, dtype=float)
         tracked = np.asarray(tracked_tip_world, dtype=float)
@@ -329,8 +327,14 @@ class HybridController:
             return self.hold("bad_input", time if math.isfinite(time) else None)
         dt = self.nominal_dt if self.last_time is None or time <= self.last_time else \
             min(time - self.last_time, 10.0 * self.nominal_dt)
-        self._joint_history.append((time, joints))
-        paired = joints if tracked_time is None else self._joints_at(tracked_time)
+        self.joint_readings.add(time, joints)
+        if tracked_joints is not None:
+            paired = np.asarray(tracked_joints, dtype=float)
+        else:
+            paired = joints if tracked_time is None else self.joint_readings.at(tracked_time)
+        if paired is None:      # that tick was not read: the pose cannot be read
+            self.last_time = time
+            return self.hold("unpaired", time, joints)
         tip_base = world_to_base(paired, tracked)
         if estimate is None:
             estimate = self.estimator.observe(joints, paired, tip_base, tracked_fresh,

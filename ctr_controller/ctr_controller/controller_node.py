@@ -204,12 +204,13 @@ class ControllerNode(Node):
         match = self.pairing.match()
         if match is None:
             return
-        _, (tick, joints, arrival), _, (estimate, pose_time, pose, fresh) = match
+        _, (tick, joints, arrival), _, (estimate, pose_time, pose, fresh, paired) = match
         if self.holding or self.counts["steps"] == 0:
             self._ramp_in(tick, joints, pose, estimate)
         had_contact = self.controller.contact_time is not None
         step = self.controller.step(tick, joints, pose, estimate=estimate,
-                                    tracked_time=pose_time, tracked_fresh=fresh)
+                                    tracked_time=pose_time, tracked_fresh=fresh,
+                                    tracked_joints=paired)
         self.counts["steps"] += 1
         if not had_contact and self.controller.contact_time is not None:
             sec, nanosec = wire.split_time(self.controller.contact_time)
@@ -400,7 +401,7 @@ class ControllerNode(Node):
 #: Fields of a WrenchEstimate that must be finite, as for HybridController.step (angles may be
 #: NaN: a position-only tracker; a NaN sigma is the controller's "uncertain" hold).
 FINITE_FIELDS = ("force_x", "force_y", "torque_z", *(f"stiffness[{i}]" for i in range(9)),
-                 "q3", "tip_x", "tip_y")
+                 "q1", "q2", "q3", "tip_x", "tip_y")
 
 
 _AT = {name: i for i, name in enumerate(wire.WRENCH_ESTIMATE_FIELDS)}
@@ -412,14 +413,15 @@ def _span(first, count):
 
 
 _WRENCH, _STIFFNESS, _DEFLECTION = _span("force_x", 3), _span("stiffness[0]", 9), _span("dx", 3)
-_COVARIANCE, _TIP = _span("covariance[0]", 9), _span("tip_x", 3)
+_COVARIANCE, _TIP, _PAIRED = _span("covariance[0]", 9), _span("tip_x", 3), _span("q1", 3)
 _MODEL_TIP = _span("model_tip_x", 3)
 _TICK = _AT["tick.sec"]
 
 
 def estimate_of(values, method):
-    """(Estimate, pose time s, tracked pose, fresh) of WrenchEstimate values
-    (``ctr_graph.wire.WRENCH_ESTIMATE_FIELDS``), or None when a number is not finite."""
+    """(Estimate, pose time s, tracked pose, fresh, the joints the pose was read with) of
+    WrenchEstimate values (``ctr_graph.wire.WRENCH_ESTIMATE_FIELDS``), or None when a number is
+    not finite."""
     numbers = np.array(values, dtype=float)   # one array, the fields as slices of it
     if not np.isfinite(numbers[_FINITE]).all():
         return None
@@ -434,7 +436,7 @@ def estimate_of(values, method):
         if model else None)
     pose_time = wire.stamp_seconds(values[_AT["header.stamp.sec"]],
                                    values[_AT["header.stamp.nanosec"]])
-    return estimate, pose_time, numbers[_TIP], bool(values[_AT["fresh"]])
+    return estimate, pose_time, numbers[_TIP], bool(values[_AT["fresh"]]), numbers[_PAIRED]
 
 
 def main(args=None):

@@ -34,7 +34,8 @@ class ControlStep:
     active_limits : list of str
         ``tip_speed``, ``force_ceiling``, ``joint_q1``.. ``joint_q3``, ``singular_jacobian``,
         ``estimate_invalid``, ``bad_input``, ``uncertain`` (the estimate's sigma is above
-        ``force_sigma_limit``: hold), ``hold``.
+        ``force_sigma_limit``: hold), ``unpaired`` (the tracked pose's tick has no joint reading:
+        hold), ``hold``.
     ke_estimate : float
         Environment stiffness used in K_r, N/m.
     desired_force, desired_position : float

@@ -15,8 +15,11 @@ waits for it; the other ticks re-read the last pose. Each estimate goes out thre
 - ``/ctr/tip_deflection`` (ctr_interfaces/TipDeflection, ``tube_base``).
 
 A pose waits until the joint reading of its time has arrived, so the pairing does not depend on
-which message the middleware delivers first. An invalid estimate (a solver that did not converge,
-an exposed length outside the PRB model) is not published: it is counted and warned about once.
+which message the middleware delivers first, and it is read with that reading only
+(``ctr_sim.tracker.JointReadings``): a frame whose own reading was lost (a busy machine's
+best-effort reader keeps the newest) counts as ``unpaired`` and is treated as a lost frame.
+An invalid estimate (a solver that did not converge, an exposed length outside the PRB model) is
+not published: it is counted and warned about once.
 ``/ctr/estimator/rezero`` (std_srvs/Trigger) takes the current deflection as the new zero (a
 tare). A deflection method holds no other state (a restarted estimator picks up where the old
 one stopped); ``model`` and a ``bandwidth`` filter start over.
@@ -38,7 +41,7 @@ from ctr_graph.pairing import TrackerSchedule
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 from ctr_sim.plant_spec import named_or_mapping
 from ctr_sim.robot import world_to_base
-from ctr_sim.tracker import Tracker, tracker_model
+from ctr_sim.tracker import JointReadings, Tracker, tracker_model
 from ctr_sim.tube import load_tube
 from ctr_sim.validate import InputError
 
@@ -46,7 +49,7 @@ from .estimator import METHODS, ForceEstimator
 from .model_based import ModelBasedEstimator
 from .prb_io import load_prb
 
-JOINT_HISTORY = 256  # joint readings kept for pairing with delayed poses (0.26 s at 1 kHz)
+TICK_BACKLOG = 256  # ticks waiting for their estimate at most (0.26 s at 1 kHz)
 
 
 class EstimatorNode(Node):
@@ -74,14 +77,15 @@ class EstimatorNode(Node):
         if warmup_q3 > 0.0 and self.method != "model":  # caches and kernels before tick 0
             self.estimator.estimate(self.estimator.unloaded_tip(warmup_q3), warmup_q3)
 
-        self.joints = deque(maxlen=JOINT_HISTORY)   # (stamp s, ndarray (3,))
-        self.ticks = deque(maxlen=JOINT_HISTORY)    # (stamp, stamp s, joints) to estimate
+        self.joints = JointReadings(1.0 / self.rate)
+        self.ticks = deque(maxlen=TICK_BACKLOG)     # (stamp, stamp s, joints) to estimate
         self.poses = deque(maxlen=1 if self.mode == "realtime" else topics.LOCKSTEP_DEPTH)
         self.pose = None                            # the last frame taken: (s, stamp, pose)
         self.last_estimate = None
         self.offset = np.zeros(3)                   # deflection taken as zero (rezero)
         self.last_deflection = None
-        self.counts = {"poses": 0, "estimates": 0, "invalid": 0, "bad_input": 0, "foreign": 0}
+        self.counts = {"poses": 0, "unpaired": 0, "estimates": 0, "invalid": 0, "bad_input": 0,
+                       "foreign": 0}
         self.foreign = ForeignWatch(self, (topics.TIP_POSE,))
         self.bad_input = runtime.BadInputGuard(self, self.counts)
         self.busy = 0.0                             # s spent estimating
@@ -156,12 +160,13 @@ class EstimatorNode(Node):
             return
         sec, nanosec, values = decoded
         seconds = wire.stamp_seconds(sec, nanosec)
-        if self.joints and seconds < self.joints[-1][0]:  # time went back: a new run
+        newest = self.joints.newest
+        if newest is not None and seconds < newest[0]:  # time went back: a new run
             self.joints.clear()
             self.ticks.clear()
             self.poses.clear()
             self.pose = self.last_estimate = None
-        self.joints.append((seconds, values))
+        self.joints.add(seconds, values)
         self.ticks.append(((sec, nanosec), seconds, values))
         self._process()
 
@@ -179,15 +184,6 @@ class EstimatorNode(Node):
         self.poses.append((wire.stamp_seconds(sec, nanosec), (sec, nanosec), (x, y, theta)))
         self._process()
 
-    def _joints_at(self, stamp):
-        """The joint reading of the last tick not after ``stamp`` (as the controller pairs), or
-        None when every reading held is newer (just after a start: that pose is dropped, since
-        a pose read in the frame of other joints is off by their motion times ~15 kN/m)."""
-        for joint_stamp, values in reversed(self.joints):
-            if joint_stamp <= stamp + 1e-9:
-                return values
-        return None
-
     def _process(self):
         """Estimate every waiting tick whose frame (if one is due) and its joints are here.
 
@@ -201,19 +197,23 @@ class EstimatorNode(Node):
                 frame = self._take_frame()
                 if frame is None and (self.mode == "lockstep" or len(self.ticks) == 1):
                     return
+                if frame is not None and self.joints.at(frame[0]) is None:
+                    self.counts["unpaired"] += 1   # read as a lost frame
+                    frame = None
                 if frame is not None:
                     fresh = self.schedule.fresh(frame, self.pose)
                     self.pose = frame
             self.ticks.popleft()
             if self.pose is None:
                 continue        # no pose yet: nothing to estimate from
-            paired = self._joints_at(self.pose[0])
+            paired = self.joints.at(self.pose[0])
             if paired is not None:
                 self._estimate(stamp, joints, paired, fresh)
 
     def _take_frame(self):
         """The next tracker frame whose joint reading has arrived, or None."""
-        if not self.poses or self.joints[-1][0] < self.poses[0][0] - 1e-9:
+        newest = self.joints.newest
+        if not self.poses or newest[0] < self.poses[0][0] - 1e-9:
             return None
         if self.mode == "realtime":     # only the newest frame matters
             frame = self.poses[-1]
@@ -225,7 +225,6 @@ class EstimatorNode(Node):
     def _estimate(self, tick, joints, paired, fresh):
         started = time.perf_counter()
         _, stamp, tip_world = self.pose
-        q3 = float(paired[2])
         tip_base = world_to_base(paired, np.array(tip_world)) - self.offset
         try:
             estimate = self.estimator.observe(joints, paired, tip_base, fresh,
@@ -244,7 +243,8 @@ class EstimatorNode(Node):
         dx, dy, dtheta = (float(v) for v in estimate.deflection)
         self.estimate_pub.publish(self.estimate_wire.pack(   # the controller's input first
             *stamp, fx, fy, torque, *(float(k) for k in estimate.stiffness.ravel()), dx, dy,
-            dtheta, q3, int(estimate.iterations), *tick, bool(fresh), *tip_world,
+            dtheta, *(float(q) for q in paired), int(estimate.iterations), *tick, bool(fresh),
+            *tip_world,
             *uncertainty_values(estimate, float(paired[1]))))
         self.after_tick(self._publish_for_tools, stamp, (fx, fy, torque), (dx, dy, dtheta))
         self.counts["estimates"] += 1
@@ -258,10 +258,11 @@ class EstimatorNode(Node):
         """What the estimator can build ahead for the newest q3 (``ForceEstimator.prefetch``):
         the composed loop runs it in the slack of its ticks. False when there was nothing."""
         prefetch = getattr(self.estimator, "prefetch", None)
-        if prefetch is None or not self.joints:
+        newest = self.joints.newest
+        if prefetch is None or newest is None:
             return False
         try:
-            return prefetch(float(self.joints[-1][1][2]))
+            return prefetch(float(newest[1][2]))
         except InputError:      # q3 outside the model's lengths: the estimate says so
             return False
 

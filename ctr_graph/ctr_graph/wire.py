@@ -311,7 +311,7 @@ def clock_layout():
 #: The fields of :func:`wrench_estimate_layout`, in pack/unpack order.
 WRENCH_ESTIMATE_FIELDS = STAMP + (
     "force_x", "force_y", "torque_z", *(f"stiffness[{i}]" for i in range(9)), "dx", "dy",
-    "dtheta", "q3", "iterations", "tick.sec", "tick.nanosec", "fresh", "tip_x", "tip_y",
+    "dtheta", "q1", "q2", "q3", "iterations", "tick.sec", "tick.nanosec", "fresh", "tip_x", "tip_y",
     "tip_theta", *(f"covariance[{i}]" for i in range(9)), "force_sigma", "force_bound",
     "mismatch", "model_state", "model_tip_x", "model_tip_y", "model_tip_theta", "wall_x",
     "wall_compliance")
@@ -319,8 +319,8 @@ WRENCH_ESTIMATE_FIELDS = STAMP + (
 
 def wrench_estimate_layout(method):
     """ctr_interfaces/WrenchEstimate of ``method`` in tube_base: the values of
-    :data:`WRENCH_ESTIMATE_FIELDS` (sec, nanosec, fx, fy, mz, k00..k22, dx, dy, dtheta, q3,
-    iterations, tick sec, tick nanosec, fresh, tip x, y, theta, covariance 00..22, force sigma,
+    :data:`WRENCH_ESTIMATE_FIELDS` (sec, nanosec, fx, fy, mz, k00..k22, dx, dy, dtheta, q1, q2,
+    q3, iterations, tick sec, tick nanosec, fresh, tip x, y, theta, covariance 00..22, force sigma,
     force bound, mismatch, model state, model tip x, y, theta, wall x, wall compliance)."""
     from ctr_interfaces.msg import WrenchEstimate
 

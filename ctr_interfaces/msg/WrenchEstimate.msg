@@ -16,7 +16,10 @@ float64[9] stiffness
 float64 dx
 float64 dy
 float64 dtheta
-# Exposed tube length the estimate used, m (the joint reading q3 at the pose stamp).
+# The joint reading the pose was read with, that of the tick of header.stamp (a pose read with
+# another tick's joints is off by their motion): q1 m, q2 rad, q3 m (the exposed length).
+float64 q1
+float64 q2
 float64 q3
 # Estimation method ("proposed" | "constant" | "prb_statics" | "continuum") and its
 # Newton iterations (0 for the closed-form methods), count.

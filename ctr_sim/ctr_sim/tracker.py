@@ -214,3 +214,51 @@ class Tracker:
         if model.position_only:
             measured[2] = math.nan
         return measured, outlier
+
+
+class JointReadings:
+    """The loop's last joint readings by tick, to read a tracked pose in the frame of the joints
+    of the tick it was true at (its stamp, :class:`TrackedSample` ``time``).
+
+    A pose read with the joints of another tick is off by their motion through the shaft's
+    lever: in contact (case 1) one tick of rotation reads the normal force ~0.8 mN low. So a
+    reading that did not come (a best-effort reader on a busy machine keeps only the newest) is
+    missing, never replaced by a neighbour's. Readings cover the largest tracker latency
+    (:data:`MAX_LATENCY`); the last pairing is remembered, so the ticks between tracker samples
+    that read one pose again find its joints however old it gets.
+
+    Parameters
+    ----------
+    dt : float
+        Control tick, s.
+    """
+
+    def __init__(self, dt: float):
+        self.half_tick = 0.5 * dt
+        self.readings = deque(maxlen=int(math.ceil(MAX_LATENCY / dt)) + 2)  # (time s, joints)
+        self._last = (math.nan, None)        # (pose time, its joints)
+
+    def add(self, time: float, joints) -> None:
+        """The joint reading of the tick at ``time`` s."""
+        self.readings.append((time, joints))
+
+    def clear(self) -> None:
+        self.readings.clear()
+        self._last = (math.nan, None)
+
+    @property
+    def newest(self):
+        """(time s, joints) of the newest reading, or None before the first."""
+        return self.readings[-1] if self.readings else None
+
+    def at(self, time: float):
+        """The joints of the tick at ``time`` s, or None when that reading is not held."""
+        if time == self._last[0]:
+            return self._last[1]
+        for stamp, joints in reversed(self.readings):
+            if stamp <= time + self.half_tick:
+                if stamp < time - self.half_tick:
+                    return None
+                self._last = (time, joints)
+                return joints
+        return None
