@@ -114,7 +114,8 @@ class EstimatorNode(Node):
         self.diagnostics = diagnostics.NodeDiagnostics(self, lambda: diagnostics.Snapshot(
             "running" if self.counts["poses"] else "waiting for tip poses",
             self.counts["estimates"], None, {"dropped_inputs": self.counts["bad_input"],
-                                             "invalid_estimates": self.counts["invalid"]},
+                                             "invalid_estimates": self.counts["invalid"],
+                                             "unpaired_frames": self.counts["unpaired"]},
             diagnostics.force_std(self.last_estimate)))
         self.cpu_at_start = time.process_time()
         self.get_logger().info(f"{self.method} estimator (eta = {eta:g}) on {prb_file}, "
