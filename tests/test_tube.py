@@ -81,6 +81,8 @@ def test_an_exposed_part_is_the_tube_its_fields_validate_to(name):
         assert part.length == min(float(q3), tube.length)
         assert part.flexural_rigidity_base == pytest.approx(
             float(tube.flexural_rigidity(tube.length - part.length)), rel=1e-14)
+        assert part.precurvature(0.0) == pytest.approx(
+            float(tube.precurvature(tube.length - part.length)), rel=1e-14)
     with pytest.raises(InputError, match=r"q3: expected a number in \(0, "):
         tube.exposed(float("nan"))
     with pytest.raises(InputError, match="q3: expected a number, got 'x'"):

@@ -204,12 +204,11 @@ class ControllerNode(Node):
         match = self.pairing.match()
         if match is None:
             return
-        _, (tick, joints, arrival), _, (estimate, pose_time, pose, fresh, paired) = match
+        _, (tick, joints, arrival), _, (estimate, _, pose, fresh, paired) = match
         if self.holding or self.counts["steps"] == 0:
             self._ramp_in(tick, joints, pose, estimate)
         had_contact = self.controller.contact_time is not None
-        step = self.controller.step(tick, joints, pose, estimate=estimate,
-                                    tracked_time=pose_time, tracked_fresh=fresh,
+        step = self.controller.step(tick, joints, pose, estimate=estimate, tracked_fresh=fresh,
                                     tracked_joints=paired)
         self.counts["steps"] += 1
         if not had_contact and self.controller.contact_time is not None:

@@ -145,17 +145,15 @@ class Tube:
 
     def flexural_rigidity(self, s) -> np.ndarray:
         """EI(s) in N m^2."""
-        s = np.asarray(s, dtype=float)
-        slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / self.length
-        return self.flexural_rigidity_base + slope * s
+        return _along(self.flexural_rigidity_base, self.flexural_rigidity_tip, self.length,
+                      np.asarray(s, dtype=float))
 
     def precurvature(self, s) -> np.ndarray:
         """1/r(s) in 1/m (zero for a straight tube)."""
         s = np.asarray(s, dtype=float)
         if self.is_straight:
             return np.zeros_like(s)
-        slope = (self.radius_tip - self.radius_base) / self.length
-        return 1.0 / (self.radius_base + slope * s)
+        return 1.0 / _along(self.radius_base, self.radius_tip, self.length, s)
 
     def exposed(self, exposed_length: float) -> "Tube":
         """The distal ``exposed_length`` of this tube as a tube of its own (Ch. 4.1.1, q3).
@@ -169,16 +167,16 @@ class Tube:
             exposed_length = number(exposed_length, "q3", 0.0, length * LENGTH_SLACK,
                                     low_open=True, unit="m (the tube length)")
         exposed_length = min(float(exposed_length), length)
-        start = length - exposed_length
-        ei_slope = (self.flexural_rigidity_tip - self.flexural_rigidity_base) / length
+        start = length - exposed_length      # a float: _along without numpy's overhead
         radius_base = None if self.is_straight else \
-            self.radius_base + (self.radius_tip - self.radius_base) / length * start
+            _along(self.radius_base, self.radius_tip, length, start)
         # a part of a valid tube is valid (EI and radius in their ranges, a shorter length):
         # not checked again, since the robot and the estimator cut one every tick q3 moves
         part = object.__new__(Tube)
         for name, value in (("length", exposed_length),
-                            ("flexural_rigidity_base", self.flexural_rigidity_base +
-                             ei_slope * start),
+                            ("flexural_rigidity_base", _along(
+                                self.flexural_rigidity_base, self.flexural_rigidity_tip, length,
+                                start)),
                             ("flexural_rigidity_tip", self.flexural_rigidity_tip),
                             ("radius_base", radius_base), ("radius_tip", self.radius_tip),
                             ("name", self.name)):
@@ -193,6 +191,11 @@ class Tube:
         r_slope = (self.radius_tip - self.radius_base) / self.length
         return np.array([self.length, self.flexural_rigidity_base, ei_slope,
                          self.radius_base, r_slope, 1.0])
+
+
+def _along(base, tip, length, s):
+    """A profile linear in arc length, ``base`` at s = 0 and ``tip`` at s = ``length``, at s."""
+    return base + (tip - base) / length * s
 
 
 TUBE_DIR = Path(__file__).parent / "data" / "tubes"
