@@ -57,9 +57,13 @@ class Feed:
     def publish_measurement(self, state, with_estimate=True):
         """The plant state's joints and the estimate of its tracked pose; returns the estimate."""
         self.publish_joints(state.time, state.joints)
+        return self.publish_estimate(state, publish=with_estimate)
+
+    def publish_estimate(self, state, publish=True):
+        """The estimate of the plant state's tracked pose (its joints published before)."""
         estimate = self.estimator.estimate(world_to_base(state.joints, state.tracked_tip),
                                            state.joints[2])
-        if with_estimate:
+        if publish:
             msg = WrenchEstimate(method=estimate.method, iterations=estimate.iterations)
             msg.q1, msg.q2, msg.q3 = self.readings[round(state.tracked_time * 1e9)]
             msg.header.frame_id = "tube_base"
@@ -121,6 +125,27 @@ def test_setpoints_are_the_hybrid_controllers(setup, spin_until):
     assert last.architecture == "hybrid" and last.working_mode == "case1"
     assert last.step == 150 and last.missed_cycles == 0
     assert [s.phase for s in feed.statuses[:5]] == ["approach"] * 5
+
+
+def test_a_controller_one_tick_behind_answers_every_tick(setup, spin_until):
+    """Each estimate comes after the next tick's joint reading (a stalled or slow controller):
+    every tick is still answered, late, with its own joints, and nothing is held."""
+    node, feed, executor = setup
+    state = feed.plant.state
+    feed.publish_joints(state.time, state.joints)
+    assert spin_until(executor, lambda: node.started, timeout=10)
+    setpoint = np.array(state.joints)
+    for k in range(30):
+        following = feed.plant.step(setpoint)          # the servos follow the newest setpoint
+        feed.publish_joints(following.time, following.joints)
+        assert spin_until(executor, lambda: node.joints[0] == pytest.approx(following.time),
+                          timeout=10), k
+        feed.publish_estimate(state)
+        assert spin_until(executor, lambda: len(feed.setpoints) > k, timeout=10), k
+        assert wire.from_stamp(feed.setpoints[k].header.stamp) == pytest.approx(state.time)
+        setpoint, state = np.array(feed.setpoints[k].position), following
+    assert spin_until(executor, lambda: len(feed.statuses) == 30, timeout=10)
+    assert not any(s.stale_input for s in feed.statuses) and node.counts["holds"] == 0
 
 
 def test_never_listens_to_the_truth(setup):
@@ -280,7 +305,8 @@ def test_a_repeated_tick_gets_the_same_answer(setup, spin_until):
 @pytest.mark.parametrize("setup", ["realtime"], indirect=True)
 def test_a_delayed_joint_reading_is_never_paired_with_another_ticks_estimate(setup, spin_until):
     """The race of a busy machine: tick T+1's joints arrive before tick T's pose and estimate.
-    Tick T's estimate must not answer tick T+1; T+1 is answered once, with its own inputs."""
+    Tick T's estimate answers tick T (late), never T+1; T+1 is answered once, with its own
+    inputs."""
     node, feed, executor = setup
     reference = SCENARIO.make_controller(SCENARIO.make_estimator())
     state = feed.plant.state
@@ -293,15 +319,20 @@ def test_a_delayed_joint_reading_is_never_paired_with_another_ticks_estimate(set
     late, state_next = state, feed.plant.step(np.array(feed.setpoints[-1].position))
     feed.publish_joints(state_next.time, state_next.joints)          # T+1's joints first
     spin_until(executor, lambda: False, timeout=0.2)
-    feed.publish_measurement(late, with_estimate=True)   # then T's, late
-    spin_until(executor, lambda: False, timeout=0.3)
-    assert len(feed.setpoints) == 3, "tick T's estimate answered another tick"
-    estimate = feed.publish_measurement(state_next)                  # T+1's own estimate
+    estimate = feed.publish_measurement(late, with_estimate=True)   # then T's, late
     assert spin_until(executor, lambda: len(feed.setpoints) == 4, timeout=10)
+    spin_until(executor, lambda: False, timeout=0.3)
+    assert len(feed.setpoints) == 4, "tick T's estimate answered another tick"
+    assert wire.from_stamp(feed.setpoints[-1].header.stamp) == pytest.approx(late.time,
+                                                                              abs=1e-9)
+    reference.step(late.time, late.joints, late.tracked_tip, estimate=estimate,
+                   tracked_time=late.tracked_time)
+    estimate = feed.publish_measurement(state_next)                  # T+1's own estimate
+    assert spin_until(executor, lambda: len(feed.setpoints) == 5, timeout=10)
     spin_until(executor, lambda: False, timeout=0.2)
     stamps = [wire.from_stamp(s.header.stamp) for s in feed.setpoints]
     assert stamps[-1] == pytest.approx(state_next.time, abs=1e-9)
-    assert len(set(stamps)) == len(stamps) == 4                      # each tick answered once
+    assert len(set(stamps)) == len(stamps) == 5                      # each tick answered once
     expected = reference.step(state_next.time, state_next.joints, state_next.tracked_tip,
                               estimate=estimate, tracked_time=state_next.tracked_time)
     assert list(feed.setpoints[-1].position) == pytest.approx(expected.setpoint.tolist(),

@@ -14,14 +14,38 @@ def test_each_tick_gets_its_own_estimate_once():
     assert pairing.take_repeat() and not pairing.take_repeat()
 
 
-def test_a_late_estimate_never_answers_a_newer_tick():
+def test_a_late_estimate_answers_its_own_tick_never_a_newer_one():
     pairing = TickPairing(latency=0.0)
     pairing.add_joints(1 * MS, "q1")
     pairing.add_joints(2 * MS, "q2")                    # tick 2's joints overtook tick 1's pose
     pairing.add_estimate(1 * MS, "e1")
-    assert pairing.match() is None and pairing.dropped == 1
+    assert pairing.match() == (1 * MS, "q1", 1 * MS, "e1")
     pairing.add_estimate(2 * MS, "e2")
     assert pairing.match() == (2 * MS, "q2", 2 * MS, "e2")
+
+
+def test_a_consumer_one_tick_behind_answers_every_tick_late():
+    """Each estimate comes after the next tick's joints (a slow consumer): every tick is
+    answered, with its own joints, in order."""
+    pairing = TickPairing(latency=0.0)
+    pairing.add_joints(0, "q0")
+    answers = []
+    for tick in range(1, 50):
+        pairing.add_joints(tick * MS, f"q{tick}")
+        assert pairing.match() is None                  # its estimate is not here yet
+        pairing.add_estimate((tick - 1) * MS, f"e{tick - 1}")
+        answers.append(pairing.match())
+    assert answers == [(t * MS, f"q{t}", t * MS, f"e{t}") for t in range(49)]
+    assert pairing.dropped == 0
+
+
+def test_an_estimate_of_a_tick_answered_otherwise_is_dropped():
+    pairing = TickPairing(latency=0.0)
+    for tick in (1, 2):
+        pairing.add_joints(tick * MS, f"q{tick}")
+    pairing.mark_answered(2 * MS)                       # tick 2 held: tick 1 is past too
+    pairing.add_estimate(1 * MS, "e1")
+    assert pairing.match() is None and pairing.dropped == 1
 
 
 def test_tracker_latency_window():

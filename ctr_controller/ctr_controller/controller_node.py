@@ -5,12 +5,13 @@ pose it was made from), ``/ctr/joint_states`` and ``/ctr/reference``; never the 
 truth. Outputs:
 ``/ctr/joint_setpoint`` (stamped with the tick it answers) and ``/ctr/controller_status``.
 
-A control step answers the newest joint reading's tick T once, when the estimate answering T
-has arrived (the estimator sends one per tick with the pose it read, its stamp and whether the
-tracker delivered it at T; paired by ``WrenchEstimate.tick``, ``ctr_graph.pairing``, never the
-latest of anything), and calls ``HybridController.step(tick time, joints, tracked tip,
-estimate, tracked_time=pose stamp, tracked_fresh=fresh)`` with the estimate's uncertainty,
-bound, mismatch flag and (``model``) identified wall, exactly as ``ctr_controller.closed_loop``
+A control step answers the newest tick T not answered yet once the estimate answering T has
+arrived, late when the next tick's joint reading came first (the estimator sends one per tick
+with the pose it read, its stamp and whether the tracker delivered it at T; paired by
+``WrenchEstimate.tick``, ``ctr_graph.pairing``, never the latest of anything), and calls
+``HybridController.step(tick time, joints, tracked tip, estimate, tracked_fresh=fresh,
+tracked_joints=the joints the pose was read with)`` with the estimate's uncertainty, bound,
+mismatch flag and (``model``) identified wall, exactly as ``ctr_controller.closed_loop``
 does; a tick without a new tracker sample is answered as that loop answers it. In lockstep
 mode, a tick whose estimate cannot come (no estimator publishes) is answered with a hold at once.
 
@@ -195,7 +196,7 @@ class ControllerNode(Node):
             self.estimate_sub.get_publisher_count() == 0
 
     def _try_step(self):
-        """Answer the newest tick once the estimate answering it is here."""
+        """Answer the newest tick whose estimate is here (once; never an older one after)."""
         if not self.started:
             return
         if self.pairing.take_repeat():   # a start-up repeat: same answer

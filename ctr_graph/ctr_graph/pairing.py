@@ -4,9 +4,13 @@ The simulator publishes, at tick T, the joint reading of T and the tip pose trac
 was true ``latency`` earlier (its stamp s = T - latency; at the start, before the tracker's delay
 line is full, s stays at 0). The estimate of that pose carries s. A tick T may therefore be
 answered with an estimate of stamp s only when s <= T <= s + latency: :class:`TickPairing` holds
-the joint readings and estimates that arrived and gives, for the newest joint reading not
-answered yet, the newest estimate inside that window. Each tick is answered at most once, each
-estimate used at most once; estimates too old for any tick still to come are dropped and counted.
+the joint readings and estimates that arrived and gives the newest tick not answered yet that has
+an estimate inside its window, with the newest such estimate. That is the newest joint reading
+when the estimate came in time; when the next tick's reading overtook it (a slow or stalled
+consumer), the estimate still answers its own tick, late, never a newer one, so a consumer that
+lags one tick behind answers every tick one tick late instead of none. Ticks are answered in
+increasing order, each at most once, each estimate used at most once; estimates too old for any
+tick still to come are dropped and counted.
 
 A tracker slower than the loop delivers a pose only on some ticks (:class:`TrackerSchedule`);
 the estimator then publishes one estimate per tick, stamped with the tick it answers
@@ -62,18 +66,24 @@ class TickPairing:
 
     def match(self, usable=lambda stamp_ns: True):
         """``(tick ns, joint payload, estimate stamp ns, estimate payload)`` for the newest
-        unanswered tick, or None while its estimate (one ``usable`` says may be used) has not
-        arrived. Marks the tick answered and the estimate used.
+        unanswered tick that has an estimate (one ``usable`` says may be used), or None. Marks
+        the tick answered (and every older one) and the estimate used.
         """
-        newest = self.newest_tick()
-        if newest is None or self.is_answered(newest[0]):
+        self._drop_unusable()
+        best = None
+        for entry in self.estimates:        # one or two: each is paired with its newest tick
+            if not usable(entry[0]):
+                continue
+            held = self._newest_fitting(entry[0])
+            if held is not None and (best is None or (held[0], entry[0]) > (best[0][0],
+                                                                            best[1][0])):
+                best = (held, entry)
+        if best is None:
             return None
-        tick, joints = newest
-        chosen = self._candidate(tick, usable)
-        if chosen is None:
-            return None
+        (tick, joints), chosen = best
         self.estimates.remove(chosen)
         self.answered = tick
+        self._drop_unusable()
         return tick, joints, chosen[0], chosen[1]
 
     def take_repeat(self, usable=lambda stamp_ns: True) -> bool:
@@ -95,15 +105,26 @@ class TickPairing:
         self.answered = tick_ns if self.answered is None else max(self.answered, tick_ns)
 
     def _candidate(self, tick_ns, usable):
-        self._drop_older_than(tick_ns)
         candidates = [entry for entry in self.estimates
                       if self.fits(entry[0], tick_ns) and usable(entry[0])]
         return max(candidates, key=lambda entry: entry[0]) if candidates else None
 
-    def _drop_older_than(self, tick_ns: int) -> None:
-        """Estimates that cannot answer ``tick_ns`` nor any later tick."""
+    def _newest_fitting(self, stamp_ns):
+        """The newest held, unanswered joint entry an estimate stamped ``stamp_ns`` may answer."""
+        newest = self._newest
+        if newest is not None and not self.is_answered(newest[0]) and \
+                self.fits(stamp_ns, newest[0]):
+            return newest               # the usual case: the estimate came in time
+        fitting = [held for held in self.joints
+                   if not self.is_answered(held[0]) and self.fits(stamp_ns, held[0])]
+        return max(fitting, key=lambda held: held[0]) if fitting else None
+
+    def _drop_unusable(self) -> None:
+        """Estimates that can answer no tick after the one answered last."""
+        if self.answered is None or not self.estimates:
+            return
         keep = [entry for entry in self.estimates
-                if entry[0] + self.latency_ns + STAMP_SLACK_NS >= tick_ns]
+                if entry[0] + self.latency_ns + STAMP_SLACK_NS > self.answered]
         self.dropped += len(self.estimates) - len(keep)
         self.estimates = deque(keep, maxlen=self.estimates.maxlen)
 
