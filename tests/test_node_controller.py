@@ -337,3 +337,29 @@ def test_a_delayed_joint_reading_is_never_paired_with_another_ticks_estimate(set
                               estimate=estimate, tracked_time=state_next.tracked_time)
     assert list(feed.setpoints[-1].position) == pytest.approx(expected.setpoint.tolist(),
                                                               rel=1e-9, abs=1e-15)
+
+
+def test_every_limit_a_tick_can_report_is_named_in_the_status_log(tmp_path):
+    """The status log stores each of the controller's limits and hold reasons by its own name,
+    none as ``other``."""
+    from ctr_controller import controller_node
+    from ctr_controller.steps import ACTIVE_LIMITS
+    from ctr_graph import rowlog
+
+    controller = SCENARIO.make_controller(SCENARIO.make_estimator())
+    names = {"phase": controller_node.PHASES, "limits": controller_node.LIMITS,
+             "architecture": ("hybrid",)}
+    log = rowlog.RowLog(rowlog.STATUS_LOG, tmp_path / "status.log", names)
+    for k, reason in enumerate(ACTIVE_LIMITS):
+        log.add(stamp_ns=k, desired_force=0.0, estimated_force=0.0, commanded_force=0.0,
+                desired_position=0.0, phase="hold", limits=[reason], ke_estimate=0.0,
+                architecture="hybrid", force_sigma=0.0, force_bound=0.0, mismatch=False)
+    log.add(stamp_ns=len(ACTIVE_LIMITS), desired_force=0.0, estimated_force=0.0,
+            commanded_force=0.0, desired_position=0.0, phase="hold",
+            limits=controller.hold("unpaired").active_limits, ke_estimate=0.0,
+            architecture="hybrid", force_sigma=0.0, force_bound=0.0, mismatch=False)
+    log.close()
+    read = rowlog.read_row_log(tmp_path / "status.log")["limits"]
+    assert [tuple(limits) for limits in read] == [(r,) for r in ACTIVE_LIMITS] + [("unpaired",)]
+    with pytest.raises(ValueError, match=r"reason: expected one of tip_speed, .*, got 'nap'"):
+        controller.hold("nap")

@@ -44,7 +44,7 @@ from .laws import (
 )
 from .laws import architecture as architecture_named
 from .safety import SafetyLimits, clip_joints, limit_force, limit_tip_speed
-from .steps import ControlStep, Sensed, as_reference, or_nan
+from .steps import ACTIVE_LIMITS, ControlStep, Sensed, as_reference, or_nan
 from .trajectory import Reference
 
 WORKING_MODES = {"case1": (0, 1), "case2": (1, 2), "redundant": (0, 1, 2)}
@@ -218,8 +218,11 @@ class HybridController:
         (often a contact it misread), and the servo lag toward the last setpoint would carry
         the tip on into it. Without (no readings to trust) the last setpoint again. Resuming
         with :meth:`step` continues from the setpoint held, so the commanded force does not
-        jump.
+        jump. ``reason`` is one of :data:`~ctr_controller.steps.ACTIVE_LIMITS`.
         """
+        if reason not in ACTIVE_LIMITS:
+            raise ValueError(f"reason: expected one of {', '.join(ACTIVE_LIMITS)}, got "
+                             f"{reason!r}")
         if joints is not None:
             self.setpoint, _ = clip_joints(np.asarray(joints, dtype=float), self.joint_limits)
         last = self.last_step

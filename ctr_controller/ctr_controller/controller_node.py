@@ -54,13 +54,13 @@ from .laws import ARCHITECTURES
 from .retune import TUNABLE, retune
 from .scenario import load_scenario
 from .shaped_reference import ShapedReference
+from .steps import ACTIVE_LIMITS
 from .trajectory import Reference
 
 POSE_KEEP = 8  # tip poses kept for matching their estimates (real-time mode)
 #: Names behind the status log's coded columns (ctr_graph.rowlog.STATUS_LOG).
 PHASES = ("approach", "contact", "hold")
-LIMITS = ("tip_speed", "force_ceiling", "joint_q1", "joint_q2", "joint_q3", "singular_jacobian",
-          "estimate_invalid", "bad_input", "hold", "stale_input", "other")
+LIMITS = ACTIVE_LIMITS + ("other",)
 
 
 class ControllerNode(Node):

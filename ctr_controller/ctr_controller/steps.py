@@ -8,6 +8,17 @@ from ctr_sim.validate import InputError
 
 from .trajectory import Reference
 
+#: The limits a tick may report as active (``ControlStep.active_limits``), the last nine of
+#: them the reasons of a hold: ``tip_speed``, ``force_ceiling``, ``joint_q1``.. ``joint_q3``
+#: (limits the command met); ``singular_jacobian``, ``estimate_invalid``, ``bad_input``,
+#: ``uncertain`` (the estimate's sigma is above ``force_sigma_limit``), ``mismatch`` (the
+#: estimator's model does not explain the data), ``implausible`` (the tip pulls on the wall),
+#: ``unpaired`` (the tracked pose's tick has no joint reading), ``stale_input`` (the controller
+#: node's inputs are too old), ``hold`` (any other).
+ACTIVE_LIMITS = ("tip_speed", "force_ceiling", "joint_q1", "joint_q2", "joint_q3",
+                 "singular_jacobian", "estimate_invalid", "bad_input", "uncertain", "mismatch",
+                 "implausible", "unpaired", "stale_input", "hold")
+
 
 @dataclass
 class ControlStep:
@@ -32,10 +43,7 @@ class ControlStep:
     saturated : bool
         True when any limit is active this tick.
     active_limits : list of str
-        ``tip_speed``, ``force_ceiling``, ``joint_q1``.. ``joint_q3``, ``singular_jacobian``,
-        ``estimate_invalid``, ``bad_input``, ``uncertain`` (the estimate's sigma is above
-        ``force_sigma_limit``: hold), ``unpaired`` (the tracked pose's tick has no joint reading:
-        hold), ``hold``.
+        Names of :data:`ACTIVE_LIMITS`.
     ke_estimate : float
         Environment stiffness used in K_r, N/m.
     desired_force, desired_position : float
