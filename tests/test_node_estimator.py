@@ -213,3 +213,25 @@ def test_bad_parameters_name_the_field(tmp_path, rclpy_context, change, field):
     with pytest.raises((InputError, GraphInputError), match=field):
         EstimatorNode(context=rclpy_context, parameter_overrides=parameter_overrides(
             estimator_parameters(tmp_path, **change)))
+
+
+def test_a_prefetch_builds_only_when_a_build_fits_before_its_deadline(graph, spin_until):
+    """The composed loop's slack asks for the next PRB length cell with the time it has left:
+    a build as long as the last one, less its margin, must end before then."""
+    import time
+
+    from ctr_estimator import estimator_node
+
+    node, probe, executor = graph
+    probe.send_joints(0.0, SCENARIO.initial_joints)
+    assert spin_until(executor, lambda: node.joints.newest is not None, timeout=10)
+    cells = len(node.estimator._per_length)
+    assert node.prefetch(time.perf_counter() - 1.0) is False       # no time left
+    assert len(node.estimator._per_length) == cells
+    assert node.prefetch(time.perf_counter() + 10.0) is True        # time for one build
+    assert len(node.estimator._per_length) == cells + 1
+    assert 0.0 < node.estimator.build_time < 1.0
+    node.estimator.build_time = 5.0 / estimator_node.PREFETCH_MARGIN   # a 5 s build
+    assert node.prefetch(time.perf_counter() + 4.0) is False
+    assert len(node.estimator._per_length) == cells + 1
+    assert node.prefetch(time.perf_counter() + 6.0) is True         # the other neighbour

@@ -25,10 +25,11 @@ class ControlLoop(Composition):
     estimator's and the controller's are wrapped to take the same lock, as the simulator's own
     that touch the plant do, so no callback sees a node in the middle of a tick.
 
-    What the loop does not wait for (the truth, the controller's status and log, the streams
-    for tools, the tube shape) is queued (:class:`~ctr_graph.metronome.SlackQueue`) and sent in
-    the slack after the tick; with half a period still left the estimator then builds a moving
-    q3's next PRB model (``ForceEstimator.prefetch``).
+    In the slack after each tick the estimator first builds a moving q3's next PRB length cell
+    when the build fits before the next tick (``EstimatorNode.prefetch``: a cell left for a
+    tick costs its pass ~0.2 ms). Then what the loop does not wait for (the truth, the
+    controller's status and log, the streams for tools, the tube shape), queued
+    (:class:`~ctr_graph.metronome.SlackQueue`), goes out until the next tick.
     """
 
     NODE_NAME = "simulator+estimator+controller"
@@ -64,10 +65,9 @@ class ControlLoop(Composition):
         simulator.idle = self._between_ticks
 
     def _between_ticks(self, deadline):
-        simulator, estimator, _ = self.nodes
+        estimator = self.nodes[1]
+        estimator.prefetch(deadline - DRAIN_MARGIN)
         self.slack.drain(deadline - DRAIN_MARGIN)
-        if deadline - time.perf_counter() > PREFETCH_SLACK * simulator.dt:
-            estimator.prefetch()
 
     def close(self) -> None:
         """Stop the ticks, send what waits in the slack, then close the nodes."""
@@ -89,8 +89,6 @@ class ControlLoop(Composition):
 DRAIN_MARGIN = 1e-4
 #: s for the middleware's sender thread after each slice of what the slack held at the end.
 CLOSE_PAUSE = 5e-3
-#: Share of a period that must be left for a PRB prefetch (~0.2 ms).
-PREFETCH_SLACK = 0.5
 
 
 def _locked(lock, callback):

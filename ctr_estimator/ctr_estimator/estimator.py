@@ -25,6 +25,7 @@ entry point :meth:`ForceEstimator.observe` adds an optional force bandwidth (a f
 low-pass on the wrench), the same call the model-based estimator answers.
 """
 import math
+import time
 from collections import OrderedDict
 
 import numpy as np
@@ -117,6 +118,8 @@ class ForceEstimator:
         self.length_resolution = float(length_resolution)
         self._continuum = ContinuumInverse(self.tube, steps=steps)
         self._per_length = OrderedDict()
+        #: s the last per-length entry took to build (None before one): what a prefetch costs
+        self.build_time = None
         self.noise = None if noise is None else (float(noise[0]), noise[1])
         self._information = None if noise is None else noise_information(*noise)
         if self.position_only and self.method not in ("known_normal",) and \
@@ -175,6 +178,7 @@ class ForceEstimator:
         if entry is not None:
             self._per_length.move_to_end(key)
             return entry
+        started = time.perf_counter()
         if self.method == "continuum":
             self._continuum.check_q3(q3)
             if isinstance(self.model, VariableLengthPRB):
@@ -187,6 +191,7 @@ class ForceEstimator:
             if self.method == "constant":
                 entry["constant"] = constant_stiffness(prb)
         self._per_length[key] = entry
+        self.build_time = time.perf_counter() - started
         if len(self._per_length) > _CACHE_SIZE:
             self._per_length.popitem(last=False)
         return entry

@@ -50,6 +50,9 @@ from .model_based import ModelBasedEstimator
 from .prb_io import load_prb
 
 TICK_BACKLOG = 256  # ticks waiting for their estimate at most (0.26 s at 1 kHz)
+#: s a PRB length cell takes to build before the first one is timed (~0.2 ms here), and the
+#: share of the last build's time a prefetch wants before its deadline.
+PREFETCH_BUILD_TIME, PREFETCH_MARGIN = 3e-4, 0.5
 
 
 class EstimatorNode(Node):
@@ -255,12 +258,15 @@ class EstimatorNode(Node):
         self.wrench_pub.publish(self.wrench_wire.pack(*stamp, *wrench))
         self.deflection_pub.publish(self.deflection_wire.pack(*stamp, *deflection))
 
-    def prefetch(self) -> bool:
-        """What the estimator can build ahead for the newest q3 (``ForceEstimator.prefetch``):
-        the composed loop runs it in the slack of its ticks. False when there was nothing."""
+    def prefetch(self, until: float) -> bool:
+        """What the estimator can build ahead for the newest q3 (``ForceEstimator.prefetch``),
+        when a build (as long as the last one) ends before ``until`` (``time.perf_counter``):
+        the composed loop runs it in the slack of its ticks. False when nothing was built."""
         prefetch = getattr(self.estimator, "prefetch", None)
         newest = self.joints.newest
-        if prefetch is None or newest is None:
+        build_time = getattr(self.estimator, "build_time", None) or PREFETCH_BUILD_TIME
+        if prefetch is None or newest is None or \
+                time.perf_counter() + PREFETCH_MARGIN * build_time > until:
             return False
         try:
             return prefetch(float(newest[1][2]))
