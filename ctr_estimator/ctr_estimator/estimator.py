@@ -118,8 +118,7 @@ class ForceEstimator:
         self.length_resolution = float(length_resolution)
         self._continuum = ContinuumInverse(self.tube, steps=steps)
         self._per_length = OrderedDict()
-        #: s the last per-length entry took to build (None before one): what a prefetch costs
-        self.build_time = None
+        self.build_time = None      # s the last per-length build took: what a prefetch costs
         self.noise = None if noise is None else (float(noise[0]), noise[1])
         self._information = None if noise is None else noise_information(*noise)
         if self.position_only and self.method not in ("known_normal",) and \
@@ -208,13 +207,6 @@ class ForceEstimator:
                 self._at(cell)
                 return True
         return False
-
-    def _prb_or_none(self, q3):
-        """The PRB model for a continuum warm start, when q3 is inside its range."""
-        try:
-            return self._prb_at(q3)
-        except InputError:
-            return None
 
     def unloaded_tip(self, q3):
         """Tip pose (x, y, theta) of the unloaded exposed tube in the base frame."""
@@ -343,9 +335,11 @@ class ForceEstimator:
     def _continuum_estimate(self, pose, q3, deflection, entry, warm_start):
         guess = _warm_wrench(warm_start)
         if guess is None:
-            if entry["proposed"] is None:
-                prb = self._prb_or_none(q3)
-                entry["proposed"] = False if prb is None else ProposedModel(prb, self.eta)
+            if entry["proposed"] is None:     # a PRB start only where q3 is in its range
+                try:
+                    entry["proposed"] = ProposedModel(self._prb_at(q3), self.eta)
+                except InputError:
+                    entry["proposed"] = False
             if entry["proposed"]:
                 stiffness, _ = entry["proposed"].solve(deflection)
                 guess = self._wrench(stiffness, deflection)
