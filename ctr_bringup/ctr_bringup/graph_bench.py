@@ -15,7 +15,12 @@
 - The loop composed in one process (``--compose loop``), case 1 and case 2 for 60 s each (3 s
   with ``quick``) with the recorder on: rate, p50/p99/max latency, missed cycles, the loop
   process's CPU time per tick (its metronome spins: a whole CPU), the mean time of one pass,
-  and whether the bag got every message.
+  that over the baseline measured around it (the code's cost, whatever the host's speed), and
+  whether the bag got every message.
+- What this host itself costs a loop of that mean pass: the loop's spinning 1 kHz metronome,
+  at the loop's priority, calling the same pure-Python arithmetic every tick for as long as
+  the composed case-2 pass took on average (60 s; 3 s with ``quick``): its missed cycles
+  against the loop's tell the host's share from the share of the pass's own spread.
 - The lockstep graph: ticks per second of wall time, and how closely it reproduces
   ``ctr sim run`` (relative difference of the max force error).
 """
@@ -71,10 +76,16 @@ def _composed_figures(timing, run_dir):
 LOOP_DURATION = 60.0
 
 
-def _loop_figures(name, scenario, duration, tmp):
-    """The loop composed in one process (``--compose loop``), recorded, as ``graph_loop_*``."""
+def _loop_figures(name, scenario, duration, tmp, quick):
+    """The loop composed in one process (``--compose loop``), recorded, as ``graph_loop_*``;
+    with the back-to-back baseline measured right before and right after it (this host's speed
+    drifts within minutes: the scenario's plant, estimate and control law back to back) and the
+    mean pass over that baseline."""
+    ticks = 300 if quick else 2000
+    before = _compute_baseline(ticks, scenario)
     report = _launch("realtime", duration, tmp / f"loop-{name}", scenario, "--compose", "loop",
                      "--record", str(tmp / f"loop-{name}-bag"))
+    baseline = 0.5 * (before + _compute_baseline(ticks, scenario))
     timing = report["timing"]
     stats = json.loads((tmp / f"loop-{name}" / "simulator.json").read_text())
     per_tick = [entry for entry in report["topics"].values() if entry["published"] is not None]
@@ -88,16 +99,19 @@ def _loop_figures(name, scenario, duration, tmp):
             prefix + "ticks": timing["ticks"],
             prefix + "cpu_us_per_tick": stats["cpu_time_running_s"] / timing["ticks"] * 1e6,
             prefix + "pass_us": timing["pass_mean"] * 1e6,
+            prefix + "baseline_us": baseline,
+            prefix + "pass_over_baseline": timing["pass_mean"] * 1e6 / baseline,
             prefix + "messages_not_recorded": sum(entry["published"] - (entry["recorded"] or 0)
                                                   for entry in per_tick)}
 
 
-def _loop_step():
-    """One tick of plant + estimator + controller in this process (no ROS), as a call."""
+def _loop_step(name=SCENARIO):
+    """One tick of plant + estimator + controller of scenario ``name`` in this process (no
+    ROS), as a call."""
     from ctr_controller.scenario import load_scenario
     from ctr_sim.robot import world_to_base
 
-    scenario = load_scenario(SCENARIO)
+    scenario = load_scenario(name)
     plant, estimator = scenario.make_plant(), scenario.make_estimator()
     controller = scenario.make_controller(scenario.make_estimator())
 
@@ -110,9 +124,9 @@ def _loop_step():
     return step
 
 
-def _compute_baseline(ticks):
+def _compute_baseline(ticks, scenario=SCENARIO):
     """CPU time per tick of plant + estimator + controller, back to back."""
-    step = _loop_step()
+    step = _loop_step(scenario)
     for k in range(ticks + 100):
         if k == 100:
             started = time.process_time()
@@ -149,6 +163,42 @@ def _paced_compute(ticks, blocks=10):
             metronome.stop()
             busy[wait] += metronome.mean_call / blocks
     return {wait: mean * 1e6 for wait, mean in busy.items()}
+
+
+def _fixed_work(pass_seconds, duration, priority):
+    """(missed cycles, mean call s) of a spinning 1 kHz metronome whose calls all do the same
+    pure-Python arithmetic, ``pass_seconds`` long, for ``duration`` s at ``priority``."""
+    import threading
+
+    from ctr_graph import runtime
+    from ctr_graph.metronome import Metronome
+
+    def work(count):
+        total = 0.0
+        for i in range(count):
+            total += i * 0.5
+        return total
+
+    probe = 100_000
+    work(probe)     # the interpreter specialises the loop first
+    per_iteration = min(_timed(work, probe) for _ in range(5)) / probe
+    count = max(1, int(pass_seconds / per_iteration))
+    runtime.set_realtime_priority(priority)
+    try:
+        metronome = Metronome(1e-3, lambda: work(count), threading.Lock(), time.perf_counter(),
+                              "spin")
+        time.sleep(duration)
+        metronome.stop()
+    finally:
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return metronome.overruns, metronome.mean_call
+
+
+def _timed(call, *args):
+    started = time.perf_counter()
+    call(*args)
+    return time.perf_counter() - started
 
 
 _PONG = """
@@ -257,7 +307,7 @@ def run(quick=False):
                         "graph_case2_missed_cycles": case2["missed_cycles"]})
         for name, scenario in (("case1", SCENARIO), ("case2", CASE2_SCENARIO)):
             figures.update(_loop_figures(name, scenario, 3.0 if quick else LOOP_DURATION,
-                                         Path(tmp)))
+                                         Path(tmp), quick))
         lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
         started = time.perf_counter()
         lockstep = _launch("lockstep", lockstep_duration, Path(tmp) / "lockstep")
@@ -282,6 +332,10 @@ def run(quick=False):
     figures["graph_cpu_total_us_per_tick"] = total
     figures["graph_cpu_over_compute_ratio"] = total / baseline
     priority = DEFAULT_RT_PRIORITY if realtime_priority_allowed(DEFAULT_RT_PRIORITY) else 0
+    missed, mean_call = _fixed_work(figures["graph_loop_case2_pass_us"] * 1e-6,
+                                    3.0 if quick else LOOP_DURATION, priority)
+    figures["graph_fixed_work_missed_cycles"] = missed
+    figures["graph_fixed_work_pass_us"] = mean_call * 1e6
     hop, cpu = _hop(300 if quick else 2000, priority)
     figures["graph_dds_hop_latency_us"] = hop * 1e6
     figures["graph_dds_cpu_per_publish_and_take_us"] = cpu * 1e6
