@@ -168,11 +168,13 @@ class Launch:
         self.sim_time = wire.from_stamp(msg.header.stamp)
 
     def wait_sim_time(self, seconds, timeout=90.0):
+        """Spin until the run's clock passes ``seconds``; returns the time it read then."""
         deadline = time.monotonic() + timeout
         while self.sim_time < seconds:
             assert self.process.poll() is None, self.log()
             assert time.monotonic() < deadline, f"sim time {self.sim_time}: {self.log()}"
             self.executor.spin_once(timeout_sec=0.05)
+        return self.sim_time
 
     def kill(self, name):
         pid = json.loads((self.run_dir / "pids.json").read_text())[name]
@@ -198,12 +200,12 @@ class Launch:
         return self.stderr.read()[-4000:]
 
 
-def _first_hold(time_s, phases):
-    """Times of the first run of consecutive hold steps (a loaded machine may add one-tick holds
-    later, after the loop resumed)."""
+def _first_hold(time_s, phases, after):
+    """Times of the first run of consecutive hold steps from ``after`` s on (a loaded machine
+    may add short holds of its own, a stalled node's, before or after)."""
     held = []
     for t, phase in zip(time_s, phases):
-        if phase == "hold":
+        if phase == "hold" and t >= after:
             held.append(t)
         elif held:
             break
@@ -219,7 +221,7 @@ def _phases(path):
 @pytest.mark.slow
 def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
     launch = Launch(tmp_path, "--respawn", "--duration", "12")  # a respawn takes seconds
-    launch.wait_sim_time(1.0)
+    killed_after = launch.wait_sim_time(1.0)
     launch.kill("estimator")
     code, report = launch.finish()
     assert code == 0, launch.log()
@@ -229,8 +231,8 @@ def test_killed_estimator_is_reported_respawned_and_rejoins(tmp_path):
     assert "node 'estimator' died" in launch.log() and "restarting 'estimator'" in launch.log()
     assert report["completed"]
     time_s, phases, log = _phases(launch.run_dir / "controller.0.log")
-    held = _first_hold(time_s, phases)
-    assert held and held[0] >= 1.0, "the controller did not hold while the estimator was dead"
+    held = _first_hold(time_s, phases, killed_after)
+    assert held, "the controller did not hold while the estimator was dead"
     resumed = [t for t, p in zip(time_s, phases) if t > held[-1] and p == "contact"]
     assert resumed, "the loop did not resume after the restart"
     truth = rowlog.read_row_log(launch.run_dir / "truth.log")
