@@ -154,16 +154,41 @@ def test_prefetch_builds_the_next_length_cells_and_changes_no_estimate(variable,
     wrench = np.array([3e-3, 1e-3, 0.0])
     built = []
     for q3 in 0.02 + resolution * np.arange(0.0, 6.0, 0.5):     # two ticks per cell
-        before = len(ahead._per_length)
-        built.append((ahead.prefetch(q3), len(ahead._per_length) - before))
+        before = len(ahead.cells.entries)
+        built.append((ahead.prefetch(q3), len(ahead.cells.entries) - before))
         pose = _pose(q3, wrench)
         assert ahead.estimate(pose, q3).wrench.tolist() == plain.estimate(pose, q3).wrench.tolist()
     assert all(count == int(did) for did, count in built), built   # one cell per call at most
     # the cell ahead of each new cell was ready when the ramp reached it
-    assert set(plain._per_length) <= set(ahead._per_length)
-    assert len(ahead._per_length) > len(plain._per_length)
+    assert set(plain.cells.entries) <= set(ahead.cells.entries)
+    assert len(ahead.cells.entries) > len(plain.cells.entries)
     high = variable.length_range[1]
     edge = ForceEstimator(variable)
     # the cell above is the edge's own (clipped), then the one below: then nothing to do
     assert [edge.prefetch(high) for _ in range(3)] == [True, True, False]
     assert ForceEstimator(fixed).prefetch(0.027) is False    # one length: nothing to build
+
+
+@pytest.mark.parametrize("method", ["proposed", "constant"])
+def test_the_stiffness_between_length_cells_is_interpolated_to_second_order(variable, method):
+    """Against the PRB built at the exact q3 (resolution 0), a q3 between two 50 um cells is
+    read far closer with the stiffness interpolated between them than with the nearest cell's
+    (what ``prb_statics`` keeps), and exactly on a cell."""
+    exact = ForceEstimator(variable, method=method, length_resolution=0.0)
+    gridded = ForceEstimator(variable, method=method)
+    assert gridded.length_resolution == 5e-5
+    wrench = np.array([3e-3, 1e-3, 0.0])
+    for q3, on_cell in ((0.02, True), (0.020013, False), (0.020024, False), (0.020037, False)):
+        pose = _pose(q3, wrench)
+        truth = exact.estimate(pose, q3).wrench
+        got = gridded.estimate(pose, q3).wrench
+        deflection = pose - exact.unloaded_tip(q3)
+        cell = gridded.cells.cell(q3)
+        entry = gridded.cells.at(cell)
+        near_stiffness = entry["constant"] if method == "constant" else \
+            entry["proposed"].solve(deflection)[0]
+        near = near_stiffness @ deflection
+        if on_cell:
+            np.testing.assert_allclose(got, truth, rtol=1e-12, atol=1e-15)
+        else:
+            assert np.linalg.norm(got - truth) < 0.05 * np.linalg.norm(near - truth), q3

@@ -40,8 +40,8 @@ def test_f4_q3_at_the_top_of_the_model_range_is_estimated():
     model = _variable_prb()
     estimator = ForceEstimator(model, method="proposed")
     high = model.length_range[1]      # rounds up to 0.026984, 0.4 um past the range
-    assert estimator._model_length(high) <= high
-    assert estimator._model_length(model.length_range[0]) >= model.length_range[0]
+    assert estimator.cells.cell(high) <= high
+    assert estimator.cells.cell(model.length_range[0]) >= model.length_range[0]
     estimate = estimator.estimate(estimator.unloaded_tip(high), high)
     assert estimate.valid
 
@@ -69,7 +69,7 @@ def test_f3_known_normal_with_a_nan_start_is_invalid_not_a_crash():
 
     estimator = ForceEstimator(_variable_prb(), method="known_normal")
     q3 = 0.026
-    estimator._at(q3)["proposed"].solve = lambda dp: (np.full((3, 3), np.nan), np.zeros(4))
+    estimator.cells.at(q3)["proposed"].solve = lambda dp: (np.full((3, 3), np.nan), np.zeros(4))
     pose = estimator.unloaded_tip(q3) + np.array([0.0, 1e-4, 0.0])
     estimate = estimator.estimate(pose, q3, q2=0.1)
     assert not estimate.valid and "known_normal" in estimate.message

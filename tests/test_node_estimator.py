@@ -225,13 +225,13 @@ def test_a_prefetch_builds_only_when_a_build_fits_before_its_deadline(graph, spi
     node, probe, executor = graph
     probe.send_joints(0.0, SCENARIO.initial_joints)
     assert spin_until(executor, lambda: node.joints.newest is not None, timeout=10)
-    cells = len(node.estimator._per_length)
+    cells = len(node.estimator.cells.entries)
     assert node.prefetch(time.perf_counter() - 1.0) is False       # no time left
-    assert len(node.estimator._per_length) == cells
+    assert len(node.estimator.cells.entries) == cells
     assert node.prefetch(time.perf_counter() + 10.0) is True        # time for one build
-    assert len(node.estimator._per_length) == cells + 1
+    assert len(node.estimator.cells.entries) == cells + 1
     assert 0.0 < node.estimator.build_time < 1.0
-    node.estimator.build_time = 5.0 / estimator_node.PREFETCH_MARGIN   # a 5 s build
+    node.estimator.cells.build_time = 5.0 / estimator_node.PREFETCH_MARGIN   # a 5 s build
     assert node.prefetch(time.perf_counter() + 4.0) is False
-    assert len(node.estimator._per_length) == cells + 1
+    assert len(node.estimator.cells.entries) == cells + 1
     assert node.prefetch(time.perf_counter() + 6.0) is True         # the other neighbour

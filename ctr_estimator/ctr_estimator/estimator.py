@@ -25,8 +25,6 @@ entry point :meth:`ForceEstimator.observe` adds an optional force bandwidth (a f
 low-pass on the wrench), the same call the model-based estimator answers.
 """
 import math
-import time
-from collections import OrderedDict
 
 import numpy as np
 
@@ -35,6 +33,7 @@ from ctr_sim.validate import InputError, choice, number
 
 from .bounds import noise_information, normal_row, single_sample_bound
 from .continuum import ContinuumInverse
+from .length_cells import LengthCells
 from .prb import PRBModel, VariableLengthPRB
 from .stiffness import (
     DEFAULT_ETA,
@@ -53,12 +52,15 @@ from .wrench import (
 )
 
 METHODS = ("proposed", "constant", "prb_statics", "continuum", "known_normal")
+#: The methods whose stiffness is interpolated in q3 between two length cells; the default
+#: cell (m) of the others and of these.
+INTERPOLATED = ("proposed", "constant")
+LENGTH_RESOLUTION = {False: 1e-6, True: 5e-5}
 #: What a scenario's ``estimator.method`` may be: the deflection methods and the model-based one
 #: (:mod:`ctr_estimator.model_based`).
 ALL_METHODS = METHODS + ("model",)
 #: Gauss-Newton steps of known_normal (from Eq. 3.14's estimate; from no load without angle).
 KNOWN_NORMAL_ITERATIONS = {False: 2, True: 3}
-_CACHE_SIZE = 128
 
 
 class ForceEstimator:
@@ -89,16 +91,19 @@ class ForceEstimator:
     tare : float
         Free-space tare of :meth:`observe` before contact, s of tracker samples at ``rate``
         (0: none; :mod:`ctr_estimator.tare`).
-    length_resolution : float
-        A variable-length PRB model is rebuilt when q3 moves by this much (m); in between the
-        PRB of the nearest multiple is used. The unloaded tip, from which the deflection is
-        taken, is always that of the exact q3. At 1 um the stiffness differs from the exact one
-        by ~sigma * 1e-6 / q3 (5e-5 relative at 20 mm), and a q3 moving at 500 um/s rebuilds the
-        model every other tick instead of every tick.
+    length_resolution : float, optional
+        A variable-length PRB model is built at the multiples of this length (m,
+        :class:`~ctr_estimator.length_cells.LengthCells`). The ``proposed`` and ``constant``
+        stiffness are interpolated linearly in q3 between the two cells around it
+        (:data:`INTERPOLATED`; default 50 um); the other methods use the nearest cell (default
+        1 um). The unloaded tip, from which the deflection is taken, is always that of the exact
+        q3. In case 2's closed loop the nearest cell's error grows with the cell (max 5.6 uN at
+        1 um, 137 uN at 50 um), the interpolated one stays at the PRB's own (2.7 uN at 1-50 um),
+        and where q3 moves fastest a 50 um cell is built once every ~200 ticks.
     """
 
     def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS,
-                 point_contact=False, tracker_noise=(5e-6, 5e-4), length_resolution=1e-6,
+                 point_contact=False, tracker_noise=(5e-6, 5e-4), length_resolution=None,
                  noise=None, bandwidth=None, rate=1000.0, tare=0.0):
         if not isinstance(model, (PRBModel, VariableLengthPRB)):
             raise InputError(f"model: expected a PRBModel or VariableLengthPRB, got "
@@ -112,13 +117,14 @@ class ForceEstimator:
             raise InputError(f"tracker_noise: expected (position m, angle rad) > 0, got "
                              f"{tracker_noise!r}")
         self._weights = 1.0 / weights[[0, 0, 1]]
+        if length_resolution is None:
+            length_resolution = LENGTH_RESOLUTION[self.method in INTERPOLATED]
         if not (math.isfinite(length_resolution) and length_resolution >= 0.0):
             raise InputError(f"length_resolution: expected a length >= 0 in m, got "
                              f"{length_resolution!r}")
         self.length_resolution = float(length_resolution)
         self._continuum = ContinuumInverse(self.tube, steps=steps)
-        self._per_length = OrderedDict()
-        self.build_time = None      # s the last per-length build took: what a prefetch costs
+        self.cells = LengthCells(model, self._entry, self.length_resolution)
         self.noise = None if noise is None else (float(noise[0]), noise[1])
         self._information = None if noise is None else noise_information(*noise)
         if self.position_only and self.method not in ("known_normal",) and \
@@ -162,55 +168,47 @@ class ForceEstimator:
                              f"(fit with --lengths for a variable-length model), got {q3!r}")
         return self.model
 
-    def _model_length(self, q3):
-        """q3 on the ``length_resolution`` grid, for the PRB-derived cache entries."""
-        if not isinstance(self.model, VariableLengthPRB) or self.length_resolution == 0.0:
-            return q3
-        low, high = self.model.length_range
-        q3 = self.model.check_length(q3)
-        # rounded first, then clipped: rounding may step up to half a resolution past the range
-        return min(max(round(q3 / self.length_resolution) * self.length_resolution, low), high)
-
-    def _at(self, q3):
-        key = self._model_length(q3)
-        entry = self._per_length.get(key)
-        if entry is not None:
-            self._per_length.move_to_end(key)
-            return entry
-        started = time.perf_counter()
+    def _entry(self, key, q3):
+        """What the method needs of the length cell ``key`` (q3 the length asked for)."""
         if self.method == "continuum":
             self._continuum.check_q3(q3)
             if isinstance(self.model, VariableLengthPRB):
                 self.model.check_length(q3)
-            # the PRB (for a cold start only) is built when first needed
-            entry = {"proposed": None}
-        else:
-            prb = self._prb_at(key)
-            entry = {"prb": prb, "proposed": ProposedModel(prb, self.eta)}
-            if self.method == "constant":
-                entry["constant"] = constant_stiffness(prb)
-        self._per_length[key] = entry
-        self.build_time = time.perf_counter() - started
-        if len(self._per_length) > _CACHE_SIZE:
-            self._per_length.popitem(last=False)
+            return {"proposed": None}   # the PRB (for a cold start only) when first needed
+        prb = self._prb_at(key)
+        entry = {"prb": prb, "proposed": ProposedModel(prb, self.eta)}
+        if self.method == "constant":
+            entry["constant"] = constant_stiffness(prb)
         return entry
 
     def prefetch(self, q3) -> bool:
-        """Build ahead the first missing per-length entry of the cells next to ``q3``'s, for a
-        moving q3: one build (~0.2 ms) in a real-time loop's slack; False: none was missing."""
-        if not isinstance(self.model, VariableLengthPRB) or self.length_resolution == 0.0:
-            return False
-        key, low, high = self._model_length(q3), *self.model.length_range
-        for neighbour in (key + self.length_resolution, key - self.length_resolution):
-            cell = self._model_length(min(max(neighbour, low), high))
-            if cell not in self._per_length:
-                self._at(cell)
-                return True
-        return False
+        """Build ahead a moving q3's next length cell (:meth:`LengthCells.prefetch`)."""
+        return self.cells.prefetch(q3)
+
+    @property
+    def build_time(self):
+        """s the last length cell took to build (None before one): what a prefetch costs."""
+        return self.cells.build_time
+
+    def _interpolated(self, q3, deflection):
+        """(stiffness, joint deflection) of the method at q3, linear in q3 between the length
+        cells around it."""
+        low, high, weight = self.cells.around(q3)
+        values = self._cell_stiffness(low, deflection)
+        if weight == 0.0:
+            return values
+        upper = self._cell_stiffness(high, deflection)
+        return tuple(None if a is None else a + weight * (b - a) for a, b in zip(values, upper))
+
+    def _cell_stiffness(self, cell, deflection):
+        entry = self.cells.at(cell)
+        if self.method == "constant":
+            return entry["constant"], None
+        return entry["proposed"].solve(deflection)
 
     def unloaded_tip(self, q3):
         """Tip pose (x, y, theta) of the unloaded exposed tube in the base frame."""
-        self._at(q3)  # checks q3 against the model's range
+        self.cells.at(q3)  # checks q3 against the model's range
         return self._continuum.unloaded_tip(q3)
 
     # -- the estimate -----------------------------------------------------------------------------
@@ -237,7 +235,7 @@ class ForceEstimator:
         pose = np.asarray(tip_pose_base, dtype=float)
         if pose.shape != (3,):
             raise InputError(f"tip_pose_base: expected (x, y, theta), got shape {pose.shape}")
-        entry = self._at(q3)
+        entry = self.cells.at(q3)
         unloaded = self._continuum.unloaded_tip(q3)
         if self.position_only and math.isnan(pose[2]):
             pose = np.array([pose[0], pose[1], unloaded[2]])   # weight 0: the value is unused
@@ -248,11 +246,13 @@ class ForceEstimator:
             return self._known_normal(entry, deflection, q2, q3)
         if self.method == "continuum":
             return self._continuum_estimate(pose, q3, deflection, entry, warm_start)
-        if self.method == "constant":
-            stiffness = entry["constant"]
-            return self._checked(self._wrench(stiffness, deflection), stiffness, deflection, 0,
-                                 None, "constant stiffness, Eq. (3.1)")
-        stiffness, joint_deflection = entry["proposed"].solve(deflection)
+        if self.method in INTERPOLATED:
+            stiffness, joint_deflection = self._interpolated(q3, deflection)
+            if self.method == "constant":
+                return self._checked(self._wrench(stiffness, deflection), stiffness, deflection,
+                                     0, None, "constant stiffness, Eq. (3.1)")
+        else:
+            stiffness, joint_deflection = entry["proposed"].solve(deflection)
         wrench = self._wrench(stiffness, deflection)
         if self.method == "proposed":
             return self._checked(wrench, stiffness, deflection, 0, joint_deflection,

@@ -1,0 +1,78 @@
+"""The per-length entries of a variable-length PRB estimator (Ch. 2.4.5), on a grid of q3.
+
+Everything of a force estimate that depends on the exposed length only (the PRB model at that
+length, its unloaded Jacobian and pseudo-inverses) is built once per cell of ``resolution`` m
+and cached; a moving q3 can have the next cell built ahead (:meth:`LengthCells.prefetch`), and
+:meth:`LengthCells.around` gives the two cells of a q3 and its weight between them for a
+stiffness interpolated linearly in q3.
+"""
+import math
+import time
+from collections import OrderedDict
+
+from .prb import VariableLengthPRB
+
+#: Cells kept (the least recently used go first).
+CACHE_SIZE = 128
+
+
+class LengthCells:
+    """Per-length entries ``build(cell, q3)`` of ``model`` on a grid of ``resolution`` m.
+
+    A fixed-length model, or a resolution of 0, has one entry per q3 asked for (no grid).
+    ``build_time`` is the s the last build took (None before one): what a prefetch costs.
+    """
+
+    def __init__(self, model, build, resolution: float):
+        self.model, self.build, self.resolution = model, build, float(resolution)
+        self.entries = OrderedDict()
+        self.build_time = None
+        self.gridded = isinstance(model, VariableLengthPRB) and self.resolution > 0.0
+
+    def cell(self, q3):
+        """q3 on the grid (the nearest multiple of ``resolution``, inside the model's range)."""
+        if not self.gridded:
+            return q3
+        low, high = self.model.length_range
+        q3 = self.model.check_length(q3)
+        # rounded first, then clipped: rounding may step up to half a resolution past the range
+        return min(max(round(q3 / self.resolution) * self.resolution, low), high)
+
+    def at(self, q3):
+        """The entry of q3's cell, built when it is not held."""
+        key = self.cell(q3)
+        entry = self.entries.get(key)
+        if entry is not None:
+            self.entries.move_to_end(key)
+            return entry
+        started = time.perf_counter()
+        entry = self.build(key, q3)
+        self.entries[key] = entry
+        self.build_time = time.perf_counter() - started
+        if len(self.entries) > CACHE_SIZE:
+            self.entries.popitem(last=False)
+        return entry
+
+    def around(self, q3):
+        """(lower cell, upper cell, weight of the upper in [0, 1]) of q3."""
+        if not self.gridded:
+            return q3, q3, 0.0
+        shortest, longest = self.model.length_range
+        q3 = self.model.check_length(q3)
+        low = max(math.floor(q3 / self.resolution) * self.resolution, shortest)
+        high = min(low + self.resolution, longest)
+        weight = min(max((q3 - low) / (high - low), 0.0), 1.0) if high > low else 0.0
+        return self.cell(low), self.cell(high), weight
+
+    def prefetch(self, q3) -> bool:
+        """Build ahead the first missing entry of the cells next to ``q3``'s, for a moving q3:
+        one build (~0.2 ms) in a real-time loop's slack; False: none was missing."""
+        if not self.gridded:
+            return False
+        key, (low, high) = self.cell(q3), self.model.length_range
+        for neighbour in (key + self.resolution, key - self.resolution):
+            cell = self.cell(min(max(neighbour, low), high))
+            if cell not in self.entries:
+                self.at(cell)
+                return True
+        return False
