@@ -24,6 +24,7 @@
 - The lockstep graph: ticks per second of wall time, and how closely it reproduces
   ``ctr sim run`` (relative difference of the max force error).
 """
+import contextlib
 import json
 import os
 import subprocess
@@ -165,12 +166,25 @@ def _paced_compute(ticks, blocks=10):
     return {wait: mean * 1e6 for wait, mean in busy.items()}
 
 
+@contextlib.contextmanager
+def _at_priority(priority):
+    """This thread (and the threads it starts) at SCHED_FIFO ``priority`` (0: as it is)."""
+    from ctr_graph import runtime
+
+    runtime.set_realtime_priority(priority)
+    try:
+        yield
+    finally:
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _fixed_work(pass_seconds, duration, priority):
     """(missed cycles, mean call s) of a spinning 1 kHz metronome whose calls all do the same
     pure-Python arithmetic, ``pass_seconds`` long, for ``duration`` s at ``priority``."""
     import threading
+    import timeit
 
-    from ctr_graph import runtime
     from ctr_graph.metronome import Metronome
 
     def work(count):
@@ -181,24 +195,14 @@ def _fixed_work(pass_seconds, duration, priority):
 
     probe = 100_000
     work(probe)     # the interpreter specialises the loop first
-    per_iteration = min(_timed(work, probe) for _ in range(5)) / probe
+    per_iteration = min(timeit.repeat(lambda: work(probe), number=1, repeat=5)) / probe
     count = max(1, int(pass_seconds / per_iteration))
-    runtime.set_realtime_priority(priority)
-    try:
+    with _at_priority(priority):
         metronome = Metronome(1e-3, lambda: work(count), threading.Lock(), time.perf_counter(),
                               "spin")
         time.sleep(duration)
         metronome.stop()
-    finally:
-        if priority:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     return metronome.overruns, metronome.mean_call
-
-
-def _timed(call, *args):
-    started = time.perf_counter()
-    call(*args)
-    return time.perf_counter() - started
 
 
 _PONG = """
@@ -229,7 +233,7 @@ def _hop(rounds, priority):
     from sensor_msgs.msg import JointState
 
     from ctr_bringup.parameters import fresh_domain_id
-    from ctr_graph import runtime, topics, wire
+    from ctr_graph import topics, wire
 
     domain = fresh_domain_id()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
@@ -238,35 +242,33 @@ def _hop(rounds, priority):
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     try:
-        runtime.set_realtime_priority(priority)
-        node = rclpy.create_node("bench_ping", context=context)
-        qos = topics.stream_qos("realtime")
-        pub = node.create_publisher(JointState, "/bench/ping", qos)
-        answered = []
-        node.create_subscription(JointState, "/bench/pong", answered.append, qos, raw=True)
-        executor = EventsExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 30
-        while (pub.get_subscription_count() == 0 or node.count_publishers("/bench/pong") == 0) \
-                and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        payload = wire.joint_state_layout().pack(0, 0, 0.01, -0.3, 0.02)
-        trips = []
-        cpu = time.process_time()
-        for _ in range(rounds):
-            before, sent = len(answered), time.perf_counter()
-            pub.publish(payload)
-            while len(answered) == before and time.perf_counter() - sent < 0.05:
-                executor.spin_once(timeout_sec=0.01)
-            if len(answered) > before:
-                trips.append(time.perf_counter() - sent)
-            time.sleep(5e-4)
-        cpu = (time.process_time() - cpu) / rounds
-        executor.shutdown()
-        node.destroy_node()
+        with _at_priority(priority):
+            node = rclpy.create_node("bench_ping", context=context)
+            qos = topics.stream_qos("realtime")
+            pub = node.create_publisher(JointState, "/bench/ping", qos)
+            answered = []
+            node.create_subscription(JointState, "/bench/pong", answered.append, qos, raw=True)
+            executor = EventsExecutor(context=context)
+            executor.add_node(node)
+            deadline = time.monotonic() + 30
+            while (pub.get_subscription_count() == 0 or node.count_publishers("/bench/pong") == 0) \
+                    and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            payload = wire.joint_state_layout().pack(0, 0, 0.01, -0.3, 0.02)
+            trips = []
+            cpu = time.process_time()
+            for _ in range(rounds):
+                before, sent = len(answered), time.perf_counter()
+                pub.publish(payload)
+                while len(answered) == before and time.perf_counter() - sent < 0.05:
+                    executor.spin_once(timeout_sec=0.01)
+                if len(answered) > before:
+                    trips.append(time.perf_counter() - sent)
+                time.sleep(5e-4)
+            cpu = (time.process_time() - cpu) / rounds
+            executor.shutdown()
+            node.destroy_node()
     finally:
-        if priority:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         context.try_shutdown()
         pong.terminate()
         pong.wait(10)
@@ -280,6 +282,7 @@ def run(quick=False):
     from ctr_graph.runtime import realtime_priority_allowed
 
     duration = 3.0 if quick else 20.0
+    priority = DEFAULT_RT_PRIORITY if realtime_priority_allowed(DEFAULT_RT_PRIORITY) else 0
     figures = {}
     with tempfile.TemporaryDirectory(prefix="ctr-graph-bench-") as tmp:
         report = _launch("realtime", duration, Path(tmp) / "realtime")
@@ -308,6 +311,11 @@ def run(quick=False):
         for name, scenario in (("case1", SCENARIO), ("case2", CASE2_SCENARIO)):
             figures.update(_loop_figures(name, scenario, 3.0 if quick else LOOP_DURATION,
                                          Path(tmp), quick))
+        # right after the loop it is set against: the host's speed drifts within minutes
+        missed, mean_call = _fixed_work(figures["graph_loop_case2_pass_us"] * 1e-6,
+                                        3.0 if quick else LOOP_DURATION, priority)
+        figures["graph_fixed_work_missed_cycles"] = missed
+        figures["graph_fixed_work_pass_us"] = mean_call * 1e6
         lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
         started = time.perf_counter()
         lockstep = _launch("lockstep", lockstep_duration, Path(tmp) / "lockstep")
@@ -331,11 +339,6 @@ def run(quick=False):
                 for n in ("simulator", "estimator", "controller"))
     figures["graph_cpu_total_us_per_tick"] = total
     figures["graph_cpu_over_compute_ratio"] = total / baseline
-    priority = DEFAULT_RT_PRIORITY if realtime_priority_allowed(DEFAULT_RT_PRIORITY) else 0
-    missed, mean_call = _fixed_work(figures["graph_loop_case2_pass_us"] * 1e-6,
-                                    3.0 if quick else LOOP_DURATION, priority)
-    figures["graph_fixed_work_missed_cycles"] = missed
-    figures["graph_fixed_work_pass_us"] = mean_call * 1e6
     hop, cpu = _hop(300 if quick else 2000, priority)
     figures["graph_dds_hop_latency_us"] = hop * 1e6
     figures["graph_dds_cpu_per_publish_and_take_us"] = cpu * 1e6

@@ -54,7 +54,8 @@ class LengthCells:
         return entry
 
     def around(self, q3):
-        """(lower cell, upper cell, weight of the upper in [0, 1]) of q3."""
+        """(lower cell, upper cell, weight of the upper in [0, 1]) of q3, as lengths that
+        :meth:`at` takes to their cells."""
         if not self.gridded:
             return q3, q3, 0.0
         shortest, longest = self.model.length_range
@@ -62,7 +63,7 @@ class LengthCells:
         low = max(math.floor(q3 / self.resolution) * self.resolution, shortest)
         high = min(low + self.resolution, longest)
         weight = min(max((q3 - low) / (high - low), 0.0), 1.0) if high > low else 0.0
-        return self.cell(low), self.cell(high), weight
+        return low, high, weight
 
     def prefetch(self, q3) -> bool:
         """Build ahead the first missing entry of the cells next to ``q3``'s, for a moving q3:
