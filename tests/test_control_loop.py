@@ -72,3 +72,54 @@ def test_what_waits_in_the_slack_at_the_end_all_goes_out(tmp_path, monkeypatch):
         listener.kill()
         context.try_shutdown()
     assert [int(v) for v in received.strip()[1:-1].split(",")] == list(range(WAITING))
+
+
+def test_once_the_loop_ticks_the_nodes_timers_are_called_from_its_slack(tmp_path, monkeypatch):
+    """On the executor's thread a timer's call took the GIL and the lock from the spinning
+    metronome (~1 ms a call, often across a deadline): once the loop ticks, every timer of the
+    three nodes is cancelled there and called on the metronome's thread, between ticks."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+
+    from ctr_graph import runtime
+    from ctr_sim.simulator_node import TIMING_PERIOD, SimulatorNode
+
+    threads = []
+    publish_timing = SimulatorNode._publish_timing
+
+    def recorded(self):
+        threads.append(threading.current_thread().name)
+        publish_timing(self)
+
+    monkeypatch.setattr(SimulatorNode, "_publish_timing", recorded)
+    parameters = node_parameters(load_scenario("case1-soft-a"), "realtime", 3.0, tmp_path,
+                                 False, composition="loop")
+    parameters["simulator"].update(required_subscriptions=[], required_publishers=[])
+    files = write_parameter_files(parameters, tmp_path)
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        loop = ControlLoop(context=context, cli_args=["--ros-args", *(
+            arg for path in files.values() for arg in ("--params-file", str(path)))])
+        spinner = threading.Thread(target=runtime.spin, args=(loop,), daemon=True)
+        spinner.start()
+        simulator = loop.nodes[0]
+        deadline = time.monotonic() + 20.0
+        while not loop.timers_adopted and time.monotonic() < deadline:
+            time.sleep(0.01)
+        timers = [timer for node in loop.nodes for timer in node.timers]
+        assert loop.timers_adopted and timers and all(timer.is_canceled() for timer in timers)
+        assert sorted(period for _, period, _ in loop.slack.periodic) == \
+            pytest.approx(sorted(timer.timer_period_ns * 1e-9 for timer in timers))
+        time.sleep(0.2)     # a call the executor had queued before the cancel has run
+        adopted_at = len(threads)
+        time.sleep(1.0)
+        spinner.join(timeout=10.0)
+        assert simulator.done
+        loop.close()
+    finally:
+        context.try_shutdown()
+    after = threads[adopted_at:]
+    assert len(after) >= 0.8 / TIMING_PERIOD and set(after) == {"metronome"}, after

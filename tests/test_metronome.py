@@ -116,3 +116,21 @@ def test_it_counts_its_calls_and_their_time():
     unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
     assert unstarted.mean_call is None and unstarted.calls == 0
     unstarted.stop(timeout=0.0)     # it wakes in 60 s, finds itself stopped and ends
+
+
+def test_a_periodic_call_in_the_slack_is_queued_when_due_and_skips_the_periods_it_missed():
+    ran = []
+    queue = SlackQueue()
+    queue.every(0.02, lambda: ran.append("timer"))
+    queue.add(ran.append, 0)
+    queue.drain()
+    assert ran == [0]                   # not due yet
+    time.sleep(0.025)
+    queue.add(ran.append, 1)
+    queue.drain()
+    assert ran == [0, 1, "timer"]       # due: queued after what waited
+    time.sleep(0.07)                    # three and a half periods
+    queue.drain()
+    assert ran == [0, 1, "timer", "timer"]      # once, not caught up
+    (due, period, _), = queue.periodic
+    assert time.perf_counter() < due <= time.perf_counter() + period

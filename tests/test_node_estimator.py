@@ -12,7 +12,7 @@ from std_srvs.srv import Trigger
 from ctr_bringup.inprocess import parameter_overrides
 from ctr_bringup.launcher import node_parameters
 from ctr_controller.scenario import load_scenario
-from ctr_estimator.estimator_node import EstimatorNode
+from ctr_estimator.estimator_node import EstimatorNode, EveryNth
 from ctr_graph import topics, wire
 from ctr_graph.errors import GraphInputError
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
@@ -235,3 +235,20 @@ def test_a_prefetch_builds_only_when_a_build_fits_before_its_deadline(graph, spi
     assert node.prefetch(time.perf_counter() + 4.0) is False
     assert len(node.estimator.cells.entries) == cells + 1
     assert node.prefetch(time.perf_counter() + 6.0) is True         # the other neighbour
+
+
+def test_an_every_nth_call_deferred_to_the_slack_serves_from_the_next_call_on():
+    def call(k):
+        return 10 * k
+
+    at_once = EveryNth(call, 3)
+    assert [at_once(k) for k in range(7)] == [0, 0, 0, 30, 30, 30, 60]
+    waiting, results = [], []
+    deferred = EveryNth(call, 3, lambda deferred_call, *args: waiting.append((deferred_call,
+                                                                               args)))
+    for k in range(7):
+        results.append(deferred(k))
+        for deferred_call, args in waiting:      # the slack after the tick
+            deferred_call(*args)
+        waiting.clear()
+    assert results == [None, 0, 0, 0, 30, 30, 30]

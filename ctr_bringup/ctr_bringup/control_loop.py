@@ -25,6 +25,7 @@ class ControlLoop(Composition):
     estimator's and the controller's are wrapped to take the same lock, as the simulator's own
     that touch the plant do, so no callback sees a node in the middle of a tick.
 
+    From the first tick on, the nodes' timers run in the slack too (:meth:`_adopt_timers`).
     In the slack after each tick the estimator first builds a moving q3's next PRB length cell
     when the build fits before the next tick (``EstimatorNode.prefetch``: a cell left for a
     tick costs its pass ~0.2 ms). Then what the loop does not wait for (the truth, the
@@ -60,11 +61,26 @@ class ControlLoop(Composition):
         estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate)
         controller.setpoint_pub = Tee(controller.setpoint_pub, simulator.on_setpoint)
         self.slack = SlackQueue()
+        self.timers_adopted = False
         for node in self.nodes:
             node.after_tick = self.slack.add
         simulator.idle = self._between_ticks
 
+    def _adopt_timers(self):
+        """From the first tick on the nodes' timers (diagnostics, the watch for another run's
+        publishers, the loop timing) run in the slack: on the executor's thread each call took
+        the GIL and the lock from the spinning metronome for ~1 ms of wall time (its own
+        ~0.1-0.3 ms, and the GIL's switch interval), often across a deadline."""
+        for node in self.nodes:
+            for timer in node.timers:
+                if not timer.is_canceled():
+                    timer.cancel()
+                    self.slack.every(timer.timer_period_ns * 1e-9, timer.callback)
+        self.timers_adopted = True
+
     def _between_ticks(self, deadline):
+        if not self.timers_adopted:
+            self._adopt_timers()
         estimator = self.nodes[1]
         estimator.prefetch(deadline - DRAIN_MARGIN)
         self.slack.drain(deadline - DRAIN_MARGIN)

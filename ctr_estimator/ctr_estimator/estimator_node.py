@@ -24,6 +24,7 @@ not published: it is counted and warned about once.
 tare). A deflection method holds no other state (a restarted estimator picks up where the old
 one stopped); ``model`` and a ``bandwidth`` filter start over.
 """
+import copy
 import json
 import time
 from collections import deque
@@ -149,7 +150,10 @@ class EstimatorNode(Node):
                         "the last one between (real time: it costs an RK4 shot, as much as the "
                         "estimate; lockstep: every tick)", low=1, high=100000)
         if every > 1 and self.mode == "realtime" and hasattr(self.estimator, "bound"):
-            self.estimator.bound = EveryNth(self.estimator.bound, every)
+            # the estimate as it is now: the filter after the bound rebinds its fields
+            self.estimator.bound = EveryNth(self.estimator.bound, every, lambda call, estimate,
+                                            *rest: self.after_tick(call, copy.copy(estimate),
+                                                                   *rest))
         model = tracker_model(named_or_mapping(tracker, "tracker"))
         schedule = Tracker(model, 1.0 / self.rate)
         self.schedule = TrackerSchedule(schedule.period_ticks, schedule.latency_ticks,
@@ -304,16 +308,25 @@ class EstimatorNode(Node):
 
 
 class EveryNth:
-    """A call made every ``n``-th time, its last result returned in between."""
+    """A call made every ``n``-th time, its last result returned in between.
 
-    def __init__(self, call, n):
-        self.call, self.n, self.count, self.last = call, int(n), 0, None
+    ``defer(call, *args)`` makes the call: at once by default, so the n-th time returns its own
+    result; a node's ``after_tick`` in a composed loop, whose slack makes it after the tick (a
+    Cramer-Rao bound costs an RK4 shot, ~0.2 ms, that the pass does not wait for), so the
+    result serves from the next time on.
+    """
+
+    def __init__(self, call, n, defer=run_now):
+        self.call, self.n, self.defer, self.count, self.last = call, int(n), defer, 0, None
 
     def __call__(self, *args):
         if self.count % self.n == 0:
-            self.last = self.call(*args)
+            self.defer(self._update, *args)
         self.count += 1
         return self.last
+
+    def _update(self, *args):
+        self.last = self.call(*args)
 
 
 def uncertainty_values(estimate, q2):

@@ -53,9 +53,9 @@ class Metronome:
     def _run(self):
         wait = self._spin if self.wait == "spin" else self._sleep
         cpu_turn = max(1, int(round(self.SPIN_CPU_PERIOD / self.period)))
+        if self.wait == "spin":
+            self._take_cpu(cpu_turn)
         while not self.stopped:
-            if self.wait == "spin" and self.calls % cpu_turn == 0:
-                os.sched_setaffinity(0, {self.cpus[(self.calls // cpu_turn) % len(self.cpus)]})
             wait()
             with self.lock:
                 if self.stopped:
@@ -69,8 +69,13 @@ class Metronome:
                 self.busy += time.perf_counter() - started
                 self._deadline += self.period
                 self.calls += 1
+                if self.wait == "spin" and self.calls % cpu_turn == 0:
+                    self._take_cpu(cpu_turn)    # before the idle work, which warms the new CPU
                 if self.idle is not None:   # also after a last call that stopped it
                     self.idle(self._deadline)
+
+    def _take_cpu(self, cpu_turn):
+        os.sched_setaffinity(0, {self.cpus[(self.calls // cpu_turn) % len(self.cpus)]})
 
     @property
     def mean_call(self):
@@ -100,22 +105,35 @@ def run_now(call, *args, **kwargs):
 class SlackQueue:
     """Calls that can wait for the slack after a tick: a composed loop's evaluation and tool
     outputs (``ctr_bringup.control_loop``). :meth:`add` queues one (a node's ``after_tick``),
-    :meth:`drain` runs them in order until a deadline. With more than ``limit`` waiting the
-    oldest runs at once: a slow second delays them, it cannot grow the queue or drop one.
+    :meth:`every` a periodic one (a timer), :meth:`drain` runs them in order until a deadline.
+    With more than ``limit`` waiting the oldest runs at once: a slow second delays them, it
+    cannot grow the queue or drop one.
     """
 
     def __init__(self, limit: int = 2000):
         self.calls, self.limit = deque(), int(limit)
+        self.periodic = []      # [next due (time.perf_counter), period, call]
 
     def add(self, call, *args, **kwargs) -> None:
         self.calls.append((call, args, kwargs))
         if len(self.calls) > self.limit:
             self._run_oldest()
 
+    def every(self, period: float, call) -> None:
+        """Queue ``call()`` every ``period`` s from now on, as a timer would (a period the
+        slack was too short for is skipped, not caught up)."""
+        self.periodic.append([time.perf_counter() + period, float(period), call])
+
     def drain(self, until: float = float("inf"), most: int | None = None) -> None:
         """Run the waiting calls in order while ``time.perf_counter() < until`` (``most`` of
         them at most)."""
-        clock, left = time.perf_counter, len(self.calls) if most is None else most
+        clock = time.perf_counter
+        now = clock()
+        for timer in self.periodic:
+            if timer[0] <= now:
+                self.add(timer[2])
+                timer[0] += (int((now - timer[0]) / timer[1]) + 1) * timer[1]
+        left = len(self.calls) if most is None else most
         while self.calls and left > 0 and clock() < until:
             self._run_oldest()
             left -= 1
