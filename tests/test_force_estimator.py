@@ -169,6 +169,31 @@ def test_prefetch_builds_the_next_length_cells_and_changes_no_estimate(variable,
     assert ForceEstimator(fixed).prefetch(0.027) is False    # one length: nothing to build
 
 
+def test_the_unloaded_tip_between_length_cells_is_the_exact_one(variable):
+    """The unloaded tip from which the deflection is taken comes, between two 50 um cells,
+    from their exact tips and slopes (cubic): it matches the RK4 shot at the exact q3 where a
+    line between the cells would be off by nanometres; the slope is the shot's own
+    derivative, on a tube whose precurvature varies too."""
+    from ctr_estimator.continuum import ContinuumInverse
+    from ctr_sim.tube import load_tube
+
+    gridded = ForceEstimator(variable)
+    shot = ContinuumInverse(inner_tube())
+    low, high, _ = gridded.cells.around(0.020013)
+    line_worst = cubic_worst = 0.0
+    for q3 in (0.020013, 0.020024, 0.020037):
+        exact = shot.unloaded_tip(q3)
+        weight = (q3 - low) / (high - low)
+        line = (1 - weight) * shot.unloaded_tip(low) + weight * shot.unloaded_tip(high)
+        line_worst = max(line_worst, np.abs(line - exact)[:2].max())
+        cubic_worst = max(cubic_worst, np.abs(gridded.unloaded_tip(q3) - exact).max())
+    assert line_worst > 1e-9 and cubic_worst < 1e-12, (line_worst, cubic_worst)
+    varying = ContinuumInverse(load_tube("variable_curvature"))
+    q3, step = 0.02, 1e-6
+    central = (varying.unloaded_tip(q3 + step) - varying.unloaded_tip(q3 - step)) / (2 * step)
+    np.testing.assert_allclose(varying.unloaded_slope(q3), central, rtol=1e-6, atol=1e-9)
+
+
 @pytest.mark.parametrize("method", ["proposed", "constant"])
 def test_the_stiffness_between_length_cells_is_interpolated_to_second_order(variable, method):
     """Against the PRB built at the exact q3 (resolution 0), a q3 between two 50 um cells is

@@ -141,6 +141,13 @@ class ContinuumInverse:
     def unloaded_tip(self, q3):
         return self.exposed(q3)[2].copy()
 
+    def unloaded_slope(self, q3):
+        """d(x, y, theta)/d q3 of the unloaded tip: tube added at the base turns the exposed
+        part beyond it by the precurvature there."""
+        x, y, _ = self.exposed(q3)[2]
+        curvature = float(self.tube.precurvature(self.tube.length - self.check_q3(q3)))
+        return np.array([1.0 - curvature * y, curvature * x, curvature])
+
     def compliance_at(self, q3, wrench, base_moment):
         """Tip compliance d(x, y, theta)/d(fx, fy, m_t) of the exposed q3 under ``wrench``.
 

@@ -3,8 +3,7 @@
 :class:`ForceEstimator` is what the estimator node and the controller call every tick. It takes
 the tracked tip pose in the tube base frame and the exposed length q3, subtracts the unloaded tip
 pose of that exposed length (the tip deflection a tracker sees) and returns the wrench and the
-Cartesian stiffness at this deflection. Everything that depends only on q3 (the PRB model at
-that length, its unloaded Jacobian and pseudo-inverses, the RK4 grid) is cached per q3.
+Cartesian stiffness at this deflection. What depends on q3 only is built per length cell.
 
 Methods
 -------
@@ -93,13 +92,11 @@ class ForceEstimator:
         (0: none; :mod:`ctr_estimator.tare`).
     length_resolution : float, optional
         A variable-length PRB model is built at the multiples of this length (m,
-        :class:`~ctr_estimator.length_cells.LengthCells`). The ``proposed`` and ``constant``
-        stiffness are interpolated linearly in q3 between the two cells around it
-        (:data:`INTERPOLATED`; default 50 um); the other methods use the nearest cell (default
-        1 um). The unloaded tip, from which the deflection is taken, is always that of the exact
-        q3. In case 2's closed loop the nearest cell's error grows with the cell (max 5.6 uN at
-        1 um, 137 uN at 50 um), the interpolated one stays at the PRB's own (2.7 uN at 1-50 um),
-        and where q3 moves fastest a 50 um cell is built once every ~200 ticks.
+        :class:`~ctr_estimator.length_cells.LengthCells`). For ``proposed`` and ``constant``
+        (:data:`INTERPOLATED`; default 50 um) the stiffness is linear in q3 between the two
+        cells around it and the unloaded tip cubic; the other methods use the nearest cell
+        (default 1 um). Case 2's error: nearest cell, 5.6 uN at 1 um, 137 uN at 50 um;
+        interpolated, the PRB's own (2.7 uN); a moving q3 builds a cell every ~200 ticks.
     """
 
     def __init__(self, model, method="proposed", eta=DEFAULT_ETA, steps=DEFAULT_STEPS,
@@ -177,6 +174,9 @@ class ForceEstimator:
             return {"proposed": None}   # the PRB (for a cold start only) when first needed
         prb = self._prb_at(key)
         entry = {"prb": prb, "proposed": ProposedModel(prb, self.eta)}
+        if self.method in INTERPOLATED:
+            entry.update(unloaded=self._continuum.unloaded_tip(key),
+                         unloaded_slope=self._continuum.unloaded_slope(key))
         if self.method == "constant":
             entry["constant"] = constant_stiffness(prb)
         return entry
@@ -191,8 +191,7 @@ class ForceEstimator:
         return self.cells.build_time
 
     def _interpolated(self, q3, deflection):
-        """(stiffness, joint deflection) of the method at q3, linear in q3 between the length
-        cells around it."""
+        """(stiffness, joint deflection) at q3, linear in q3 between the cells around it."""
         low, high, weight = self.cells.around(q3)
         values = self._cell_stiffness(low, deflection)
         if weight == 0.0:
@@ -207,7 +206,10 @@ class ForceEstimator:
         return entry["proposed"].solve(deflection)
 
     def unloaded_tip(self, q3):
-        """Tip pose (x, y, theta) of the unloaded exposed tube in the base frame."""
+        """Tip pose (x, y, theta) of the unloaded exposed tube in the base frame: exact, or for
+        the :data:`INTERPOLATED` methods cubic in q3 between the cells (no RK4 shot a tick)."""
+        if self.method in INTERPOLATED:
+            return self.cells.hermite(q3, "unloaded", "unloaded_slope")
         self.cells.at(q3)  # checks q3 against the model's range
         return self._continuum.unloaded_tip(q3)
 
@@ -236,7 +238,7 @@ class ForceEstimator:
         if pose.shape != (3,):
             raise InputError(f"tip_pose_base: expected (x, y, theta), got shape {pose.shape}")
         entry = self.cells.at(q3)
-        unloaded = self._continuum.unloaded_tip(q3)
+        unloaded = self.unloaded_tip(q3)
         if self.position_only and math.isnan(pose[2]):
             pose = np.array([pose[0], pose[1], unloaded[2]])   # weight 0: the value is unused
         deflection = pose - unloaded
