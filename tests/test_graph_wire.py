@@ -319,3 +319,30 @@ def test_real_time_publishers_keep_what_they_have_not_sent_and_readers_only_the_
         topics.PUBLISHER_DEPTH >= 100    # 0.1 s of a 1 kHz stream
     assert topics.stream_qos("realtime").depth == 1
     assert topics.publisher_qos("lockstep").depth == topics.stream_qos("lockstep").depth
+
+
+def test_a_bool_is_found_when_the_padding_changes_between_serializations(monkeypatch):
+    """Serializers leave the alignment padding undefined: it may differ between the two
+    serializations that tell a flag's byte (once seen, after other tests, for
+    WrenchEstimate.fresh). The layout finds the same offsets when every padding byte is new
+    in each serialization."""
+    import random
+
+    reference = wire.wrench_estimate_layout("proposed")
+    fields = {i for offset, packer in zip(reference.offsets, reference.structs)
+              for i in range(offset, offset + packer.size)}
+    constant = {i for begin, end, _ in reference.constant for i in range(begin, end)}
+    padding = sorted(set(range(reference.size)) - fields - constant)
+    assert padding
+    noise = random.Random(0)
+    serialize = wire.serialize_message
+
+    def with_new_padding(msg):
+        data = bytearray(serialize(msg))
+        if len(data) == reference.size:
+            for i in padding:
+                data[i] = noise.randrange(256)
+        return bytes(data)
+
+    monkeypatch.setattr(wire, "serialize_message", with_new_padding)
+    assert wire.wrench_estimate_layout("proposed").offsets == reference.offsets

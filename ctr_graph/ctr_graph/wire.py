@@ -12,13 +12,19 @@ per layout: the bytes whose change the deserializer does not see); a message tha
 frame, other joint names, another length) is not misread: :meth:`Layout.unpack` returns None and
 the caller deserializes it the ordinary way (``rclpy.serialization.deserialize_message``)."""
 import contextlib
+import math
 import os
 import struct
 import sys
 
+import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
+from .topics import JOINT_NAMES, TUBE_BASE_FRAME
+
 _KINDS = {float: "<d", int: "<I", bool: "<?"}
+#: Serializations tried to tell a bool's byte from padding that changed with it.
+BOOL_TRIES = 8
 
 
 def _sentinel(kind, i):
@@ -160,12 +166,21 @@ class Layout:
 
     def _locate(self, template, data, path, kind, sentinel):
         """Byte offset of field ``path`` in ``data`` (the template serialized with sentinels)."""
-        if kind is bool:     # the one byte that changes when the flag is set
-            _set(template, path, True)
-            flipped = serialize_message(template)
-            _set(template, path, False)
-            changed = [i for i, (a, b) in enumerate(zip(data, flipped)) if a != b]
-            offset = changed[0] if len(changed) == 1 and len(flipped) == len(data) else -1
+        if kind is bool:
+            # the one byte that is 0 unset and 1 set; the padding is undefined and may change
+            # between two serializations, so until one byte is left, again with fresh ones
+            candidates = None
+            for _ in range(BOOL_TRIES):
+                unset = serialize_message(template)
+                _set(template, path, True)
+                flipped = serialize_message(template)
+                _set(template, path, False)
+                found = {i for i, (a, b) in enumerate(zip(unset, flipped)) if (a, b) == (0, 1)}
+                candidates = found if candidates is None else candidates & found
+                if len(flipped) != len(unset) or len(candidates) <= 1:
+                    break
+            offset = min(candidates) if len(candidates) == 1 and len(flipped) == len(data) \
+                else -1
         else:
             pattern = struct.pack(_KINDS[kind], sentinel)
             offset = data.find(pattern)
@@ -273,8 +288,6 @@ def joint_state_layout(run_id: str = ""):
     """
     from sensor_msgs.msg import JointState
 
-    from .topics import JOINT_NAMES
-
     msg = JointState(name=list(JOINT_NAMES), position=[0.0] * 3)
     msg.header.frame_id = run_id
     return Layout(msg, STAMP + ("position[0]", "position[1]", "position[2]"))
@@ -324,8 +337,6 @@ def wrench_estimate_layout(method):
     force bound, mismatch, model state, model tip x, y, theta, wall x, wall compliance)."""
     from ctr_interfaces.msg import WrenchEstimate
 
-    from .topics import TUBE_BASE_FRAME
-
     msg = WrenchEstimate(method=method)
     msg.header.frame_id = TUBE_BASE_FRAME
     return Layout(msg, WRENCH_ESTIMATE_FIELDS)
@@ -344,8 +355,6 @@ def tip_deflection_layout():
     """ctr_interfaces/TipDeflection in tube_base: (sec, nanosec, dx, dy, dtheta)."""
     from ctr_interfaces.msg import TipDeflection
 
-    from .topics import TUBE_BASE_FRAME
-
     msg = TipDeflection()
     msg.header.frame_id = TUBE_BASE_FRAME
     return Layout(msg, STAMP + ("dx", "dy", "dtheta"))
@@ -357,15 +366,8 @@ class BadMessage(ValueError):
 
 def decode_joint_state(layout, data):
     """(sec, nanosec, ndarray [q1, q2, q3]) of JointState bytes; BadMessage when unusable."""
-    import math
-
-    import numpy as np
-
-    from .topics import JOINT_NAMES
-
     values = layout.unpack(data)
     if values is None:  # not our layout: read it the slow way and say what is wrong
-        from rclpy.serialization import deserialize_message
         from sensor_msgs.msg import JointState
 
         msg = deserialize_message(data, JointState)
@@ -388,12 +390,9 @@ def decode_planar_pose(layout, data, frame_id, position_only=False):
 
     ``position_only``: a zero quaternion means "no orientation measured" (theta NaN), as the
     simulator sends the pose of a position-only tracker (:func:`planar_orientation`)."""
-    import math
-
     values = layout.unpack(data)
     if values is None:
         from geometry_msgs.msg import PoseStamped
-        from rclpy.serialization import deserialize_message
 
         msg = deserialize_message(data, PoseStamped)
         p, q = msg.pose.position, msg.pose.orientation
@@ -420,8 +419,6 @@ def decode_planar_pose(layout, data, frame_id, position_only=False):
 def planar_orientation(theta):
     """(qz, qw) of a rotation by ``theta`` about z; (0, 0), not a rotation, for theta NaN (a
     position-only tracker measured no orientation)."""
-    import math
-
     if math.isnan(theta):
         return 0.0, 0.0
     return math.sin(0.5 * theta), math.cos(0.5 * theta)
