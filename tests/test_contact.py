@@ -70,6 +70,24 @@ def test_warm_start_changes_nothing_but_cost(robot):
     assert warm.iterations <= cold.iterations
 
 
+@pytest.mark.parametrize("penetration, ke", [(1e-4, 5.0), (3e-3, 5e6), (-1e-3, 5.0)])
+def test_the_shape_from_a_solutions_base_moment_is_the_solved_rods(penetration, ke):
+    """The loaded shape as one RK4 shot from the contact solution's m(0) matches the rod
+    solved again (ctr_sim.rod.solve_rod) and ends at the solution's tip, in contact or free;
+    a shape of another q3 leaves the robot's cache of the last q3 as it was."""
+    robot = Robot(inner_tube())
+    joints = (0.01, -0.3, 0.02)
+    solution = robot.solve_contact(*joints, robot.free_tip(*joints)[0] - penetration, ke)
+    assert solution.converged and solution.in_contact == (penetration > 0)
+    solved = robot.shape(*joints, solution.wrench_base, 32)
+    shot = robot.shape(*joints, solution.wrench_base, 32, base_moment=solution.base_moment)
+    np.testing.assert_allclose(shot, solved, rtol=0, atol=1e-10)
+    assert math.hypot(shot[0][-1] - solution.tip[0], shot[1][-1] - solution.tip[1]) < 1e-9
+    cache = robot._cache
+    robot.shape(0.01, -0.3, 0.019, solution.wrench_base, 32, base_moment=solution.base_moment)
+    assert robot._cache is cache and robot._cached_q3 == joints[2]
+
+
 def test_force_grows_with_penetration_and_stiffness(robot):
     forces = [robot.solve_contact(0.010, 0.0, 0.027, wall, 500.0).force
               for wall in (0.0325, 0.032, 0.031, 0.030)]

@@ -175,6 +175,7 @@ class SimulatedRobot:
     def shape(self, state: PlantState, points: int):
         """World (X, Y, heading) from the entry port along the shaft and ``points`` stations of
         the loaded tube of ``state``; the last heading is the tip's."""
-        x, y = self.robot.shape(*state.joints, state.contact.wrench_base, points)
+        x, y = self.robot.shape(*state.joints, state.contact.wrench_base, points,
+                                base_moment=state.contact.base_moment)
         x, y = np.concatenate(([0.0], x)), np.concatenate(([0.0], y))
         return x, y, np.append(np.arctan2(np.diff(y), np.diff(x)), state.tip[2])

@@ -233,13 +233,32 @@ class Robot:
                                force / ke)
 
     def shape(self, q1: float, q2: float, q3: float, wrench_base=(0.0, 0.0, 0.0),
-              points: int = 32) -> tuple[np.ndarray, np.ndarray]:
-        """World (X, Y) of the shaft end and ``points`` stations along the loaded tube."""
+              points: int = 32, base_moment=None) -> tuple[np.ndarray, np.ndarray]:
+        """World (X, Y) of the shaft end and ``points`` stations along the loaded tube.
+
+        ``base_moment``: m(0) of a solution under this tip force (a :class:`ContactSolution`'s
+        ``base_moment``, no tip moment): the shape is then one RK4 shot from it on a uniform
+        grid through the stations (~30 us) instead of the rod solved again, and the cache of
+        the last q3 is left as it is (the shape of an older tick, sent between ticks).
+        """
         from .rod import solve_rod
 
-        exposed, grid, _, _ = self.exposed(q3)
-        sol = solve_rod(exposed, *wrench_base, s_eval=np.linspace(0.0, exposed.length, points),
-                        steps=grid.size - 1)
+        if base_moment is None:
+            exposed, grid, _, _ = self.exposed(q3)
+            sol = solve_rod(exposed, *wrench_base, s_eval=np.linspace(0.0, exposed.length,
+                                                                      points),
+                            steps=grid.size - 1)
+            x, y = sol.x, sol.y
+        else:
+            exposed = self._cache[0] if q3 == self._cached_q3 else self.tube.exposed(
+                number(q3, "q3", 0.0, self.tube.length, low_open=True, unit="m"))
+            fx, fy = float(wrench_base[0]), float(wrench_base[1])
+            needed = self.grid(exposed, math.hypot(fx, fy)).size - 1
+            per_station = -(-needed // (points - 1))
+            nodes = integration_grid(exposed.length, None, per_station * (points - 1))[0]
+            path = np.empty((nodes.size, 4))      # theta, x, y, m at every node
+            _kernels.shoot(nodes, exposed.kernel_parameters(), float(base_moment), fx, fy,
+                           np.zeros((0, 3)), 0, path)
+            x, y = path[::per_station, 1], path[::per_station, 2]
         c, sn = math.cos(q2), math.sin(q2)
-        x, y = sol.x, sol.y
         return (q1 + x) * c - y * sn, (q1 + x) * sn + y * c

@@ -332,14 +332,12 @@ class SimulatorNode(Node):
     def _checked_setpoint(self, data):
         """(answered tick, joint setpoint) of setpoint bytes; BadMessage when unusable."""
         sec, nanosec, values = wire.decode_joint_state(self.joint_wire, data)
-        limits = self.plant.limits
-        slack = 1e-9 * np.maximum(1.0, np.abs(limits))
-        outside = (values < limits[:, 0] - slack[:, 0]) | (values > limits[:, 1] + slack[:, 1])
-        if outside.any():
-            joint = int(np.flatnonzero(outside)[0])
-            raise wire.BadMessage(
-                f"{topics.JOINT_NAMES[joint]} = {values[joint]!r} outside the joint limits "
-                f"[{limits[joint, 0]!r}, {limits[joint, 1]!r}]")
+        # floats, not numpy: three comparisons a tick
+        for name, value, (low, high) in zip(topics.JOINT_NAMES, values.tolist(),
+                                            self.plant.limits.tolist()):
+            if not low - 1e-9 * max(1.0, abs(low)) <= value <= high + 1e-9 * max(1.0, abs(high)):
+                raise wire.BadMessage(f"{name} = {value!r} outside the joint limits "
+                                      f"[{low!r}, {high!r}]")
         return int(round(wire.stamp_seconds(sec, nanosec) * self.rate)), values
 
     def on_setpoint(self, data):
