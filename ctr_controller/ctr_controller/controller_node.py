@@ -261,13 +261,15 @@ class ControllerNode(Node):
             self.after_tick(self._publish_status, step, sec, nanosec, stale, latency,
                             self.counts["missed"], self.counts["steps"],
                             self.controller.architecture)
-        self.after_tick(self.log.add, stamp_ns=wire.stamp_ns(sec, nanosec),
-                        desired_force=step.desired_force, estimated_force=step.estimated_force,
-                        commanded_force=step.commanded_force,
-                        desired_position=step.desired_position, phase=step.phase,
-                        limits=step.active_limits, ke_estimate=step.ke_estimate,
-                        architecture=self.controller.architecture, force_sigma=step.force_sigma,
-                        force_bound=step.force_bound, mismatch=step.mismatch)
+        self.after_tick(self._log, step, sec, nanosec, self.controller.architecture)
+
+    def _log(self, step, sec, nanosec, architecture):
+        self.log.add(stamp_ns=wire.stamp_ns(sec, nanosec), desired_force=step.desired_force,
+                     estimated_force=step.estimated_force, commanded_force=step.commanded_force,
+                     desired_position=step.desired_position, phase=step.phase,
+                     limits=step.active_limits, ke_estimate=step.ke_estimate,
+                     architecture=architecture, force_sigma=step.force_sigma,
+                     force_bound=step.force_bound, mismatch=step.mismatch)
 
     def _publish_status(self, step, sec, nanosec, stale, latency, missed, steps, architecture):
         status = self.status_msg

@@ -110,7 +110,11 @@ class SlackQueue:
     cannot grow the queue or drop one.
     """
 
-    def __init__(self, limit: int = 2000):
+    #: Calls that may wait: ~2 s of a loop's outputs (~5 a tick at 1 kHz), so a slow stretch of
+    #: the host leaves them waiting instead of adding them to its passes.
+    LIMIT = 10000
+
+    def __init__(self, limit: int = LIMIT):
         self.calls, self.limit = deque(), int(limit)
         self.periodic = []      # [next due (time.perf_counter), period, call]
 
