@@ -252,3 +252,20 @@ def test_an_every_nth_call_deferred_to_the_slack_serves_from_the_next_call_on():
             deferred_call(*args)
         waiting.clear()
     assert results == [None, 0, 0, 0, 30, 30, 30]
+
+
+def test_a_variable_length_estimator_starts_with_the_cells_next_to_its_first_q3(tmp_path,
+                                                                               rclpy_context):
+    """The first real-time pass read between the start q3's cell and a neighbour the warm-up
+    had not built (a ~1 ms pass, cold): both neighbours are built before tick 0."""
+    scenario = load_scenario("case2-soft")
+    values = node_parameters(scenario, "realtime", 1.0, tmp_path, False)["estimator"]
+    node = EstimatorNode(context=rclpy_context, parameter_overrides=parameter_overrides(values))
+    try:
+        cells = node.estimator.cells
+        start = values["warmup_q3"]
+        assert cells.gridded and start == scenario.initial_joints[2]
+        wanted = {cells.cell(start + step * cells.resolution) for step in (-1, 0, 1)}
+        assert wanted <= set(cells.entries) and len(wanted) == 3
+    finally:
+        node.destroy_node()

@@ -80,6 +80,8 @@ class EstimatorNode(Node):
         self._build_estimator(declare, prb_file, eta)
         if warmup_q3 > 0.0 and self.method != "model":  # caches and kernels before tick 0
             self.estimator.estimate(self.estimator.unloaded_tip(warmup_q3), warmup_q3)
+            while self.estimator.prefetch(warmup_q3):   # and the length cells next to it
+                pass
 
         self.joints = JointReadings(1.0 / self.rate)
         self.ticks = deque(maxlen=TICK_BACKLOG)     # (stamp, stamp s, joints) to estimate
