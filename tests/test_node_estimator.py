@@ -223,7 +223,9 @@ def test_a_prefetch_builds_only_when_a_build_fits_before_its_deadline(graph, spi
     from ctr_estimator import estimator_node
 
     node, probe, executor = graph
-    probe.send_joints(0.0, SCENARIO.initial_joints)
+    joints = SCENARIO.initial_joints.copy()
+    joints[2] -= 3 * node.estimator.cells.resolution   # the start's neighbours are built
+    probe.send_joints(0.0, joints)
     assert spin_until(executor, lambda: node.joints.newest is not None, timeout=10)
     cells = len(node.estimator.cells.entries)
     assert node.prefetch(time.perf_counter() - 1.0) is False       # no time left
