@@ -249,13 +249,13 @@ class EstimatorNode(Node):
             self.get_logger().warning(f"no estimate: {estimate.message} (said once)", once=True)
             return
         self.last_estimate = estimate
-        fx, fy, torque = (float(v) for v in estimate.wrench)
-        dx, dy, dtheta = (float(v) for v in estimate.deflection)
+        fx, fy, torque = np.asarray(estimate.wrench, dtype=float).tolist()
+        dx, dy, dtheta = np.asarray(estimate.deflection, dtype=float).tolist()
+        paired = np.asarray(paired, dtype=float).tolist()
         self.estimate_pub.publish(self.estimate_wire.pack(   # the controller's input first
-            *stamp, fx, fy, torque, *(float(k) for k in estimate.stiffness.ravel()), dx, dy,
-            dtheta, *(float(q) for q in paired), int(estimate.iterations), *tick, bool(fresh),
-            *tip_world,
-            *uncertainty_values(estimate, float(paired[1]))))
+            *stamp, fx, fy, torque, *np.ravel(estimate.stiffness).tolist(), dx, dy, dtheta,
+            *paired, int(estimate.iterations), *tick, bool(fresh), *tip_world,
+            *uncertainty_values(estimate, paired[1])))
         self.after_tick(self._publish_for_tools, stamp, (fx, fy, torque), (dx, dy, dtheta))
         self.counts["estimates"] += 1
         self.busy += time.perf_counter() - started
@@ -337,7 +337,7 @@ def uncertainty_values(estimate, q2):
     bound = -1.0 if estimate.bound is None else float(estimate.bound)
     model = estimate.tip_world is not None and estimate.wall is not None
     tip, wall = (estimate.tip_world, estimate.wall) if model else ((0.0,) * 3, (0.0, 0.0))
-    return (*(float(v) for v in np.ravel(estimate.covariance)),
+    return (*np.ravel(np.asarray(estimate.covariance, dtype=float)).tolist(),
             estimate.normal_force_sigma(q2), bound, bool(estimate.mismatch), model,
             *(float(v) for v in tip), *(float(v) for v in wall))
 

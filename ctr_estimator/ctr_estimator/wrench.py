@@ -62,8 +62,10 @@ class WrenchEstimate:
         """Standard deviation of the normal force on the wall (world X), N."""
         if self.normal_sigma is not None:
             return float(self.normal_sigma)
-        row = np.array([-math.cos(q2), math.sin(q2), 0.0])
-        return float(math.sqrt(max(row @ self.covariance @ row, 0.0)))
+        # row (-cos q2, sin q2, 0) C row^T on floats: this runs every tick
+        c, s = -math.cos(q2), math.sin(q2)
+        (a, b, _), (d, e, _), _ = np.asarray(self.covariance, dtype=float).tolist()
+        return math.sqrt(max(c * (a * c + b * s) + s * (d * c + e * s), 0.0))
 
     def as_dict(self):
         """Plain floats for JSON (only call on valid estimates; NaN is not JSON)."""
