@@ -346,3 +346,16 @@ def test_a_bool_is_found_when_the_padding_changes_between_serializations(monkeyp
 
     monkeypatch.setattr(wire, "serialize_message", with_new_padding)
     assert wire.wrench_estimate_layout("proposed").offsets == reference.offsets
+
+
+def test_the_hosts_steal_is_the_steal_column_of_proc_stat_in_seconds(tmp_path):
+    import os
+
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  5297737 243009 338613 5131350 13435 0 46743 162512 0 0\n"
+                    "cpu0 2662106 122549 169882 2546419 9093 0 22630 81108 0 0\n")
+    assert runtime.host_steal_seconds(str(stat)) == 162512 / os.sysconf("SC_CLK_TCK")
+    stat.write_text("cpu  1 2 3\n")
+    assert runtime.host_steal_seconds(str(stat)) is None      # a kernel that does not tell
+    assert runtime.host_steal_seconds(str(tmp_path / "none")) is None
+    assert runtime.host_steal_seconds() >= 0.0               # this machine's

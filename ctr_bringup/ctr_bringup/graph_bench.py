@@ -102,6 +102,8 @@ def _loop_figures(name, scenario, duration, tmp, quick):
             prefix + "pass_us": timing["pass_mean"] * 1e6,
             prefix + "baseline_us": baseline,
             prefix + "pass_over_baseline": timing["pass_mean"] * 1e6 / baseline,
+            prefix + "host_steal_ms": None if timing["host_steal_s"] is None else
+            timing["host_steal_s"] * 1e3,
             prefix + "messages_not_recorded": sum(entry["published"] - (entry["recorded"] or 0)
                                                   for entry in per_tick)}
 

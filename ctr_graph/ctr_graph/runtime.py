@@ -55,6 +55,18 @@ def realtime_priority_allowed(priority: int) -> bool:
     return result[0]
 
 
+def host_steal_seconds(stat_path: str = "/proc/stat"):
+    """CPU time the hypervisor has taken from this virtual machine's CPUs since boot (the
+    ``steal`` column of ``/proc/stat``), s; None where the kernel does not tell. A loop whose
+    CPU is taken away for a few ms misses ticks whatever its code does."""
+    try:
+        with open(stat_path, encoding="ascii") as stream:
+            fields = stream.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 #: Why a parameter without an ``on_change`` is refused at run time, for the common names; others
 #: get :data:`FIXED_DEFAULT`.
 FIXED_BECAUSE = {

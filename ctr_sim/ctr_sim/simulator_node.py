@@ -93,7 +93,7 @@ class SimulatorNode(Node):
         self.clock_wire = wire.clock_layout()
         self.shape_wire = wire.planar_path_layout(topics.WORLD_FRAME, self.shape_points + 1)
         self.tick = -1                  # index of the last published tick
-        self.started_wall = None
+        self.started_wall = self.steal_at_start = None
         self.outstanding = {}           # tick -> wall time its measurements went out
         self.latencies = runtime.LatencyHistogram()   # one per answered tick
         self.window = []                # latencies since the last LoopTiming
@@ -221,6 +221,7 @@ class SimulatorNode(Node):
     def _start_clock(self):
         self.awaiting_first_answer = False
         self.started_wall = time.perf_counter()
+        self.steal_at_start = runtime.host_steal_seconds()
         self._timing_mark = (self.started_wall, self.tick)
         self.get_logger().info(f"running ({self.mode})")
         if self.mode == "realtime":
@@ -370,8 +371,9 @@ class SimulatorNode(Node):
 
     # -- timing and end -------------------------------------------------------------------------
     def timing(self):
-        """Counts and latency statistics of the run so far (SI units)."""
-        latencies = self.latencies
+        """Counts and latency statistics of the run so far (SI units), and the CPU time the
+        hypervisor took from this machine meanwhile (``host_steal_s``)."""
+        latencies, steal = self.latencies, runtime.host_steal_seconds()
         elapsed = (self._last_publish_wall - self.started_wall) if self.tick > 0 else 0.0
         return {"mode": self.mode, "rate_requested": self.rate, "ticks": self.tick + 1,
                 "rate": self.tick / elapsed if elapsed > 0 else None,
@@ -379,7 +381,9 @@ class SimulatorNode(Node):
                 "latency_max": latencies.max if latencies.count else None,
                 "answered": latencies.count, "missed_cycles": self._missed(), **self.counts,
                 "pass_mean": getattr(self.metronome, "mean_call", None),
-                "missed_overrun": getattr(self.metronome, "overruns", 0)}
+                "missed_overrun": getattr(self.metronome, "overruns", 0),
+                "host_steal_s": None if None in (steal, self.steal_at_start) else
+                steal - self.steal_at_start}
 
     def _missed(self):   # ticks never answered, and periods the simulator itself was late for
         return self.counts["missed_unanswered"] + getattr(self.metronome, "overruns", 0)

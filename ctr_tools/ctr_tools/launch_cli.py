@@ -99,7 +99,10 @@ def _human(report):
         lines.append(f"  loop: {timing['rate']:.1f} Hz (asked {timing['rate_requested']:g}), "
                      f"latency p50 {timing['latency_p50'] * 1e3:.3f} ms, p99 "
                      f"{timing['latency_p99'] * 1e3:.3f} ms, max {timing['latency_max'] * 1e3:.3f}"
-                     f" ms; missed cycles {timing['missed_cycles']}, late {timing['late']}")
+                     f" ms; missed cycles {timing['missed_cycles']}, late {timing['late']}"
+                     + ("" if timing.get("host_steal_s") is None else
+                        f"; CPU the hypervisor took meanwhile {timing['host_steal_s'] * 1e3:.0f}"
+                        " ms"))
     if report.get("rate_ok") is False and report["mode"] == "realtime":
         lines.append("  rate_ok: false: the loop did not keep its rate (rate or missed cycles "
                      "above the limits): its figures are not those of a 1 kHz loop")
