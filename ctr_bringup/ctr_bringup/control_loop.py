@@ -70,7 +70,7 @@ class ControlLoop(Composition):
         """From the first tick on the nodes' timers (diagnostics, the watch for another run's
         publishers, the loop timing) run in the slack: on the executor's thread each call took
         the GIL and the lock from the spinning metronome for ~1 ms of wall time (its own
-        ~0.1-0.3 ms, and the GIL's switch interval), often across a deadline."""
+        ~0.2-0.4 ms, and the GIL's switch interval), often across a deadline."""
         for node in self.nodes:
             for timer in node.timers:
                 if not timer.is_canceled():

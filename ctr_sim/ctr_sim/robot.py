@@ -161,17 +161,19 @@ class Robot:
         """(tube, unloaded grid, params, free tip state) for exposed length q3, cached for the
         last q3."""
         if q3 != self._cached_q3:
-            q3 = number(q3, "q3", 0.0, self.tube.length, low_open=True,
-                        unit="m (the tube length)")
-            exposed = self.tube.exposed(q3)
+            exposed = self._cut(q3)
             grid = self.grid(exposed, 0.0)
             params = exposed.kernel_parameters()
             free = _kernels.shoot(grid, params, 0.0, 0.0, 0.0, np.zeros((0, 3)), 0,
                                   np.empty((0, 4)))
-            self._cached_q3 = q3
+            self._cached_q3 = float(q3)
             self._cache = (exposed, grid, params, free)
             self._max_force = load_limits(exposed)[0]
         return self._cache
+
+    def _cut(self, q3):
+        return self.tube.exposed(number(q3, "q3", 0.0, self.tube.length, low_open=True,
+                                        unit="m (the tube length)"))
 
     def free_tip(self, q1: float, q2: float, q3: float) -> tuple:
         """World tip pose of the unloaded robot (no wall)."""
@@ -250,8 +252,7 @@ class Robot:
                             steps=grid.size - 1)
             x, y = sol.x, sol.y
         else:
-            exposed = self._cache[0] if q3 == self._cached_q3 else self.tube.exposed(
-                number(q3, "q3", 0.0, self.tube.length, low_open=True, unit="m"))
+            exposed = self._cache[0] if q3 == self._cached_q3 else self._cut(q3)
             fx, fy = float(wrench_base[0]), float(wrench_base[1])
             needed = self.grid(exposed, math.hypot(fx, fy)).size - 1
             per_station = -(-needed // (points - 1))
