@@ -32,7 +32,7 @@ from ctr_sim.validate import InputError, choice, number
 
 from .bounds import noise_information, normal_row, single_sample_bound
 from .continuum import ContinuumInverse
-from .length_cells import LengthCells
+from .length_cells import LengthCells, hermite
 from .prb import PRBModel, VariableLengthPRB
 from .stiffness import (
     DEFAULT_ETA,
@@ -190,28 +190,29 @@ class ForceEstimator:
         """s the last length cell took to build (None before one): what a prefetch costs."""
         return self.cells.build_time
 
-    def _interpolated(self, q3, deflection):
-        """(stiffness, joint deflection) at q3, linear in q3 between the cells around it."""
-        low, high, weight = self.cells.around(q3)
+    def _interpolated(self, pair, deflection):
+        """(stiffness, joint deflection), linear in q3 between the cells of ``pair``."""
+        low, high, weight, _ = pair
         values = self._cell_stiffness(low, deflection)
         if weight == 0.0:
             return values
         upper = self._cell_stiffness(high, deflection)
         return tuple(None if a is None else a + weight * (b - a) for a, b in zip(values, upper))
 
-    def _cell_stiffness(self, cell, deflection):
-        entry = self.cells.at(cell)
-        if self.method == "constant":
-            return entry["constant"], None
-        return entry["proposed"].solve(deflection)
+    def _cell_stiffness(self, entry, deflection):
+        return (entry["constant"], None) if self.method == "constant" else \
+            entry["proposed"].solve(deflection)
 
     def unloaded_tip(self, q3):
-        """Tip pose (x, y, theta) of the unloaded exposed tube in the base frame: exact, or for
-        the :data:`INTERPOLATED` methods cubic in q3 between the cells (no RK4 shot a tick)."""
+        """Unloaded tip pose (x, y, theta) in the base frame: exact, or cubic in q3 (_cells)."""
+        return self._cells(q3)[1]
+
+    def _cells(self, q3):
+        """(q3's cell, or for :data:`INTERPOLATED` the pair around it; the unloaded tip)."""
         if self.method in INTERPOLATED:
-            return self.cells.hermite(q3, "unloaded", "unloaded_slope")
-        self.cells.at(q3)  # checks q3 against the model's range
-        return self._continuum.unloaded_tip(q3)
+            pair = self.cells.pair(q3)
+            return pair, hermite(pair, "unloaded", "unloaded_slope")
+        return self.cells.at(q3), self._continuum.unloaded_tip(q3)
 
     # -- the estimate -----------------------------------------------------------------------------
     def estimate(self, tip_pose_base, q3, warm_start=None, q2=None):
@@ -237,29 +238,28 @@ class ForceEstimator:
         pose = np.asarray(tip_pose_base, dtype=float)
         if pose.shape != (3,):
             raise InputError(f"tip_pose_base: expected (x, y, theta), got shape {pose.shape}")
-        entry = self.cells.at(q3)
-        unloaded = self.unloaded_tip(q3)
+        cells, unloaded = self._cells(q3)
         if self.position_only and math.isnan(pose[2]):
             pose = np.array([pose[0], pose[1], unloaded[2]])   # weight 0: the value is unused
         deflection = pose - unloaded
         if not np.all(np.isfinite(pose)):
             return invalid_estimate(deflection, self.method, "tip_pose_base: not finite; dropped")
         if self.method == "known_normal":
-            return self._known_normal(entry, deflection, q2, q3)
+            return self._known_normal(cells, deflection, q2, q3)
         if self.method == "continuum":
-            return self._continuum_estimate(pose, q3, deflection, entry, warm_start)
+            return self._continuum_estimate(pose, q3, deflection, cells, warm_start)
         if self.method in INTERPOLATED:
-            stiffness, joint_deflection = self._interpolated(q3, deflection)
+            stiffness, joint_deflection = self._interpolated(cells, deflection)
             if self.method == "constant":
                 return self._checked(self._wrench(stiffness, deflection), stiffness, deflection,
                                      0, None, "constant stiffness, Eq. (3.1)")
         else:
-            stiffness, joint_deflection = entry["proposed"].solve(deflection)
+            stiffness, joint_deflection = cells["proposed"].solve(deflection)
         wrench = self._wrench(stiffness, deflection)
         if self.method == "proposed":
             return self._checked(wrench, stiffness, deflection, 0, joint_deflection,
                                  f"proposed stiffness, Eq. (3.14), eta = {self.eta:g}")
-        prb = entry["prb"]
+        prb = cells["prb"]
         guess = _warm_wrench(warm_start)
         wrench, stiffness, phi, converged, iterations = prb_inverse_statics(
             prb, deflection, prb.rest_angles + joint_deflection,

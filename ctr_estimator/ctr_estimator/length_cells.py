@@ -4,8 +4,8 @@ Everything of a force estimate that depends on the exposed length only (the PRB 
 length, its unloaded Jacobian and pseudo-inverses) is built once per cell of ``resolution`` m
 and cached; a moving q3 can have the next cell built ahead (:meth:`LengthCells.prefetch`), and
 :meth:`LengthCells.around` gives the two cells of a q3 and its weight between them for a
-stiffness interpolated linearly in q3 (:meth:`LengthCells.hermite`: a field with its slope in
-q3, cubic).
+stiffness interpolated linearly in q3 (:meth:`LengthCells.pair` reads both; :func:`hermite`:
+a field with its slope in q3, cubic).
 """
 import math
 import time
@@ -66,18 +66,12 @@ class LengthCells:
         weight = min(max((q3 - low) / (high - low), 0.0), 1.0) if high > low else 0.0
         return low, high, weight
 
-    def hermite(self, q3, value, slope):
-        """Entry field ``value`` at q3: a cubic Hermite in q3 between the two cells around it,
-        from their ``value`` and ``slope`` (d value / d q3) fields; exact on a cell, fourth
-        order in the resolution between."""
+    def pair(self, q3):
+        """(entry of the lower cell, of the upper, weight of the upper, the cells' distance) of
+        q3: what an interpolation in q3 reads, looked up once."""
         low, high, weight = self.around(q3)
         start = self.at(low)
-        if weight == 0.0:
-            return start[value].copy()
-        end, step, t = self.at(high), high - low, weight
-        return ((2.0 * t - 3.0) * t * t + 1.0) * start[value] + \
-            ((t - 2.0) * t + 1.0) * t * step * start[slope] + \
-            (3.0 - 2.0 * t) * t * t * end[value] + (t - 1.0) * t * t * step * end[slope]
+        return start, (start if weight == 0.0 else self.at(high)), weight, high - low
 
     def prefetch(self, q3) -> bool:
         """Build ahead the first missing entry of the cells next to ``q3``'s, for a moving q3:
@@ -91,3 +85,15 @@ class LengthCells:
                 self.at(cell)
                 return True
         return False
+
+
+def hermite(pair, value, slope):
+    """Entry field ``value`` between the two cells of ``pair`` (:meth:`LengthCells.pair`): a
+    cubic Hermite in q3 from their ``value`` and ``slope`` (d value / d q3) fields; exact on a
+    cell, fourth order in the resolution between."""
+    start, end, t, step = pair
+    if t == 0.0:
+        return start[value].copy()
+    return ((2.0 * t - 3.0) * t * t + 1.0) * start[value] + \
+        ((t - 2.0) * t + 1.0) * t * step * start[slope] + \
+        (3.0 - 2.0 * t) * t * t * end[value] + (t - 1.0) * t * t * step * end[slope]
