@@ -116,10 +116,10 @@ def test_once_the_loop_ticks_the_nodes_timers_are_called_from_its_slack(tmp_path
         time.sleep(0.2)     # a call the executor had queued before the cancel has run
         adopted_at = len(threads)
         time.sleep(1.0)
+        after = threads[adopted_at:]    # close() sends what still waits from this thread
         spinner.join(timeout=10.0)
         assert simulator.done
         loop.close()
     finally:
         context.try_shutdown()
-    after = threads[adopted_at:]
     assert len(after) >= 0.8 / TIMING_PERIOD and set(after) == {"metronome"}, after

@@ -92,6 +92,7 @@ class ControlLoop(Composition):
             simulator.done = True
             if simulator.metronome is not None:
                 simulator.metronome.stopped = True
+            self.slack.periodic.clear()     # what waits goes out; the timers start no more
             # in slices: the middleware's own thread sends them, and a writer keeps only the
             # last topics.PUBLISHER_DEPTH it has not sent (a call sends one message a topic)
             while self.slack.calls:
