@@ -360,6 +360,25 @@ def test_killing_the_launcher_ends_its_nodes_and_closes_the_bag(tmp_path):
     launch.finish(timeout=5)
 
 
+def test_the_summary_says_how_long_the_clocks_passes_took():
+    """The human summary of a real-time run reads the passes from the timing; lockstep has
+    none (ctr_graph.metronome.NO_PASSES) and no such line."""
+    from ctr_graph.metronome import NO_PASSES
+    from ctr_tools.launch_cli import _human
+
+    timing = {"rate": 999.9, "rate_requested": 1000.0, "latency_p50": 2.5e-4,
+              "latency_p99": 4.05e-4, "latency_max": 1.2e-3, "missed_cycles": 3, "late": 0,
+              "host_steal_s": 0.02, "pass_mean": 3.8e-4, "pass_p50": 3.65e-4,
+              "pass_p99": 7.15e-4, "pass_max": 2.48e-3, "passes_over_period": 17}
+    report = {"scenario": "case2-soft", "mode": "realtime", "domain_id": 7, "completed": True,
+              "timing": timing, "rate_ok": True, "topics": {}, "deaths": []}
+    lines = _human(report).splitlines()
+    assert "  passes of the real-time clock: p50 365 us, p99 715 us, max 2.48 ms; 17 longer " \
+        "than the period" in lines
+    lockstep = _human({**report, "mode": "lockstep", "timing": {**timing, **NO_PASSES}})
+    assert "passes of the real-time clock" not in lockstep
+
+
 def test_rate_ok_says_when_a_run_missed_its_rate():
     from ctr_bringup.supervision import rate_ok
 

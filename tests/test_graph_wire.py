@@ -177,6 +177,11 @@ def test_latency_histogram_percentiles():
                                                         abs=runtime.LatencyHistogram.BIN)
     assert histogram.max == samples.max() and histogram.count == samples.size
     assert runtime.LatencyHistogram().percentile(50) is None
+    # on a bin edge the count is exact; between edges, from the next edge on
+    for edge in (1e-3, 2.5e-3):
+        assert histogram.count_over(edge) == (samples >= edge).sum()
+    assert histogram.count_over(1.205e-3) == (samples >= 1.21e-3).sum()
+    assert histogram.count_over(1.0) == 0 and histogram.count_over(0.0) == samples.size
 
 
 def test_row_log_streams_blocks(tmp_path):

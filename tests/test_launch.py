@@ -130,6 +130,8 @@ def test_the_composed_loop_answers_every_tick_in_it_and_equals_ctr_sim_run(tmp_p
     timing = report["timing"]
     assert timing["ticks"] == 1000 and timing["setpoints"] == 1000
     assert timing["missed_unanswered"] == 0 and timing["late"] == 0
+    assert 0.0 < timing["pass_p50"] <= timing["pass_p99"] <= timing["pass_max"] + 1e-5
+    assert 0 <= timing["passes_over_period"] < 1000
     offline = run_scenario("case1-soft-a", duration).summary
     assert report["steps"] == offline["steps"]
     for key in ("max_force_error", "rms_force_error", "contact_time", "max_true_force",

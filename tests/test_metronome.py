@@ -5,7 +5,8 @@ import time
 
 import pytest
 
-from ctr_graph.metronome import Metronome, SlackQueue, run_now
+from ctr_graph.metronome import NO_PASSES, Metronome, SlackQueue, run_now
+from ctr_graph.runtime import LatencyHistogram
 
 PERIOD = 1e-3
 CPUS = sorted(os.sched_getaffinity(0))
@@ -116,6 +117,34 @@ def test_it_counts_its_calls_and_their_time():
     unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
     assert unstarted.mean_call is None and unstarted.calls == 0
     unstarted.stop(timeout=0.0)     # it wakes in 60 s, finds itself stopped and ends
+
+
+def test_its_statistics_tell_the_passes_longer_than_a_period():
+    """Every 5th call works 1.5 periods, the others 0.1 of one (on the clock, not asleep)."""
+    calls, lock = [], threading.Lock()
+
+    def tick():
+        work = 1.5 * PERIOD if len(calls) % 5 == 4 else 0.1 * PERIOD
+        until = time.perf_counter() + work
+        while time.perf_counter() < until:
+            pass
+        calls.append(work)
+
+    clock = Metronome(PERIOD, tick, lock, time.perf_counter())
+    deadline = time.perf_counter() + 10.0
+    while len(calls) < 50 and time.perf_counter() < deadline:
+        time.sleep(1e-3)
+    clock.stop()
+    figures, long_calls = clock.statistics(), calls.count(1.5 * PERIOD)
+    assert long_calls >= 10 and set(figures) == set(NO_PASSES)
+    # a call preempted for a period counts too: at least the long ones, and not the most
+    assert long_calls <= figures["passes_over_period"] < 0.5 * clock.calls
+    assert 0.1 * PERIOD <= figures["pass_p50"] < PERIOD <= 1.5 * PERIOD <= figures["pass_max"]
+    assert figures["pass_p99"] >= 1.5 * PERIOD - LatencyHistogram.BIN
+    assert figures["pass_mean"] == pytest.approx(clock.busy / clock.calls)
+    unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
+    assert unstarted.statistics() == dict(NO_PASSES, passes_over_period=0)
+    unstarted.stop(timeout=0.0)
 
 
 def test_a_periodic_call_in_the_slack_is_queued_when_due_and_skips_the_periods_it_missed():

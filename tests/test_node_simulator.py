@@ -254,6 +254,9 @@ def test_realtime_runs_its_duration_and_reports_timing(tmp_path, rclpy_context, 
     assert timing["ticks"] == 60                        # 0.3 s at 200 Hz, then it stops
     assert timing["mode"] == "realtime" and timing["answered"] == 0
     assert 0.0 <= timing["host_steal_s"] < 0.3           # what the hypervisor took meanwhile
+    # the clock's 59 passes (tick 0 went out before it started)
+    assert 0.0 < timing["pass_p50"] <= timing["pass_p99"] <= timing["pass_max"] + 1e-5
+    assert timing["pass_mean"] <= timing["pass_max"] and 0 <= timing["passes_over_period"] < 59
     assert probe.got["timing"] and probe.got["timing"][-1].mode == "realtime"
     stamps = [wire.from_stamp(m.header.stamp) for m in probe.got["joints"]]
     assert stamps == sorted(stamps) and stamps[-1] <= 0.295 + 1e-9

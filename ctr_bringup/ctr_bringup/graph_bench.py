@@ -14,9 +14,10 @@
 - Case 2 (``case2-soft``: q3 moves) the same way, with the recorder on: rate, p99, missed.
 - The loop composed in one process (``--compose loop``), case 1 and case 2 for 60 s each (3 s
   with ``quick``) with the recorder on: rate, p50/p99/max latency, missed cycles, the loop
-  process's CPU time per tick (its metronome spins: a whole CPU), the mean time of one pass,
-  that over the baseline measured around it (the code's cost, whatever the host's speed), and
-  whether the bag got every message.
+  process's CPU time per tick (its metronome spins: a whole CPU), the mean time of one pass
+  and that over the baseline measured around it (the code's cost, whatever the host's speed),
+  the passes' p99 and maximum and how many took longer than the period, and whether the bag
+  got every message.
 - What this host itself costs a loop of that mean pass: the loop's spinning 1 kHz metronome,
   at the loop's priority, calling the same pure-Python arithmetic every tick for as long as
   the composed case-2 pass took on average (60 s; 3 s with ``quick``): its missed cycles
@@ -100,6 +101,9 @@ def _loop_figures(name, scenario, duration, tmp, quick):
             prefix + "ticks": timing["ticks"],
             prefix + "cpu_us_per_tick": stats["cpu_time_running_s"] / timing["ticks"] * 1e6,
             prefix + "pass_us": timing["pass_mean"] * 1e6,
+            prefix + "pass_p99_us": timing["pass_p99"] * 1e6,
+            prefix + "pass_max_ms": timing["pass_max"] * 1e3,
+            prefix + "passes_over_period": timing["passes_over_period"],
             prefix + "baseline_us": baseline,
             prefix + "pass_over_baseline": timing["pass_mean"] * 1e6 / baseline,
             prefix + "host_steal_ms": None if timing["host_steal_s"] is None else

@@ -6,6 +6,8 @@ import threading
 import time
 from collections import deque
 
+from .runtime import LatencyHistogram
+
 
 class Metronome:
     """Calls ``tick()`` every ``period`` s on absolute wall-clock deadlines, on a thread.
@@ -42,6 +44,7 @@ class Metronome:
         self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
         self.overruns = 0
         self.calls, self.busy = 0, 0.0      # calls of tick() and the s they took
+        self.passes = LatencyHistogram()    # how long each call took
         self.stopped = False
         self._deadline = start + period
         self.cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -66,7 +69,9 @@ class Metronome:
                     self.overruns += late
                     self._deadline += late * self.period
                 self.tick()
-                self.busy += time.perf_counter() - started
+                took = time.perf_counter() - started
+                self.busy += took
+                self.passes.add(took)
                 self._deadline += self.period
                 self.calls += 1
                 if self.wait == "spin" and self.calls % cpu_turn == 0:
@@ -82,6 +87,17 @@ class Metronome:
         """Mean s of one ``tick()`` so far (None before the first)."""
         return self.busy / self.calls if self.calls else None
 
+    def statistics(self) -> dict:
+        """How long the calls of ``tick()`` took so far, in s: ``pass_mean``, ``pass_p50``,
+        ``pass_p99``, ``pass_max`` (None before the first), and ``passes_over_period``, the
+        calls longer than a period: a missed cycle (``overruns``) needs one, or a run of
+        calls that together overran by a period."""
+        passes = self.passes
+        return {"pass_mean": self.mean_call,
+                "pass_p50": passes.percentile(50), "pass_p99": passes.percentile(99),
+                "pass_max": passes.max if passes.count else None,
+                "passes_over_period": passes.count_over(self.period)}
+
     def _sleep(self):
         left = self._deadline - time.perf_counter()
         if left > 0.0:
@@ -95,6 +111,10 @@ class Metronome:
     def stop(self, timeout: float = 1.0) -> None:
         self.stopped = True
         self.thread.join(timeout)
+
+
+#: :meth:`Metronome.statistics` where no metronome ran (lockstep, or before the clock started).
+NO_PASSES = dict.fromkeys(("pass_mean", "pass_p50", "pass_p99", "pass_max", "passes_over_period"))
 
 
 def run_now(call, *args, **kwargs):

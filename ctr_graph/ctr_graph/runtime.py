@@ -1,5 +1,6 @@
 """What every ctr node runs on: parameters with ranges, real-time priority, the executor,
 the bad-input policy and the loop statistics."""
+import math
 import os
 import threading
 import time
@@ -96,8 +97,6 @@ def _expected(description, low, high, unit, choices):
 
 def _checked(name, value, expected, low, high, choices, length):
     """``value`` (a list for an array) if it fits; else GraphInputError naming ``name``."""
-    import math
-
     if value is None:  # an array declared by type (rclpy.Parameter.Type), not given
         return []
     is_array = not isinstance(value, (str, bool, int, float))
@@ -303,6 +302,11 @@ class LatencyHistogram:
             return None
         index = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.count))
         return (min(index, self.BINS - 1) + 0.5) * self.BIN
+
+    def count_over(self, seconds):
+        """How many took ``seconds`` or longer (to the bin: those in the bins from the first
+        edge at or past ``seconds`` on)."""
+        return int(self.counts[min(math.ceil(seconds / self.BIN - 1e-9), self.BINS):].sum())
 
 
 class BadInputGuard:

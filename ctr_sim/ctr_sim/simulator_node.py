@@ -380,7 +380,7 @@ class SimulatorNode(Node):
                 "latency_p50": latencies.percentile(50), "latency_p99": latencies.percentile(99),
                 "latency_max": latencies.max if latencies.count else None,
                 "answered": latencies.count, "missed_cycles": self._missed(), **self.counts,
-                "pass_mean": getattr(self.metronome, "mean_call", None),
+                **(self.metronome.statistics() if self.metronome else metronome.NO_PASSES),
                 "missed_overrun": getattr(self.metronome, "overruns", 0),
                 "host_steal_s": None if None in (steal, self.steal_at_start) else
                 steal - self.steal_at_start}
