@@ -39,6 +39,25 @@ def test_no_call_comes_before_its_deadline(wait):
         assert called >= deadline, (k, called - deadline)
 
 
+@pytest.mark.parametrize("wait", ["sleep", "spin"])
+def test_the_clock_starts_once_its_thread_runs(wait):
+    """A start 50 periods ago (a thread that took that long to come up) is no missed cycle:
+    the first call comes START_LEAD after the thread runs where it will."""
+    seen, done, lock = [], threading.Event(), threading.Lock()
+
+    def tick():
+        seen.append((time.perf_counter(), clock.overruns))
+        if len(seen) == 5:
+            done.set()
+
+    with lock:
+        made = time.perf_counter()
+        clock = Metronome(PERIOD, tick, lock, made - 50 * PERIOD, wait)
+    assert done.wait(10.0)
+    clock.stop()
+    assert seen[0][0] >= made + Metronome.START_LEAD and seen[0][1] == 0
+
+
 @pytest.mark.skipif(len(CPUS) < 2, reason="one CPU: a spinning metronome sleeps")
 def test_a_spinning_metronome_takes_each_allowed_cpu_in_turn(monkeypatch):
     monkeypatch.setattr(Metronome, "SPIN_CPU_PERIOD", 5 * PERIOD)
@@ -75,10 +94,12 @@ def test_idle_work_follows_each_call_holding_the_lock_with_the_next_deadline(wai
         (time.perf_counter(), lock.locked(), deadline)), lock)
     calls = [called for called, _, _ in seen]
     assert len(idled) >= len(calls) and all(held for _, held, _ in idled)
+    first = idled[0][2] - (1 + seen[0][2]) * PERIOD      # the first call's deadline
+    assert start + PERIOD <= first <= calls[0]
     for k, (called, _, skipped) in enumerate(seen):     # after call k, before call k + 1
         idle_time, _, deadline = idled[k]
         assert called < idle_time and (k + 1 == len(calls) or idle_time < calls[k + 1])
-        assert deadline == pytest.approx(start + (k + 2 + skipped) * PERIOD, abs=1e-9)
+        assert deadline == pytest.approx(first + (k + 1 + skipped) * PERIOD, abs=1e-9)
 
 
 def test_the_slack_queue_runs_its_calls_in_order_by_a_deadline_and_stays_bounded():

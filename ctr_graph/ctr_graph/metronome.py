@@ -15,7 +15,8 @@ class Metronome:
     rclpy timers drift (the next call is due a period after the last one ran) and the
     EventsExecutor has no guard conditions, so a thread keeps the deadlines. A deadline missed by
     whole periods skips them (counted in ``overruns``) rather than catching up in a burst.
-    ``lock`` is held around each call.
+    ``lock`` is held around each call. The first call comes a period after ``start``, or
+    :attr:`START_LEAD` after the thread runs on its CPU when that is later.
 
     ``wait``: ``"sleep"`` until the deadline, or ``"spin"`` on the clock. On this machine (a
     virtual one) a thread whose CPU went idle or ran another thread between two calls runs the
@@ -33,6 +34,8 @@ class Metronome:
     WAITS = ("sleep", "spin")
     #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
     SWITCH_INTERVAL = 5e-4
+    #: Least s between this thread running (on its CPU) and its first call.
+    START_LEAD = 1e-3
     #: s a spinning metronome stays on one CPU: half the kernel's real-time period (1 s); each
     #: move costs the next call ~0.5 ms (cold caches).
     SPIN_CPU_PERIOD = 0.5
@@ -58,6 +61,9 @@ class Metronome:
         cpu_turn = max(1, int(round(self.SPIN_CPU_PERIOD / self.period)))
         if self.wait == "spin":
             self._take_cpu(cpu_turn)
+        # the clock starts once this thread runs where it will: starting it and moving it took
+        # up to ~1 ms here, and a first (cold) call that late missed a cycle
+        self._deadline = max(self._deadline, time.perf_counter() + self.START_LEAD)
         while not self.stopped:
             wait()
             with self.lock:
