@@ -470,3 +470,55 @@ def test_fast_discovery_profile_only_where_nothing_else_is_chosen():
     assert fast_discovery_env({"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"}) == {}
     assert fast_discovery_env({"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"}) == {}
     assert fast_discovery_env({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}) == {}
+
+
+def test_topic_info_waits_for_the_names_of_the_nodes_behind_the_endpoints(monkeypatch, capsys):
+    """An endpoint is discovered before its participant says which node it belongs to (rmw
+    names it _NODE_NAME_UNKNOWN_): info waits within --spin-time until every node is named."""
+    import argparse
+    from types import SimpleNamespace
+
+    from ctr_tools import topic as topic_cli
+
+    qos = SimpleNamespace(reliability=SimpleNamespace(name="RELIABLE"),
+                          durability=SimpleNamespace(name="VOLATILE"))
+
+    def publisher(name, namespace):
+        return SimpleNamespace(node_name=name, node_namespace=namespace, qos_profile=qos,
+                               topic_type="ctr_interfaces/msg/ControllerStatus")
+
+    class Node:
+        asked = 0
+
+        def get_publishers_info_by_topic(self, topic):
+            Node.asked += 1
+            return [publisher("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_") if
+                    Node.asked <= 3 else publisher("talker", "/")]
+
+        def get_subscriptions_info_by_topic(self, topic):
+            return []
+
+    class Session:
+        node = Node()
+
+        def __init__(self, purpose, domain_id):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def full_name(self, name):
+            return name
+
+        def topic_types(self):
+            return {"/ctr_test/status": ["ctr_interfaces/msg/ControllerStatus"]}
+
+    monkeypatch.setattr(topic_cli, "CliSession", Session)
+    args = argparse.Namespace(topic="/ctr_test/status", spin_time=5.0, json=True, verbose=False,
+                              domain_id=None)
+    assert topic_cli.topic_info(args) == 0
+    shown = json.loads(capsys.readouterr().out)
+    assert [p["node"] for p in shown["publishers"]] == ["/talker"] and Node.asked >= 4

@@ -73,6 +73,11 @@ def topic_info(args) -> int:
         stop.wait(
             min(0.3, max(0.0, deadline - time.monotonic()))
         )  # the other endpoints of a seen topic
+        node = session.node
+        # an endpoint is seen before its participant says which node it belongs to
+        while not _endpoints_named(node, topic) and time.monotonic() < deadline \
+                and not stop.is_set():
+            stop.wait(0.05)
         types = session.topic_types().get(topic)
         if not types:
             return _not_found(
@@ -81,7 +86,6 @@ def topic_info(args) -> int:
                 ),
                 args,
             )
-        node = session.node
         pubs, subs = (
             node.get_publishers_info_by_topic(topic),
             node.get_subscriptions_info_by_topic(topic),
@@ -104,6 +108,16 @@ def topic_info(args) -> int:
                     f"reliability={item['reliability']} durability={item['durability']}"
                 )
     return 0
+
+
+#: rmw's node name of an endpoint whose participant has not said (yet) which node it belongs to.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
+def _endpoints_named(node, topic) -> bool:
+    """Every publisher and subscription of ``topic`` seen so far has its node's name."""
+    return all(info.node_name != UNKNOWN_NODE for info in (
+        *node.get_publishers_info_by_topic(topic), *node.get_subscriptions_info_by_topic(topic)))
 
 
 def _endpoint(info) -> dict:
