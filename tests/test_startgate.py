@@ -29,3 +29,18 @@ def test_gate_counts_its_own_run_and_refuses_another(rclpy_context, make_node, s
         timeout=10)
     other.destroy_publisher(foreign)
     assert spin_until(executor, lambda: gate.missing() == [], timeout=10)
+
+
+def test_an_endpoint_whose_node_is_not_named_yet_does_not_open_the_gate():
+    """rmw sees an endpoint before its participant names the node (_NODE_NAME_UNKNOWN_, in no
+    namespace): it might be another run's, so it counts for neither side until it is named."""
+    from types import SimpleNamespace
+
+    endpoint = SimpleNamespace(node_name="_NODE_NAME_UNKNOWN_",
+                               node_namespace="_NODE_NAMESPACE_UNKNOWN_")
+    node = SimpleNamespace(get_namespace=lambda: topics.run_namespace("a1"),
+                           get_publishers_info_by_topic=lambda topic: [endpoint])
+    gate = StartGate(node, [], [f"{topics.JOINT_SETPOINT}=1"], isolated=True)
+    assert gate.missing() == [f"{topics.JOINT_SETPOINT} publishers 0/1 of this run"]
+    endpoint.node_name, endpoint.node_namespace = "controller", topics.run_namespace("a1")
+    assert gate.missing() == []

@@ -44,8 +44,10 @@ class StartGate:
         return any(required == topic for required, _ in self.publishers)
 
     def _count(self, infos) -> int:
+        """Endpoints of this run or of a tool; one whose node is not named yet is neither."""
         own = self.node.get_namespace()
-        return sum(not topics.is_foreign(info.node_namespace, own) for info in infos)
+        return sum(info.node_name != topics.UNKNOWN_NODE and
+                   not topics.is_foreign(info.node_namespace, own) for info in infos)
 
     def foreign(self, topic: str) -> list:
         """Nodes of another run that publish on ``topic``."""

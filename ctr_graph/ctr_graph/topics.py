@@ -134,6 +134,10 @@ def run_of(namespace: str) -> str:
     return namespace[len(prefix):] if namespace.startswith(prefix) else ""
 
 
+#: rmw's node name of an endpoint whose participant has not said (yet) which node it belongs to.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
 def is_foreign(namespace: str, own_namespace: str) -> bool:
     """True for a ctr node of another run (or of no run) than ``own_namespace``'s.
 

@@ -24,6 +24,7 @@ from ctr_graph.session import (
     stop_signals,
     subscriber_qos,
 )
+from ctr_graph.topics import UNKNOWN_NODE
 from ctr_sim.validate import InputError
 from ctr_tools.messages import (
     get_message,
@@ -108,10 +109,6 @@ def topic_info(args) -> int:
                     f"reliability={item['reliability']} durability={item['durability']}"
                 )
     return 0
-
-
-#: rmw's node name of an endpoint whose participant has not said (yet) which node it belongs to.
-UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
 
 def _endpoints_named(node, topic) -> bool:
