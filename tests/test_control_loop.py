@@ -1,14 +1,17 @@
-"""ctr_bringup.control_loop: what waits in the loop's slack reaches a recorder at the end."""
+"""ctr_bringup.control_loop: the loop's own messages are handed over in the pass and sent in its
+slack; what waits in the slack reaches a recorder at the end."""
 import subprocess
 import sys
 import time
 
 import pytest
 
+from ctr_bringup.composed import Tee
 from ctr_bringup.control_loop import PUBLICATION_MODE, ControlLoop
 from ctr_bringup.parameters import node_parameters, write_parameter_files
 from ctr_controller.scenario import load_scenario
 from ctr_graph import topics
+from ctr_graph.metronome import SlackQueue
 
 pytestmark = pytest.mark.ros
 
@@ -21,7 +24,9 @@ LISTENER = """
 import json, sys, time, rclpy
 from rclpy.qos import HistoryPolicy
 from rosgraph_msgs.msg import Clock
+from ctr_bringup.composed import Tee
 from ctr_graph import topics
+from ctr_graph.metronome import SlackQueue
 rclpy.init()
 node = rclpy.create_node("slack_listener")
 qos = topics.stream_qos("realtime")
@@ -37,6 +42,30 @@ while time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps(got), flush=True)
 """
+
+
+class _Publisher:
+    def __init__(self, events):
+        self.events = events
+
+    def publish(self, data):
+        self.events.append(("sent", data))
+
+
+def test_a_loop_link_hands_over_in_the_pass_and_sends_in_the_slack():
+    """A send costs the pass ~6 us: with ``later`` a Tee hands its message over at once and
+    queues the send, which goes out, in order, when the slack drains; without it (the sensing
+    composition) the send comes first."""
+    events, slack = [], SlackQueue()
+    tee = Tee(_Publisher(events), lambda data: events.append(("delivered", data)), slack.add)
+    tee.publish(b"tick 1")
+    tee.publish(b"tick 2")
+    assert events == [("delivered", b"tick 1"), ("delivered", b"tick 2")]
+    slack.drain()
+    assert events[2:] == [("sent", b"tick 1"), ("sent", b"tick 2")]
+    events.clear()
+    Tee(_Publisher(events), lambda data: events.append(("delivered", data))).publish(b"x")
+    assert events == [("sent", b"x"), ("delivered", b"x")]
 
 
 def test_what_waits_in_the_slack_at_the_end_all_goes_out(tmp_path, monkeypatch):
@@ -103,9 +132,12 @@ def test_once_the_loop_ticks_the_nodes_timers_are_called_from_its_slack(tmp_path
     try:
         loop = ControlLoop(context=context, cli_args=["--ros-args", *(
             arg for path in files.values() for arg in ("--params-file", str(path)))])
+        simulator, estimator, controller = loop.nodes
+        links = (simulator.joint_pub, simulator.pose_pub, estimator.estimate_pub,
+                 controller.setpoint_pub)
+        assert all(link.later == loop.slack.add for link in links)    # sent in the slack
         spinner = threading.Thread(target=runtime.spin, args=(loop,), daemon=True)
         spinner.start()
-        simulator = loop.nodes[0]
         deadline = time.monotonic() + 20.0
         while not loop.timers_adopted and time.monotonic() < deadline:
             time.sleep(0.01)

@@ -25,14 +25,20 @@ from ctr_graph import runtime, topics
 
 
 class Tee:
-    """A publisher whose messages also go to ``deliver`` in this process (after the send)."""
+    """A publisher whose messages also go to ``deliver`` in this process: after the send, or
+    with ``later`` (a composed loop's slack, ``SlackQueue.add``) before it, the send queued to
+    ``later(publish, message)`` so that it waits for the slack."""
 
-    def __init__(self, publisher, deliver):
-        self.publisher, self.deliver = publisher, deliver
+    def __init__(self, publisher, deliver, later=None):
+        self.publisher, self.deliver, self.later = publisher, deliver, later
 
     def publish(self, data) -> None:
-        self.publisher.publish(data)
-        self.deliver(data)
+        if self.later is None:
+            self.publisher.publish(data)
+            self.deliver(data)
+        else:
+            self.deliver(data)
+            self.later(self.publisher.publish, data)
 
     def __getattr__(self, name):
         return getattr(self.publisher, name)

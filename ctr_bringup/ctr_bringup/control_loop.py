@@ -29,7 +29,8 @@ class ControlLoop(Composition):
     In the slack after each tick the estimator first builds a moving q3's next PRB length cell
     when the build fits before the next tick (``EstimatorNode.prefetch``: a cell left for a
     tick costs its pass ~0.2 ms). Then what the loop does not wait for (the truth, the
-    controller's status and log, the streams for tools, the tube shape), queued
+    controller's status and log, the streams for tools, the tube shape, and the loop's own
+    messages on their topics, handed over in the pass), queued
     (:class:`~ctr_graph.metronome.SlackQueue`), goes out until the next tick.
     """
 
@@ -54,13 +55,15 @@ class ControlLoop(Composition):
         for node in (estimator, controller):
             for entity in (*node.subscriptions, *node.timers, *node.services):
                 entity.callback = _locked(simulator.lock, entity.callback)
-        # the controller first: a tick's joint reading must be there when its estimate arrives
-        simulator.joint_pub = Tee(simulator.joint_pub,
-                                  both(controller.on_joints, estimator.on_joints))
-        simulator.pose_pub = Tee(simulator.pose_pub, estimator.on_pose)
-        estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate)
-        controller.setpoint_pub = Tee(controller.setpoint_pub, simulator.on_setpoint)
         self.slack = SlackQueue()
+        # the controller first: a tick's joint reading must be there when its estimate arrives;
+        # the sends (~6 us each) wait for the slack: nobody on the topics is in the pass
+        later = self.slack.add
+        simulator.joint_pub = Tee(simulator.joint_pub,
+                                  both(controller.on_joints, estimator.on_joints), later)
+        simulator.pose_pub = Tee(simulator.pose_pub, estimator.on_pose, later)
+        estimator.estimate_pub = Tee(estimator.estimate_pub, controller.on_estimate, later)
+        controller.setpoint_pub = Tee(controller.setpoint_pub, simulator.on_setpoint, later)
         self.timers_adopted = False
         for node in self.nodes:
             node.after_tick = self.slack.add
