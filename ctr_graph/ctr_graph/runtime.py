@@ -1,5 +1,6 @@
 """What every ctr node runs on: parameters with ranges, real-time priority, the executor,
 the bad-input policy and the loop statistics."""
+import contextlib
 import math
 import os
 import threading
@@ -9,32 +10,48 @@ from .errors import GraphInputError
 from .wire import BadMessage
 
 
-def set_realtime_priority(priority: int, what: str = "--rt-priority") -> int:
-    """Run this process (and the threads it starts later, DDS's included) at SCHED_FIFO.
-
-    ``priority`` 0 leaves the scheduling alone; else 1-99. Called before ``rclpy.init`` so that
-    the middleware's threads, created after, inherit it. Returns the priority set; raises
-    GraphInputError naming ``what`` when it is out of range or the system refuses.
-    """
-    if not priority:
-        return 0
-    if not 1 <= priority <= 99:
+def check_priority(priority: int, what: str = "--rt-priority") -> int:
+    """``priority`` if it is 0 (normal scheduling) or 1-99, else GraphInputError naming ``what``."""
+    if not 0 <= priority <= 99:
         raise GraphInputError(f"{what}: expected 0 (normal scheduling) or 1-99, got {priority}")
+    return priority
+
+
+def set_realtime_priority(priority: int, what: str = "--rt-priority",
+                          every_thread: bool = False) -> int:
+    """Run this thread (and the threads it starts later) at SCHED_FIFO; with ``every_thread``,
+    every thread of this process too (the middleware's).
+
+    ``priority`` 0 leaves the scheduling alone; else 1-99. A process builds its node at normal
+    scheduling and then moves all its threads (:func:`run_node`): the ~1 s of CPU of the build
+    counted against the kernel's real-time budget of its CPU (``sched_rt_runtime_us``, 950 ms a
+    second), and a spinning clock that started right after on that CPU was stopped for the rest
+    of that second (20-60 ms: the misses of a run's first second, measured). Returns the
+    priority set; raises GraphInputError naming ``what`` when it is out of range or the system
+    refuses.
+    """
+    if not check_priority(priority, what):
+        return 0
+    threads = [0]
+    if every_thread and os.path.isdir("/proc/self/task"):
+        threads = [int(thread) for thread in os.listdir("/proc/self/task")]
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        for thread in threads:
+            with contextlib.suppress(ProcessLookupError):   # a thread that ended meanwhile
+                os.sched_setscheduler(thread, os.SCHED_FIFO, os.sched_param(priority))
     except (AttributeError, OSError, ValueError) as err:
         raise GraphInputError(f"{what}={priority}: SCHED_FIFO refused ({err})") from None
     return priority
 
 
 def priority_from_environment() -> int:
-    """:func:`set_realtime_priority` at ``$CTR_RT_PRIORITY`` (how the launcher passes it on)."""
+    """``$CTR_RT_PRIORITY`` (how the launcher passes it on), checked (:func:`check_priority`)."""
     text = os.environ.get("CTR_RT_PRIORITY", "0")
     try:
         priority = int(text)
     except ValueError:
         raise GraphInputError(f"CTR_RT_PRIORITY: expected an integer 0-99, got {text!r}") from None
-    return set_realtime_priority(max(priority, 0), "CTR_RT_PRIORITY")
+    return check_priority(max(priority, 0), "CTR_RT_PRIORITY")
 
 
 def realtime_priority_allowed(priority: int) -> bool:
@@ -244,7 +261,7 @@ def run_node(factory, args=None):
 
     name = getattr(factory, "NODE_NAME", "node")
     try:
-        priority_from_environment()
+        priority = priority_from_environment()
     except GraphInputError as err:
         print(f"[{name}] error: {err}", file=sys.stderr)
         return 2
@@ -259,6 +276,7 @@ def run_node(factory, args=None):
         gc.collect()
         gc.freeze()
         gc.disable()
+        set_realtime_priority(priority, "CTR_RT_PRIORITY", every_thread=True)   # built: now
         spin(node)
         return getattr(node, "exit_code", 0)
     except (ValueError, OSError) as err:  # bad input (GraphInputError, the numerics' InputError)

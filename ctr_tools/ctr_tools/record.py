@@ -282,9 +282,10 @@ def _check_selection(args) -> None:
 def bag_record(args) -> int:
     _check_selection(args)
     output = args.output or default_bag_name()
-    runtime.set_realtime_priority(
-        args.rt_priority
-    )  # before the participant: its threads inherit it
+    if runtime.check_priority(args.rt_priority) and \
+            not runtime.realtime_priority_allowed(args.rt_priority):   # before the bag exists
+        raise InputError(f"--rt-priority={args.rt_priority}: SCHED_FIFO refused by this system "
+                         "(run with 0)")
     with stop_signals() as stop, CliSession("bag_record", args.domain_id) as session:
         recorder = Recorder(
             session.node,
@@ -297,6 +298,8 @@ def bag_record(args) -> int:
             storage=args.storage,
             queue_depth=args.queue_depth,
         )
+        # built at normal scheduling, then every thread (ctr_graph.runtime.run_node's reason)
+        runtime.set_realtime_priority(args.rt_priority, every_thread=True)
         log(
             "bag record",
             f"recording into {output} (ROS_DOMAIN_ID={session.effective_domain_id()}); "
