@@ -164,7 +164,7 @@ def test_its_statistics_tell_the_passes_longer_than_a_period():
     assert figures["pass_p99"] >= 1.5 * PERIOD - LatencyHistogram.BIN
     assert figures["pass_mean"] == pytest.approx(clock.busy / clock.calls)
     unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
-    assert unstarted.statistics() == dict(NO_PASSES, passes_over_period=0)
+    assert unstarted.statistics() == dict(NO_PASSES, passes_over_period=0, missed_waiting=0)
     unstarted.stop(timeout=0.0)
 
 
@@ -184,3 +184,23 @@ def test_a_periodic_call_in_the_slack_is_queued_when_due_and_skips_the_periods_i
     assert ran == [0, 1, "timer", "timer"]      # once, not caught up
     (due, period, _), = queue.periodic
     assert time.perf_counter() < due <= time.perf_counter() + period
+
+
+def test_cycles_missed_while_the_clock_waited_are_told_from_those_behind_long_calls():
+    """A clock whose thread cannot run on time (here its lock is held for five periods) misses
+    cycles while it waits: ``missed_waiting`` counts them. Cycles missed behind calls that ran
+    longer than the period are not among them."""
+    lock = threading.Lock()
+    waiting = Metronome(PERIOD, lambda: None, lock, time.perf_counter())
+    time.sleep(20 * PERIOD)
+    with lock:
+        time.sleep(5 * PERIOD)
+    time.sleep(20 * PERIOD)
+    waiting.stop()
+    assert waiting.overruns >= 3
+    assert waiting.statistics()["missed_waiting"] == waiting.overruns
+    long_calls = Metronome(PERIOD, lambda: time.sleep(3.5 * PERIOD), threading.Lock(),
+                           time.perf_counter())
+    time.sleep(40 * PERIOD)
+    long_calls.stop()
+    assert long_calls.overruns >= 5 and long_calls.statistics()["missed_waiting"] == 0

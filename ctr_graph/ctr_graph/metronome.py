@@ -46,6 +46,7 @@ class Metronome:
             raise ValueError(f"wait: expected one of {', '.join(self.WAITS)}, got {wait!r}")
         self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
         self.overruns = 0
+        self.missed_waiting = 0     # of those, cycles missed while the clock waited on time
         self.calls, self.busy = 0, 0.0      # calls of tick() and the s they took
         self.passes = LatencyHistogram()    # how long each call took
         self.stopped = False
@@ -65,6 +66,7 @@ class Metronome:
         # up to ~1 ms here, and a first (cold) call that late missed a cycle
         self._deadline = max(self._deadline, time.perf_counter() + self.START_LEAD)
         while not self.stopped:
+            ready = time.perf_counter()
             wait()
             with self.lock:
                 if self.stopped:
@@ -73,6 +75,8 @@ class Metronome:
                 late = int((started - self._deadline) / self.period)
                 if late > 0:
                     self.overruns += late
+                    if ready < self._deadline:  # not a long call: the thread did not run
+                        self.missed_waiting += late
                     self._deadline += late * self.period
                 self.tick()
                 took = time.perf_counter() - started
@@ -97,12 +101,15 @@ class Metronome:
         """How long the calls of ``tick()`` took so far, in s: ``pass_mean``, ``pass_p50``,
         ``pass_p99``, ``pass_max`` (None before the first), and ``passes_over_period``, the
         calls longer than a period: a missed cycle (``overruns``) needs one, or a run of
-        calls that together overran by a period."""
+        calls that together overran by a period, or a thread that did not run on time:
+        ``missed_waiting`` counts the missed cycles whose wait began before its deadline
+        (the kernel or the host stopped the thread, or another thread held ``lock``)."""
         passes = self.passes
         return {"pass_mean": self.mean_call,
                 "pass_p50": passes.percentile(50), "pass_p99": passes.percentile(99),
                 "pass_max": passes.max if passes.count else None,
-                "passes_over_period": passes.count_over(self.period)}
+                "passes_over_period": passes.count_over(self.period),
+                "missed_waiting": self.missed_waiting}
 
     def _sleep(self):
         left = self._deadline - time.perf_counter()
@@ -120,7 +127,8 @@ class Metronome:
 
 
 #: :meth:`Metronome.statistics` where no metronome ran (lockstep, or before the clock started).
-NO_PASSES = dict.fromkeys(("pass_mean", "pass_p50", "pass_p99", "pass_max", "passes_over_period"))
+NO_PASSES = dict.fromkeys(("pass_mean", "pass_p50", "pass_p99", "pass_max", "passes_over_period",
+                           "missed_waiting"))
 
 
 def run_now(call, *args, **kwargs):
