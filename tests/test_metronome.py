@@ -164,7 +164,8 @@ def test_its_statistics_tell_the_passes_longer_than_a_period():
     assert figures["pass_p99"] >= 1.5 * PERIOD - LatencyHistogram.BIN
     assert figures["pass_mean"] == pytest.approx(clock.busy / clock.calls)
     unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
-    assert unstarted.statistics() == dict(NO_PASSES, passes_over_period=0, missed_waiting=0)
+    assert unstarted.statistics() == dict(NO_PASSES, passes_over_period=0, missed_waiting=0,
+                                          missed_in_slack=0)
     unstarted.stop(timeout=0.0)
 
 
@@ -189,7 +190,8 @@ def test_a_periodic_call_in_the_slack_is_queued_when_due_and_skips_the_periods_i
 def test_cycles_missed_while_the_clock_waited_are_told_from_those_behind_long_calls():
     """A clock whose thread cannot run on time (here its lock is held for five periods) misses
     cycles while it waits: ``missed_waiting`` counts them. Cycles missed behind calls that ran
-    longer than the period are not among them."""
+    longer than the period are not among them, nor among ``missed_in_slack``, which counts
+    those behind idle work that ran past the deadline."""
     lock = threading.Lock()
     waiting = Metronome(PERIOD, lambda: None, lock, time.perf_counter())
     time.sleep(20 * PERIOD)
@@ -203,4 +205,13 @@ def test_cycles_missed_while_the_clock_waited_are_told_from_those_behind_long_ca
                            time.perf_counter())
     time.sleep(40 * PERIOD)
     long_calls.stop()
-    assert long_calls.overruns >= 5 and long_calls.statistics()["missed_waiting"] == 0
+    figures = long_calls.statistics()
+    assert long_calls.overruns >= 5
+    assert figures["missed_waiting"] == figures["missed_in_slack"] == 0
+    long_idle = Metronome(PERIOD, lambda: None, threading.Lock(), time.perf_counter(),
+                          idle=lambda deadline: time.sleep(3.5 * PERIOD))
+    time.sleep(40 * PERIOD)
+    long_idle.stop()
+    figures = long_idle.statistics()
+    assert long_idle.overruns >= 5 and figures["missed_in_slack"] == long_idle.overruns
+    assert figures["missed_waiting"] == 0

@@ -105,6 +105,7 @@ def _loop_figures(name, scenario, duration, tmp, quick):
             prefix + "pass_max_ms": timing["pass_max"] * 1e3,
             prefix + "passes_over_period": timing["passes_over_period"],
             prefix + "missed_waiting": timing["missed_waiting"],
+            prefix + "missed_in_slack": timing["missed_in_slack"],
             prefix + "baseline_us": baseline,
             prefix + "pass_over_baseline": timing["pass_mean"] * 1e6 / baseline,
             prefix + "host_steal_ms": None if timing["host_steal_s"] is None else

@@ -1,5 +1,6 @@
 """The real-time clock of the simulator: calls on absolute wall-clock deadlines, on a thread,
 and the calls that can wait for the slack after one (:class:`SlackQueue`)."""
+import math
 import os
 import sys
 import threading
@@ -47,6 +48,7 @@ class Metronome:
         self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
         self.overruns = 0
         self.missed_waiting = 0     # of those, cycles missed while the clock waited on time
+        self.missed_in_slack = 0    # and those behind an idle() that ran past the deadline
         self.calls, self.busy = 0, 0.0      # calls of tick() and the s they took
         self.passes = LatencyHistogram()    # how long each call took
         self.stopped = False
@@ -65,6 +67,7 @@ class Metronome:
         # the clock starts once this thread runs where it will: starting it and moving it took
         # up to ~1 ms here, and a first (cold) call that late missed a cycle
         self._deadline = max(self._deadline, time.perf_counter() + self.START_LEAD)
+        ended = math.inf    # when the last call ended
         while not self.stopped:
             ready = time.perf_counter()
             wait()
@@ -77,9 +80,12 @@ class Metronome:
                     self.overruns += late
                     if ready < self._deadline:  # not a long call: the thread did not run
                         self.missed_waiting += late
+                    elif ended < self._deadline:
+                        self.missed_in_slack += late
                     self._deadline += late * self.period
                 self.tick()
-                took = time.perf_counter() - started
+                ended = time.perf_counter()
+                took = ended - started
                 self.busy += took
                 self.passes.add(took)
                 self._deadline += self.period
@@ -103,13 +109,15 @@ class Metronome:
         calls longer than a period: a missed cycle (``overruns``) needs one, or a run of
         calls that together overran by a period, or a thread that did not run on time:
         ``missed_waiting`` counts the missed cycles whose wait began before its deadline
-        (the kernel or the host stopped the thread, or another thread held ``lock``)."""
+        (the kernel or the host stopped the thread, or another thread held ``lock``), and
+        ``missed_in_slack`` those behind an ``idle()`` that ended past it after a call that
+        had not; the rest came from the calls."""
         passes = self.passes
         return {"pass_mean": self.mean_call,
                 "pass_p50": passes.percentile(50), "pass_p99": passes.percentile(99),
                 "pass_max": passes.max if passes.count else None,
                 "passes_over_period": passes.count_over(self.period),
-                "missed_waiting": self.missed_waiting}
+                "missed_waiting": self.missed_waiting, "missed_in_slack": self.missed_in_slack}
 
     def _sleep(self):
         left = self._deadline - time.perf_counter()
@@ -128,7 +136,7 @@ class Metronome:
 
 #: :meth:`Metronome.statistics` where no metronome ran (lockstep, or before the clock started).
 NO_PASSES = dict.fromkeys(("pass_mean", "pass_p50", "pass_p99", "pass_max", "passes_over_period",
-                           "missed_waiting"))
+                           "missed_waiting", "missed_in_slack"))
 
 
 def run_now(call, *args, **kwargs):
