@@ -425,18 +425,6 @@ def test_plot_names_the_missing_topic(tmp_path):
     assert "no status messages on /ctr/controller_status" in done.stderr
 
 
-def _sched_fifo_allowed() -> bool:
-    import os
-    import subprocess
-    import sys
-
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return (
-        hasattr(os, "sched_setscheduler")
-        and subprocess.run([sys.executable, "-c", probe]).returncode == 0
-    )
-
-
 def test_record_at_realtime_priority(tmp_path):
     done = ctr(
         fresh_domain(), "bag", "record", "-o", tmp_path / "bad", "-a", "--rt-priority", "100",
@@ -444,7 +432,9 @@ def test_record_at_realtime_priority(tmp_path):
     )
     assert done.returncode == 2
     assert "--rt-priority: expected 0 (normal scheduling) or 1-99, got 100" in done.stderr
-    if not _sched_fifo_allowed():
+    from ctr_graph.runtime import realtime_priority_allowed
+
+    if not realtime_priority_allowed(1):
         pytest.skip("this system refuses SCHED_FIFO")
     import os
 

@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+from ctr_graph import runtime
+
 #: A process with a second thread that moves to SCHED_FIFO 3 (every thread, or the caller only:
 #: argv[1]) and prints which of its threads run at SCHED_FIFO.
 THREADS = """
@@ -49,13 +51,8 @@ sys.exit(code)
 """
 
 
-def _fifo_allowed() -> bool:
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return hasattr(os, "sched_setscheduler") and \
-        subprocess.run([sys.executable, "-c", probe]).returncode == 0
-
-
-pytestmark = pytest.mark.skipif(not _fifo_allowed(), reason="this system refuses SCHED_FIFO")
+pytestmark = pytest.mark.skipif(not runtime.realtime_priority_allowed(1),
+                                reason="this system refuses SCHED_FIFO")
 
 
 @pytest.mark.parametrize("which", ["every", "caller"])

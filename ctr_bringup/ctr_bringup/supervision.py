@@ -120,9 +120,8 @@ class Launch:
         if priority is None:
             priority = DEFAULT_RT_PRIORITY if args.mode == "realtime" and \
                 runtime.realtime_priority_allowed(DEFAULT_RT_PRIORITY) else 0
-        elif priority > 0 and not runtime.realtime_priority_allowed(priority):
-            raise InputError(f"--rt-priority: this system does not allow SCHED_FIFO priority "
-                             f"{priority} (run with 0)")
+        else:
+            runtime.check_priority(priority, on_this_system=True)
         self.rt_priority = priority
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id), PYTHONUNBUFFERED="1",
                         RCUTILS_COLORIZED_OUTPUT="0",

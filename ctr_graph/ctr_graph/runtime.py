@@ -10,10 +10,15 @@ from .errors import GraphInputError
 from .wire import BadMessage
 
 
-def check_priority(priority: int, what: str = "--rt-priority") -> int:
-    """``priority`` if it is 0 (normal scheduling) or 1-99, else GraphInputError naming ``what``."""
+def check_priority(priority: int, what: str = "--rt-priority",
+                   on_this_system: bool = False) -> int:
+    """``priority`` if it is 0 (normal scheduling) or 1-99, and with ``on_this_system`` one this
+    process may set (:func:`realtime_priority_allowed`); else GraphInputError naming ``what``."""
     if not 0 <= priority <= 99:
         raise GraphInputError(f"{what}: expected 0 (normal scheduling) or 1-99, got {priority}")
+    if on_this_system and priority and not realtime_priority_allowed(priority):
+        raise GraphInputError(f"{what}: this system does not allow SCHED_FIFO priority "
+                              f"{priority} (run with 0)")
     return priority
 
 
@@ -23,12 +28,12 @@ def set_realtime_priority(priority: int, what: str = "--rt-priority",
     every thread of this process too (the middleware's).
 
     ``priority`` 0 leaves the scheduling alone; else 1-99. A process builds its node at normal
-    scheduling and then moves all its threads (:func:`run_node`): the ~1 s of CPU of the build
-    counted against the kernel's real-time budget of its CPU (``sched_rt_runtime_us``, 950 ms a
-    second), and a spinning clock that started right after on that CPU was stopped for the rest
-    of that second (20-60 ms: the misses of a run's first second, measured). Returns the
-    priority set; raises GraphInputError naming ``what`` when it is out of range or the system
-    refuses.
+    scheduling and then moves all its threads (:func:`run_node`): the 1.1-1.3 s of CPU of the
+    build counted against the kernel's real-time budget of its CPU (``sched_rt_runtime_us``,
+    950 ms a second), and a spinning clock that started right after on that CPU was stopped
+    for the rest of that second (20-60 ms: the misses of a run's first second, measured).
+    Returns the priority set; raises GraphInputError naming ``what`` when it is out of range
+    or the system refuses.
     """
     if not check_priority(priority, what):
         return 0

@@ -282,10 +282,7 @@ def _check_selection(args) -> None:
 def bag_record(args) -> int:
     _check_selection(args)
     output = args.output or default_bag_name()
-    if runtime.check_priority(args.rt_priority) and \
-            not runtime.realtime_priority_allowed(args.rt_priority):   # before the bag exists
-        raise InputError(f"--rt-priority={args.rt_priority}: SCHED_FIFO refused by this system "
-                         "(run with 0)")
+    runtime.check_priority(args.rt_priority, on_this_system=True)     # before the bag exists
     with stop_signals() as stop, CliSession("bag_record", args.domain_id) as session:
         recorder = Recorder(
             session.node,
