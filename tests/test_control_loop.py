@@ -106,23 +106,30 @@ def test_what_waits_in_the_slack_at_the_end_all_goes_out(tmp_path, monkeypatch):
 def test_once_the_loop_ticks_the_nodes_timers_are_called_from_its_slack(tmp_path, monkeypatch):
     """On the executor's thread a timer's call took the GIL and the lock from the spinning
     metronome (~1 ms a call, often across a deadline): once the loop ticks, every timer of the
-    three nodes is cancelled there and called on the metronome's thread, between ticks."""
+    three nodes is cancelled there and called on the metronome's thread, between ticks. The
+    plant's next contact is solved there too: the passes' steps find it prepared."""
     import threading
 
     import rclpy
     from rclpy.context import Context
 
     from ctr_graph import runtime
+    from ctr_sim.plant import SimulatedRobot
     from ctr_sim.simulator_node import TIMING_PERIOD, SimulatorNode
 
-    threads = []
-    publish_timing = SimulatorNode._publish_timing
+    threads, found_prepared = [], []
+    publish_timing, plant_step = SimulatorNode._publish_timing, SimulatedRobot.step
 
     def recorded(self):
         threads.append(threading.current_thread().name)
         publish_timing(self)
 
+    def step(self, setpoint):
+        found_prepared.append(self.prepared)
+        return plant_step(self, setpoint)
+
     monkeypatch.setattr(SimulatorNode, "_publish_timing", recorded)
+    monkeypatch.setattr(SimulatedRobot, "step", step)
     parameters = node_parameters(load_scenario("case1-soft-a"), "realtime", 3.0, tmp_path,
                                  False, composition="loop")
     parameters["simulator"].update(required_subscriptions=[], required_publishers=[])
@@ -155,3 +162,5 @@ def test_once_the_loop_ticks_the_nodes_timers_are_called_from_its_slack(tmp_path
     finally:
         context.try_shutdown()
     assert len(after) >= 0.8 / TIMING_PERIOD and set(after) == {"metronome"}, after
+    # the first pass comes before any slack; a slow stretch may leave a few unprepared
+    assert len(found_prepared) > 1000 and sum(found_prepared) >= 0.95 * len(found_prepared)

@@ -94,3 +94,51 @@ def test_moving_wall_surface_follows_its_motion():
 def test_a_start_inside_the_wall_can_be_refused():
     with pytest.raises(InputError, match="inside the wall"):
         SimulatedRobot(inner_tube(), 0.032, 500.0, JOINTS, refuse_initial_contact=True)
+
+
+class _CountedWall:
+    """A wall that counts its contact solves."""
+
+    def __init__(self, wall):
+        self.wall, self.solves = wall, 0
+        self.wall_x, self.ke = wall.wall_x, wall.ke
+
+    def solve(self, *args, **kwargs):
+        self.solves += 1
+        return self.wall.solve(*args, **kwargs)
+
+
+def test_a_prepared_tick_is_the_tick_it_would_have_been():
+    """SimulatedRobot.prepare: the next step toward the prepared setpoint takes its contact and
+    does not solve; toward another it solves as if nothing had been prepared. Either way the
+    states are those of a plant that only steps, bit for bit (tracker noise, the friction's
+    stick point and the robot's solver memory included)."""
+    from ctr_sim.robot import Robot
+    from ctr_sim.wall import Wall
+
+    free = Robot(inner_tube(), steps=64).free_tip(*JOINTS)
+    wall = Wall(free[0] + 3e-5, 50.0, friction=0.2, reference_y=free[1])
+
+    def plant():
+        return SimulatedRobot(inner_tube(), wall.wall_x, wall.ke, JOINTS, wall=wall,
+                              tracker_noise=1e-6, seed=4)
+
+    stepped, prepared = plant(), plant()
+    counted = prepared.wall = _CountedWall(prepared.wall)
+    taken = 0
+    for k in range(60):     # into the wall, then sliding along it
+        setpoint = np.add(JOINTS, [2e-6 * min(k, 30), -1e-4 * max(0, k - 30), 0.0])
+        other = k % 3 == 0
+        prepared.prepare(setpoint + [1e-5, 0.0, 0.0] if other else setpoint)
+        assert prepared.prepared
+        before = counted.solves
+        a, b = stepped.step(setpoint), prepared.step(setpoint)
+        assert counted.solves - before == (1 if other else 0)
+        assert not prepared.prepared
+        taken += not other
+        for field in ("time", "joints", "tip", "tracked_tip", "tracked_time", "force",
+                      "in_contact", "solver_ok", "tracked_fresh"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (k, field)
+        assert a.contact == b.contact
+        assert stepped.robot.last_force == prepared.robot.last_force
+    assert a.in_contact and a.force > 0.0 and taken == 40

@@ -26,12 +26,14 @@ class ControlLoop(Composition):
     that touch the plant do, so no callback sees a node in the middle of a tick.
 
     From the first tick on, the nodes' timers run in the slack too (:meth:`_adopt_timers`).
-    In the slack after each tick the estimator first builds a moving q3's next PRB length cell
-    when the build fits before the next tick (``EstimatorNode.prefetch``: a cell left for a
-    tick costs its pass ~0.2 ms). Then what the loop does not wait for (the truth, the
-    controller's status and log, the streams for tools, the tube shape, and the loop's own
-    messages on their topics, handed over in the pass), queued
-    (:class:`~ctr_graph.metronome.SlackQueue`), goes out until the next tick.
+    In the slack after each tick the plant first solves the next tick's contact toward the
+    setpoint this pass answered (``SimulatedRobot.prepare``: the pass then only samples it, as
+    hardware that moved between ticks; ~70 us of a ~0.4 ms pass). Then the estimator builds a
+    moving q3's next PRB length cell when the build fits before the next tick
+    (``EstimatorNode.prefetch``: a cell left for a tick costs its pass ~0.2 ms). Then what the
+    loop does not wait for (the truth, the controller's status and log, the streams for tools,
+    the tube shape, and the loop's own messages on their topics, handed over in the pass),
+    queued (:class:`~ctr_graph.metronome.SlackQueue`), goes out until the next tick.
     """
 
     NODE_NAME = "simulator+estimator+controller"
@@ -84,7 +86,9 @@ class ControlLoop(Composition):
     def _between_ticks(self, deadline):
         if not self.timers_adopted:
             self._adopt_timers()
-        estimator = self.nodes[1]
+        simulator, estimator = self.nodes[:2]
+        if not (simulator.done or simulator.plant.prepared):
+            simulator.plant.prepare(simulator.setpoint)     # this pass answered: the next contact
         estimator.prefetch(deadline - DRAIN_MARGIN)
         self.slack.drain(deadline - DRAIN_MARGIN)
 

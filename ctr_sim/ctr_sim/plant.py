@@ -129,6 +129,7 @@ class SimulatedRobot:
         if joints.shape != (3,) or not np.all(np.isfinite(joints)):
             raise InputError("joints: expected three finite numbers (q1 m, q2 rad, q3 m)")
         self.setpoint = self.clip(joints)
+        self._prepared = None     # (state it was solved from, setpoint bytes, contact, memory)
         self.state = self._solve(0.0, self.setpoint.copy(), None)
         if not self.state.solver_ok:
             raise InputError("joints: the contact BVP does not converge at the initial joints")
@@ -141,10 +142,11 @@ class SimulatedRobot:
         """Joint positions clipped to the hard stops."""
         return np.clip(np.asarray(joints, dtype=float), self.limits[:, 0], self.limits[:, 1])
 
-    def _solve(self, time, joints, previous):
+    def _solve(self, time, joints, previous, contact=None):
         # the last contact is also the friction's state: where the tip sticks (ctr_sim.wall)
-        contact = self.wall.solve(self.robot, joints, time,
-                                  warm_start=None if previous is None else previous.contact)
+        if contact is None:
+            contact = self.wall.solve(self.robot, joints, time,
+                                      warm_start=None if previous is None else previous.contact)
         if not contact.converged:
             if previous is None:
                 return PlantState(time, joints, np.full(3, np.nan), np.full(3, np.nan), time,
@@ -159,17 +161,50 @@ class SimulatedRobot:
         return PlantState(time, joints, tip, sample.pose, sample.time, contact.force,
                           contact.in_contact, True, contact, sample.fresh)
 
+    def _toward(self, setpoint):
+        """(clipped setpoint, the joints one tick toward it); InputError unless three finite
+        numbers."""
+        setpoint = np.asarray(setpoint, dtype=float)
+        if setpoint.shape != (3,) or not np.all(np.isfinite(setpoint)):
+            raise InputError("setpoint: expected three finite numbers (q1 m, q2 rad, q3 m)")
+        setpoint = self.clip(setpoint)
+        return setpoint, self.state.joints + self.servo_gain * (setpoint - self.state.joints)
+
+    def prepare(self, setpoint) -> None:
+        """Solve the contact of the next tick toward ``setpoint`` now, between ticks, as the
+        hardware moves between its samples: the next :meth:`step` toward the same setpoint
+        takes it instead of solving (same numbers), one toward another solves as before.
+
+        The tracker is not sampled here (its noise is drawn in :meth:`step`), so a preparation
+        that is not taken changes nothing.
+        """
+        setpoint, joints = self._toward(setpoint)
+        memory = self.robot.last_force
+        contact = self.wall.solve(self.robot, joints, self.state.time + self.dt,
+                                  warm_start=self.state.contact)
+        self._prepared = (self.state, setpoint.tobytes(), contact, memory)
+
+    @property
+    def prepared(self) -> bool:
+        """The next tick's contact is solved (:meth:`prepare`) and not yet taken."""
+        return self._prepared is not None and self._prepared[0] is self.state
+
     def step(self, setpoint):
         """Advance one tick toward the joint ``setpoint`` and return the new :class:`PlantState`.
 
         A setpoint that is not three finite numbers raises InputError and changes nothing.
         """
-        setpoint = np.asarray(setpoint, dtype=float)
-        if setpoint.shape != (3,) or not np.all(np.isfinite(setpoint)):
-            raise InputError("setpoint: expected three finite numbers (q1 m, q2 rad, q3 m)")
-        self.setpoint = self.clip(setpoint)
-        joints = self.state.joints + self.servo_gain * (self.setpoint - self.state.joints)
-        self.state = self._solve(self.state.time + self.dt, joints, self.state)
+        setpoint, joints = self._toward(setpoint)
+        contact = None
+        if self.prepared:
+            _, prepared_for, prepared, memory = self._prepared
+            if prepared_for == setpoint.tobytes():
+                contact = prepared
+            else:   # solved toward another setpoint: as if it had not been
+                self.robot.last_force = memory
+        self._prepared = None
+        self.setpoint = setpoint
+        self.state = self._solve(self.state.time + self.dt, joints, self.state, contact)
         return self.state
 
     def shape(self, state: PlantState, points: int):

@@ -150,7 +150,9 @@ class Robot:
         self._cached_q3 = None
         self._cache = None
         self._max_force = math.inf  # the load limit of the cached exposed tube (N)
-        self._last_force = 0.0  # picks the first grid of a solve without a warm start
+        #: The force of the last converged contact: the first grid of a solve without a warm
+        #: start (so a solve whose answer is dropped puts it back: SimulatedRobot.prepare).
+        self.last_force = 0.0
 
     def grid(self, exposed, force: float) -> np.ndarray:
         """RK4 grid of the exposed tube under a tip force (cached by ctr_sim.rod)."""
@@ -197,7 +199,7 @@ class Robot:
             return ContactSolution(True, "free: the unloaded tip does not reach the wall", False,
                                    0.0, free_world, (free[1], free[2], free[0]),
                                    (0.0, 0.0, 0.0), 0.0, 1, 0.0)
-        m0, force, grid_force = 0.0, 0.0, self._last_force
+        m0, force, grid_force = 0.0, 0.0, self.last_force
         if warm_start is not None and warm_start.in_contact and warm_start.converged:
             m0, force = warm_start.base_moment, warm_start.force
             grid_force = force
@@ -227,7 +229,7 @@ class Robot:
             return ContactSolution(False, message, True, math.nan,
                                    (math.nan,) * 3, (math.nan,) * 3, (math.nan,) * 3, math.nan,
                                    int(shots), math.nan)
-        self._last_force = force
+        self.last_force = force
         fx, fy = -force * math.cos(q2), force * math.sin(q2)
         world = base_to_world(q1, q2, tip[1], tip[2], tip[0])
         return ContactSolution(True, "in contact", True, force, world,
