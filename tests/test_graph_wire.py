@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from ctr_graph import rowlog, runtime, topics, wire
+from ctr_graph import cdr, rowlog, runtime, topics, wire
 from ctr_interfaces.msg import TipDeflection, WrenchEstimate
 
 RNG = np.random.default_rng(7)
@@ -340,7 +340,7 @@ def test_a_bool_is_found_when_the_padding_changes_between_serializations(monkeyp
     padding = sorted(set(range(reference.size)) - fields - constant)
     assert padding
     noise = random.Random(0)
-    serialize = wire.serialize_message
+    serialize = cdr.serialize_message
 
     def with_new_padding(msg):
         data = bytearray(serialize(msg))
@@ -349,7 +349,7 @@ def test_a_bool_is_found_when_the_padding_changes_between_serializations(monkeyp
                 data[i] = noise.randrange(256)
         return bytes(data)
 
-    monkeypatch.setattr(wire, "serialize_message", with_new_padding)
+    monkeypatch.setattr(cdr, "serialize_message", with_new_padding)
     assert wire.wrench_estimate_layout("proposed").offsets == reference.offsets
 
 
@@ -364,3 +364,28 @@ def test_the_hosts_steal_is_the_steal_column_of_proc_stat_in_seconds(tmp_path):
     assert runtime.host_steal_seconds(str(stat)) is None      # a kernel that does not tell
     assert runtime.host_steal_seconds(str(tmp_path / "none")) is None
     assert runtime.host_steal_seconds() >= 0.0               # this machine's
+
+
+def test_a_packed_message_is_read_as_its_values_by_a_like_layout_and_sent_as_its_bytes(
+        monkeypatch):
+    """wire.Packed: a composed loop's hand-over is neither packed nor unpacked in the pass; a
+    layout of another template (another run) reads its bytes, and refuses them; a Sender sends
+    the bytes a pack gives."""
+    from types import SimpleNamespace
+
+    layout = wire.joint_state_layout("run-a")
+    message = layout.message(3, 4, 0.01, -0.3, 0.02)
+    expected = layout.pack(3, 4, 0.01, -0.3, 0.02)
+    packs = []
+    pack = cdr.Layout.pack
+    monkeypatch.setattr(cdr.Layout, "pack", lambda self, *v: packs.append(v) or pack(self, *v))
+    assert wire.joint_state_layout("run-a").unpack(message) is message.values and not packs
+    assert wire.decode_joint_state(wire.joint_state_layout("run-a"), message)[2].tolist() == \
+        [0.01, -0.3, 0.02] and not packs
+    assert wire.joint_state_layout("run-b").unpack(message) is None and len(packs) == 1
+    with pytest.raises(wire.BadMessage, match="another run"):
+        wire.decode_joint_state(wire.joint_state_layout("run-b"), message)
+    sent = []
+    runtime.Sender(SimpleNamespace(handle=SimpleNamespace(publish_raw=sent.append))).publish(
+        message)
+    assert sent == [expected] and bytes(message) == expected

@@ -179,7 +179,8 @@ class ControllerNode(Node):
         if values is None:   # another layout (e.g. another method's name): the slow way
             from rclpy.serialization import deserialize_message
 
-            values = wire.wrench_estimate_values(deserialize_message(data, WrenchEstimate))
+            values = wire.wrench_estimate_values(deserialize_message(bytes(data),
+                                                                         WrenchEstimate))
         decoded = estimate_of(values, self.scenario.estimator_method)
         if decoded is None:
             self.bad_input.drop("a non-finite wrench estimate")
@@ -252,7 +253,7 @@ class ControllerNode(Node):
                 self.counts["missed"] += skipped
         self.last_answer = tick
         sec, nanosec = wire.split_time(tick)
-        self.last_setpoint = self.joint_wire.pack(sec, nanosec, *step.setpoint)
+        self.last_setpoint = self.joint_wire.message(sec, nanosec, *step.setpoint)
         self.setpoint_pub.publish(self.last_setpoint)
         latency = time.perf_counter() - arrival
         self.latencies.add(latency)

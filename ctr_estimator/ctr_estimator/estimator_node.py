@@ -252,7 +252,7 @@ class EstimatorNode(Node):
         fx, fy, torque = np.asarray(estimate.wrench, dtype=float).tolist()
         dx, dy, dtheta = np.asarray(estimate.deflection, dtype=float).tolist()
         paired = np.asarray(paired, dtype=float).tolist()
-        self.estimate_pub.publish(self.estimate_wire.pack(   # the controller's input first
+        self.estimate_pub.publish(self.estimate_wire.message(   # the controller's input first
             *stamp, fx, fy, torque, *np.ravel(estimate.stiffness).tolist(), dx, dy, dtheta,
             *paired, int(estimate.iterations), *tick, bool(fresh), *tip_world,
             *uncertainty_values(estimate, paired[1])))

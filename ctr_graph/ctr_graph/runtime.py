@@ -6,6 +6,7 @@ import os
 import threading
 import time
 
+from .cdr import Packed
 from .errors import GraphInputError
 from .wire import BadMessage
 
@@ -369,8 +370,11 @@ class Sender:
         self._send = publisher.handle.publish_raw
 
     def publish(self, message) -> None:
-        if type(message) is bytes:
+        kind = type(message)
+        if kind is bytes:
             self._send(message)
+        elif kind is Packed:
+            self._send(message.layout.pack(*message.values))
         else:
             self.publisher.publish(message)
 

@@ -275,8 +275,8 @@ class SimulatorNode(Node):
         sec, nanosec = wire.split_time(state.time)
         x, y, theta = state.tracked_tip
         frame = state.tracked_fresh or self.schedule.due(self.tick)
-        self.measurement = (self.joint_wire.pack(sec, nanosec, *state.joints),
-                            self.pose_wire.pack(*wire.split_time(state.tracked_time), x, y,
+        self.measurement = (self.joint_wire.message(sec, nanosec, *state.joints),
+                            self.pose_wire.message(*wire.split_time(state.tracked_time), x, y,
                                                 *wire.planar_orientation(theta))
                             if frame else None)
         now = time.perf_counter()
