@@ -29,12 +29,7 @@ from ctr_sim.tracker import JointReadings
 from ctr_sim.validate import InputError, choice, number
 
 from .environment import EnvironmentEstimator
-from .kinematics import (
-    reachable_y,
-    tip_jacobian,
-    world_compliance,
-    world_force,
-)
+from .kinematics import reachable_y, tip_jacobian, world_compliance, world_force
 from .laws import (
     Gains,
     IndirectHybridLaw,
@@ -153,6 +148,9 @@ class HybridController:
             np.asarray(joint_weights, dtype=float)
         if self.joint_weights.shape != (3,) or np.any(self.joint_weights <= 0.0):
             raise InputError("joint_weights: expected three numbers > 0")
+        # the per-tick pseudo-inverse's columns as indices (a numpy fancy index costs ~1.5 us)
+        self._active_columns = self.active.tolist()
+        self._active_weights = self.joint_weights[self.active]
         self.override = None
         self.guard = guard
         self._reachable = None
@@ -409,8 +407,9 @@ class HybridController:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")
             command_bound = True
-        inverse, condition = weighted_pseudo_inverse(jacobian[:, self.active],
-                                                     self.joint_weights[self.active])
+        columns = self._active_columns
+        inverse, condition = weighted_pseudo_inverse(
+            [[row[i] for i in columns] for row in jacobian.tolist()], self._active_weights)
         if not condition < MAX_CONDITION:
             self.law.commit(dt, integrate=False)
             return self.hold("singular_jacobian", time, sensed.joints)

@@ -81,11 +81,11 @@ def tip_jacobian(tube, joints, tip_base, wrench_base, compliance_base):
     q1, q2, q3 = (float(v) for v in joints)
     c, s = math.cos(q2), math.sin(q2)
     x, y = float(tip_base[0]), float(tip_base[1])
-    fx, fy = float(wrench_base[0]), float(wrench_base[1])
+    fx, fy, moment = np.asarray(wrench_base, dtype=float).tolist()
     # response of the tip pose to the load turning by -1 rad in the base frame: C (-ẑ×f)
     turn_x, turn_y, turn_theta = (row[0] * fy - row[1] * fx for row in
                                   np.asarray(compliance_base, dtype=float).tolist())
-    kappa = base_curvature(tube, q3, tip_base, wrench_base)
+    kappa = base_curvature(tube, q3, (x, y), (fx, fy, moment))   # floats: no numpy scalars
     world_x, world_y = c * (q1 + x) - s * y, s * (q1 + x) + c * y
     # base-frame columns, then rotated by R(q2)
     rot2_x, rot2_y = turn_x, turn_y

@@ -107,10 +107,12 @@ def weighted_pseudo_inverse(jacobian, weights=None):
     """
     first, second = np.asarray(jacobian, dtype=float).tolist()
     inverse_weights = [1.0] * len(first) if weights is None else \
-        [1.0 / float(w) for w in weights]
-    a = sum(u * u * w for u, w in zip(first, inverse_weights))
-    b = sum(u * v * w for u, v, w in zip(first, second, inverse_weights))
-    d = sum(v * v * w for v, w in zip(second, inverse_weights))
+        [1.0 / w for w in np.asarray(weights, dtype=float).tolist()]
+    a = b = d = 0.0
+    for u, v, w in zip(first, second, inverse_weights):
+        a += u * u * w
+        b += u * v * w
+        d += v * v * w
     det = a * d - b * b
     half_trace = 0.5 * (a + d)
     spread = math.sqrt(max(half_trace**2 - det, 0.0))
