@@ -242,7 +242,7 @@ class ForceEstimator:
         if self.position_only and math.isnan(pose[2]):
             pose = np.array([pose[0], pose[1], unloaded[2]])   # weight 0: the value is unused
         deflection = pose - unloaded
-        if not np.all(np.isfinite(pose)):
+        if not np.isfinite(pose).all():
             return invalid_estimate(deflection, self.method, "tip_pose_base: not finite; dropped")
         if self.method == "known_normal":
             return self._known_normal(cells, deflection, q2, q3)
@@ -361,7 +361,7 @@ class ForceEstimator:
                              solution.iterations, None, "continuum inverse " + solution.message)
 
     def _checked(self, wrench, stiffness, deflection, iterations, joint_deflection, message):
-        if not (np.all(np.isfinite(wrench)) and np.all(np.isfinite(stiffness))):
+        if not (np.isfinite(wrench).all() and np.isfinite(stiffness).all()):
             return invalid_estimate(deflection, self.method,
                                     f"{self.method}: non-finite result; dropped")
         estimate = WrenchEstimate(np.asarray(wrench, dtype=float), stiffness, deflection, True,

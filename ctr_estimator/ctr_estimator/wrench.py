@@ -130,12 +130,16 @@ def wrench_covariance(stiffness, information, point_contact=False):
     compliance = inverse_or_none(stiffness)
     if compliance is None:
         return np.full((3, 3), np.nan)
-    columns = compliance if not point_contact else compliance[:, :2]
-    fisher = columns.T @ (information[:, None] * columns)
-    inverse = inverse_or_none(fisher)
-    if inverse is None:
-        return np.full((3, 3), np.nan)
-    covariance = np.zeros((3, 3))
-    size = columns.shape[1]
-    covariance[:size, :size] = inverse
-    return covariance
+    if point_contact:     # the 2 x 2 Fisher matrix on floats: this runs every tick
+        (a0, a1, _), (b0, b1, _), (c0, c1, _) = compliance.tolist()
+        w0, w1, w2 = np.asarray(information, dtype=float).tolist()
+        f00 = a0 * a0 * w0 + b0 * b0 * w1 + c0 * c0 * w2
+        f01 = a0 * a1 * w0 + b0 * b1 * w1 + c0 * c1 * w2
+        f11 = a1 * a1 * w0 + b1 * b1 * w1 + c1 * c1 * w2
+        det = f00 * f11 - f01 * f01
+        if det == 0.0 or not math.isfinite(det):
+            return np.full((3, 3), np.nan)
+        return np.array([[f11 / det, -f01 / det, 0.0], [-f01 / det, f00 / det, 0.0],
+                         [0.0, 0.0, 0.0]])
+    inverse = inverse_or_none(compliance.T @ (information[:, None] * compliance))
+    return np.full((3, 3), np.nan) if inverse is None else inverse

@@ -165,7 +165,7 @@ class SimulatedRobot:
         """(clipped setpoint, the joints one tick toward it); InputError unless three finite
         numbers."""
         setpoint = np.asarray(setpoint, dtype=float)
-        if setpoint.shape != (3,) or not np.all(np.isfinite(setpoint)):
+        if setpoint.shape != (3,) or not np.isfinite(setpoint).all():
             raise InputError("setpoint: expected three finite numbers (q1 m, q2 rad, q3 m)")
         setpoint = self.clip(setpoint)
         return setpoint, self.state.joints + self.servo_gain * (setpoint - self.state.joints)
