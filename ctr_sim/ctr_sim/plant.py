@@ -140,7 +140,9 @@ class SimulatedRobot:
 
     def clip(self, joints):
         """Joint positions clipped to the hard stops."""
-        return np.clip(np.asarray(joints, dtype=float), self.limits[:, 0], self.limits[:, 1])
+        # np.clip's dispatch costs ~2 us more a call: the step clips every tick
+        return np.minimum(np.maximum(np.asarray(joints, dtype=float), self.limits[:, 0]),
+                          self.limits[:, 1])
 
     def _solve(self, time, joints, previous, contact=None):
         # the last contact is also the friction's state: where the tip sticks (ctr_sim.wall)

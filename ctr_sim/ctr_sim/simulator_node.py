@@ -67,6 +67,8 @@ class SimulatorNode(Node):
             self.tube, self.wall_x, self.ke, self.initial_joints,
             servo_time_constant=self.servo_time_constant, joint_limits=self.joint_limits,
             tracker=tracker_model(self.tracker), dt=self.dt, wall=self.wall)
+        self._setpoint_range = [(lo, hi, lo - 1e-9 * max(1, abs(lo)), hi + 1e-9 * max(1, abs(hi)))
+                                for lo, hi in self.plant.limits.tolist()]   # a rounding margin
         tracker = self.plant.tracker
         self.schedule = TrackerSchedule(tracker.period_ticks, tracker.latency_ticks,
                                         tracker.model.dropout > 0.0)
@@ -333,10 +335,9 @@ class SimulatorNode(Node):
     def _checked_setpoint(self, data):
         """(answered tick, joint setpoint) of setpoint bytes; BadMessage when unusable."""
         sec, nanosec, values = wire.decode_joint_state(self.joint_wire, data)
-        # floats, not numpy: three comparisons a tick
-        for name, value, (low, high) in zip(topics.JOINT_NAMES, values.tolist(),
-                                            self.plant.limits.tolist()):
-            if not low - 1e-9 * max(1.0, abs(low)) <= value <= high + 1e-9 * max(1.0, abs(high)):
+        for name, value, (low, high, least, most) in zip(topics.JOINT_NAMES, values.tolist(),
+                                                         self._setpoint_range):
+            if not least <= value <= most:
                 raise wire.BadMessage(f"{name} = {value!r} outside the joint limits "
                                       f"[{low!r}, {high!r}]")
         return int(round(wire.stamp_seconds(sec, nanosec) * self.rate)), values
