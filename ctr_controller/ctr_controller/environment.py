@@ -112,7 +112,8 @@ class EnvironmentEstimator:
         self.parameters = self.parameters + gain_vector * (tip_x - regressor @ self.parameters)
         self.covariance = (self.covariance - np.outer(gain_vector, regressor @ self.covariance)) \
             / self.forgetting
-        self.parameters[1] = np.clip(self.parameters[1], *COMPLIANCE_RANGE)
+        self.parameters[1] = min(max(float(self.parameters[1]), COMPLIANCE_RANGE[0]),
+                                 COMPLIANCE_RANGE[1])     # np.clip costs ~3 us on a number
         self.last_force = force
         self.samples += 1
         return True
