@@ -28,8 +28,8 @@ class ControlLoop(Composition):
     From the first tick on, the nodes' timers run in the slack too (:meth:`_adopt_timers`).
     In the slack after each tick the plant first solves the next tick's contact toward the
     setpoint this pass answered (``SimulatedRobot.prepare``: the pass then only samples it, as
-    hardware that moved between ticks; ~70 us of a ~0.4 ms pass). Then the estimator builds a
-    moving q3's next PRB length cell when the build fits before the next tick
+    hardware that moved between ticks; ~60 us in case 1, ~80 us in case 2). Then the estimator
+    builds a moving q3's next PRB length cell when the build fits before the next tick
     (``EstimatorNode.prefetch``: a cell left for a tick costs its pass ~0.2 ms). Then what the
     loop does not wait for (the truth, the controller's status and log, the streams for tools,
     the tube shape, and the loop's own messages on their topics, handed over in the pass),
