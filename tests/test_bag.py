@@ -604,3 +604,31 @@ def test_reindex_recovers_a_killed_recording(tmp_path):
     assert json.loads(info.stdout)["messages"] == summary["messages"]
     numbers = [int(m.data.split(":")[0]) for _, m in _read_back(bag)["/ctr_test/bulk"]]
     assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))
+
+
+def test_the_recorder_freezes_its_heap_once_built_and_before_its_priority(tmp_path, monkeypatch):
+    """A collection of the oldest generation of the recorder's heap took up to 70 ms and
+    stopped its receiving for as long: a gap in a bag of the composed loop. Once the recorder
+    is built, and before it takes its real-time priority, what exists is frozen and the cyclic
+    collector off (``ctr_graph.runtime.freeze_heap``; a recording leaves no more cycles the
+    longer it runs: 1 614 unreachable objects at the end of a 10 s and of a 40 s run)."""
+    from ctr_graph import runtime
+    from ctr_tools import record
+    from ctr_tools.cli import build_parser
+
+    calls = []
+    built = record.Recorder.__init__
+
+    def recorder(self, *args, **kwargs):
+        built(self, *args, **kwargs)
+        calls.append("built")
+
+    monkeypatch.setattr(record.Recorder, "__init__", recorder)
+    monkeypatch.setattr(runtime, "freeze_heap", lambda: calls.append("frozen"))
+    monkeypatch.setattr(runtime, "set_realtime_priority",
+                        lambda *args, **kwargs: calls.append("priority"))
+    args = build_parser().parse_args(["bag", "record", "-o", str(tmp_path / "bag"), "-a",
+                                      "--duration", "0.2", "--domain-id", str(fresh_domain())])
+    assert record.bag_record(args) == 0
+    assert calls == ["built", "frozen", "priority"]
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()

@@ -1,6 +1,7 @@
 """What every ctr node runs on: parameters with ranges, real-time priority, the executor,
 the bad-input policy and the loop statistics."""
 import contextlib
+import gc
 import math
 import os
 import threading
@@ -254,16 +255,23 @@ def spin(node):
         executor.shutdown()
 
 
+def freeze_heap() -> None:
+    """What exists now is never garbage, and no cyclic collector while a real-time process runs:
+    its passes took 1-2 ms and 20-70 ms in the 1 kHz loop and stopped the recorder's receiving
+    for as long (a gap in the bag); a run leaves almost no cycles (``scripts/soak``)."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+
+
 def run_node(factory, args=None):
     """The body of each node's ``main()``: init, build, spin, clean shutdown; returns the exit code.
 
     A bad parameter or file ends the node with one line naming it (exit code 2).
     """
-    import gc
     import sys
 
     import rclpy
-
 
     name = getattr(factory, "NODE_NAME", "node")
     try:
@@ -275,13 +283,7 @@ def run_node(factory, args=None):
     node = None
     try:
         node = factory()
-        # what exists now (modules, models, caches) is never garbage; and no cyclic collector
-        # while it runs: its passes over what the run allocates took 1-2 ms (the middle
-        # generation) and 20-60 ms (the oldest) on a 1 kHz loop. The ticks leave almost no
-        # cycles to collect (``scripts/soak`` reports each node's memory growth).
-        gc.collect()
-        gc.freeze()
-        gc.disable()
+        freeze_heap()
         set_realtime_priority(priority, "CTR_RT_PRIORITY", every_thread=True)   # built: now
         spin(node)
         return getattr(node, "exit_code", 0)

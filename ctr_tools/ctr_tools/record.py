@@ -295,7 +295,8 @@ def bag_record(args) -> int:
             storage=args.storage,
             queue_depth=args.queue_depth,
         )
-        # built at normal scheduling, then every thread (ctr_graph.runtime.run_node's reason)
+        # built at normal scheduling, then every thread (ctr_graph.runtime.run_node's reasons)
+        runtime.freeze_heap()
         runtime.set_realtime_priority(args.rt_priority, every_thread=True)
         log(
             "bag record",
