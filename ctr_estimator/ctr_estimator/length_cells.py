@@ -11,6 +11,8 @@ import math
 import time
 from collections import OrderedDict
 
+import numpy as np
+
 from .prb import VariableLengthPRB
 
 #: Cells kept (the least recently used go first).
@@ -94,6 +96,8 @@ def hermite(pair, value, slope):
     start, end, t, step = pair
     if t == 0.0:
         return start[value].copy()
-    return ((2.0 * t - 3.0) * t * t + 1.0) * start[value] + \
-        ((t - 2.0) * t + 1.0) * t * step * start[slope] + \
-        (3.0 - 2.0 * t) * t * t * end[value] + (t - 1.0) * t * t * step * end[slope]
+    h00, h10 = (2.0 * t - 3.0) * t * t + 1.0, ((t - 2.0) * t + 1.0) * t * step
+    h01, h11 = (3.0 - 2.0 * t) * t * t, (t - 1.0) * t * t * step
+    # on floats (a 1-D field: a tick's unloaded pose): numpy's overhead was most of it
+    return np.array([h00 * a + h10 * da + h01 * b + h11 * db for a, da, b, db in zip(
+        start[value].tolist(), start[slope].tolist(), end[value].tolist(), end[slope].tolist())])
