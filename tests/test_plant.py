@@ -129,6 +129,8 @@ def test_a_prepared_tick_is_the_tick_it_would_have_been():
     for k in range(60):     # into the wall, then sliding along it
         setpoint = np.add(JOINTS, [2e-6 * min(k, 30), -1e-4 * max(0, k - 30), 0.0])
         other = k % 3 == 0
+        if other:   # twice: the second must not take the first's solve for the memory
+            prepared.prepare(setpoint + [2e-5, 0.0, 0.0])
         prepared.prepare(setpoint + [1e-5, 0.0, 0.0] if other else setpoint)
         assert prepared.prepared
         before = counted.solves

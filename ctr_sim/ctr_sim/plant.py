@@ -181,7 +181,8 @@ class SimulatedRobot:
         that is not taken changes nothing.
         """
         setpoint, joints = self._toward(setpoint)
-        memory = self.robot.last_force
+        # the memory before the first of this tick's preparations: what a discarded one restores
+        memory = self._prepared[3] if self.prepared else self.robot.last_force
         contact = self.wall.solve(self.robot, joints, self.state.time + self.dt,
                                   warm_start=self.state.contact)
         self._prepared = (self.state, setpoint.tobytes(), contact, memory)
