@@ -34,16 +34,20 @@ class LengthCells:
 
     def cell(self, q3):
         """q3 on the grid (the nearest multiple of ``resolution``, inside the model's range)."""
+        return self._on_grid(self.model.check_length(q3)) if self.gridded else q3
+
+    def _on_grid(self, q3):
         if not self.gridded:
             return q3
         low, high = self.model.length_range
-        q3 = self.model.check_length(q3)
         # rounded first, then clipped: rounding may step up to half a resolution past the range
         return min(max(round(q3 / self.resolution) * self.resolution, low), high)
 
     def at(self, q3):
         """The entry of q3's cell, built when it is not held."""
-        key = self.cell(q3)
+        return self._entry(self.cell(q3), q3)
+
+    def _entry(self, key, q3):
         entry = self.entries.get(key)
         if entry is not None:
             self.entries.move_to_end(key)
@@ -72,8 +76,10 @@ class LengthCells:
         """(entry of the lower cell, of the upper, weight of the upper, the cells' distance) of
         q3: what an interpolation in q3 reads, looked up once."""
         low, high, weight = self.around(q3)
-        start = self.at(low)
-        return start, (start if weight == 0.0 else self.at(high)), weight, high - low
+        # around() checked q3 and keeps both inside the range: no second check a tick
+        start = self._entry(self._on_grid(low), low)
+        return start, (start if weight == 0.0 else self._entry(self._on_grid(high), high)), \
+            weight, high - low
 
     def prefetch(self, q3) -> bool:
         """Build ahead the first missing entry of the cells next to ``q3``'s, for a moving q3:
