@@ -368,7 +368,7 @@ def test_the_hosts_steal_is_the_steal_column_of_proc_stat_in_seconds(tmp_path):
 
 def test_a_packed_message_is_read_as_its_values_by_a_like_layout_and_sent_as_its_bytes(
         monkeypatch):
-    """wire.Packed: a composed loop's hand-over is neither packed nor unpacked in the pass; a
+    """cdr.Packed: a composed loop's hand-over is neither packed nor unpacked in the pass; a
     layout of another template (another run) reads its bytes, and refuses them; a Sender sends
     the bytes a pack gives."""
     from types import SimpleNamespace

@@ -101,7 +101,6 @@ class _CountedWall:
 
     def __init__(self, wall):
         self.wall, self.solves = wall, 0
-        self.wall_x, self.ke = wall.wall_x, wall.ke
 
     def solve(self, *args, **kwargs):
         self.solves += 1

@@ -10,10 +10,8 @@ import math
 import numpy as np
 from rclpy.serialization import deserialize_message
 
-from .cdr import Layout, Packed, resolve_field
+from .cdr import Layout, resolve_field
 from .topics import JOINT_NAMES, TUBE_BASE_FRAME
-
-__all__ = ["Layout", "Packed"]   # with the layouts, decoders and time helpers below
 
 
 def split_time(seconds):
