@@ -370,12 +370,13 @@ def test_the_summary_says_how_long_the_clocks_passes_took():
               "latency_p99": 4.05e-4, "latency_max": 1.2e-3, "missed_cycles": 3, "late": 0,
               "host_steal_s": 0.02, "pass_mean": 3.8e-4, "pass_p50": 3.65e-4,
               "pass_p99": 7.15e-4, "pass_max": 2.48e-3, "passes_over_period": 17,
-              "missed_waiting": 2, "missed_in_slack": 1}
+              "missed_waiting": 2, "missed_in_slack": 1, "missed_stalled": 2}
     report = {"scenario": "case2-soft", "mode": "realtime", "domain_id": 7, "completed": True,
               "timing": timing, "rate_ok": True, "topics": {}, "deaths": []}
     lines = _human(report).splitlines()
     assert "  passes of the real-time clock: p50 365 us, p99 715 us, max 2.48 ms; 17 longer " \
-        "than the period; 2 cycles missed while it waited, 1 behind its slack" in lines
+        "than the period; 2 cycles missed while it waited, 1 behind its slack, 2 lost while the " \
+        "host or interrupts held its CPU" in lines
     lockstep = _human({**report, "mode": "lockstep", "timing": {**timing, **NO_PASSES}})
     assert "passes of the real-time clock" not in lockstep
 

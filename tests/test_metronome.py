@@ -165,7 +165,7 @@ def test_its_statistics_tell_the_passes_longer_than_a_period():
     assert figures["pass_mean"] == pytest.approx(clock.busy / clock.calls)
     unstarted = Metronome(PERIOD, lambda: None, lock, time.perf_counter() + 60.0)
     assert unstarted.statistics() == dict(NO_PASSES, passes_over_period=0, missed_waiting=0,
-                                          missed_in_slack=0)
+                                          missed_in_slack=0, missed_stalled=0, overruns=[])
     unstarted.stop(timeout=0.0)
 
 
@@ -215,3 +215,47 @@ def test_cycles_missed_while_the_clock_waited_are_told_from_those_behind_long_ca
     figures = long_idle.statistics()
     assert long_idle.overruns >= 5 and figures["missed_in_slack"] == long_idle.overruns
     assert figures["missed_waiting"] == 0
+
+
+def test_cycles_lost_while_the_thread_was_off_its_cpu_unswitched_are_told_as_stalled():
+    """A cycle missed while the thread blocked (a lock held by another thread, a sleep in the
+    call) or ran (a call that spins too long) is not stalled: only time off the CPU without a
+    context switch is (the host, interrupts). Real clocks for the first; readings made up for
+    the last, as no user-space program can stop its own virtual CPU."""
+    lock = threading.Lock()
+    blocked = Metronome(PERIOD, lambda: None, lock, time.perf_counter(), "spin")
+    time.sleep(20 * PERIOD)
+    with lock:
+        time.sleep(5 * PERIOD)
+    time.sleep(20 * PERIOD)
+    blocked.stop()
+    log = blocked.statistics()["overruns"]
+    assert blocked.overruns >= 3 and blocked.missed_stalled == 0
+    assert log and all(entry["blocked"] >= 1 for entry in log)
+    assert max(entry["off_cpu_s"] for entry in log) >= 3 * PERIOD
+    assert sum(entry["cycles"] for entry in log) == blocked.overruns
+    for wait in Metronome.WAITS:
+        def spin_long():
+            until = time.perf_counter() + 3.5 * PERIOD
+            while time.perf_counter() < until:
+                pass
+        spinning = Metronome(PERIOD, spin_long, threading.Lock(), time.perf_counter(), wait)
+        time.sleep(30 * PERIOD)
+        spinning.stop()
+        assert spinning.overruns >= 5, wait
+        # not off its CPU, or not unswitched: a busy machine may switch it out
+        assert all(entry["off_cpu_s"] < PERIOD or entry["switched_out"] or entry["blocked"]
+                   for entry in spinning.overrun_log), (wait, spinning.overrun_log)
+    made = Metronome(PERIOD, lambda: None, threading.Lock(), time.perf_counter() + 60.0)
+    made.stop(timeout=0.0)
+    made._deadline = 1.0                       # due at 1 s; the call starts at 1.0035 s
+    last = (0.999, 10.0, 7, 3, 0, 0.0, 0)      # the last call's start: s, CPU s, switches...
+    made._count_stall(3, last, (1.0035, 10.0015, 7, 3, 0, 0.0, 0))     # 3 ms off, unswitched
+    assert made.missed_stalled == 3             # on time but for those 3 ms
+    made._count_stall(3, last, (1.0035, 10.0033, 7, 3, 0, 0.0, 0))     # 1.2 ms off
+    assert made.missed_stalled == 3 + 1         # two cycles late even without them
+    made._count_stall(3, last, (1.0035, 10.0015, 8, 3, 0, 0.0, 0))     # it blocked once
+    made._count_stall(3, last, (1.0035, 10.0015, 7, 4, 0, 0.0, 0))     # it was switched out
+    made._count_stall(3, last, (1.0035, 10.0008, 8, 3, 1, 0.0025, 0))  # its own sleep, 2.5 ms
+    assert made.missed_stalled == 5             # and 1.2 ms off besides
+    assert [entry["stalled_cycles"] for entry in made.overrun_log] == [3, 1, 0, 0, 1]

@@ -106,6 +106,7 @@ def _loop_figures(name, scenario, duration, tmp, quick):
             prefix + "passes_over_period": timing["passes_over_period"],
             prefix + "missed_waiting": timing["missed_waiting"],
             prefix + "missed_in_slack": timing["missed_in_slack"],
+            prefix + "missed_stalled": timing["missed_stalled"],
             prefix + "baseline_us": baseline,
             prefix + "pass_over_baseline": timing["pass_mean"] * 1e6 / baseline,
             prefix + "host_steal_ms": None if timing["host_steal_s"] is None else
@@ -188,8 +189,9 @@ def _at_priority(priority):
 
 
 def _fixed_work(pass_seconds, duration, priority):
-    """(missed cycles, mean call s) of a spinning 1 kHz metronome whose calls all do the same
-    pure-Python arithmetic, ``pass_seconds`` long, for ``duration`` s at ``priority``."""
+    """(missed cycles, of which stalled, mean call s) of a spinning 1 kHz metronome whose calls
+    all do the same pure-Python arithmetic, ``pass_seconds`` long, for ``duration`` s at
+    ``priority``: what this host leaves of a period's work that never changes."""
     import threading
     import timeit
 
@@ -210,7 +212,7 @@ def _fixed_work(pass_seconds, duration, priority):
                               "spin")
         time.sleep(duration)
         metronome.stop()
-    return metronome.overruns, metronome.mean_call
+    return metronome.overruns, metronome.missed_stalled, metronome.mean_call
 
 
 _PONG = """
@@ -320,9 +322,10 @@ def run(quick=False):
             figures.update(_loop_figures(name, scenario, 3.0 if quick else LOOP_DURATION,
                                          Path(tmp), quick))
         # right after the loop it is set against: the host's speed drifts within minutes
-        missed, mean_call = _fixed_work(figures["graph_loop_case2_pass_us"] * 1e-6,
+        missed, stalled, mean_call = _fixed_work(figures["graph_loop_case2_pass_us"] * 1e-6,
                                         3.0 if quick else LOOP_DURATION, priority)
         figures["graph_fixed_work_missed_cycles"] = missed
+        figures["graph_fixed_work_missed_stalled"] = stalled
         figures["graph_fixed_work_pass_us"] = mean_call * 1e6
         lockstep_duration = 0.3 if quick else 0.6   # past first contact + settle
         started = time.perf_counter()

@@ -1,7 +1,7 @@
 """The real-time clock of the simulator: calls on absolute wall-clock deadlines, on a thread,
 and the calls that can wait for the slack after one (:class:`SlackQueue`)."""
-import math
 import os
+import resource
 import sys
 import threading
 import time
@@ -29,6 +29,13 @@ class Metronome:
 
     ``idle(deadline)``, when given, is called after each call, holding ``lock``: work that can
     wait, to be done before the next deadline (``time.perf_counter``) or left for a later period.
+
+    Each call also reads the thread's CPU clock and context switches, so that a missed cycle can
+    be told from what cost it: the wall time since the last call's start that the thread spent
+    off its CPU (not in its own sleeps) without having blocked (no voluntary switch beyond its
+    sleeps) nor been switched out (no involuntary one) was taken by the host (its hypervisor
+    stopped the virtual CPU) or by the kernel's interrupts: none of the process's doing. The
+    cycles that the call would not have missed without that time are ``missed_stalled``.
     """
 
     #: How it may wait for its next deadline.
@@ -40,6 +47,8 @@ class Metronome:
     #: s a spinning metronome stays on one CPU: half the kernel's real-time period (1 s); each
     #: move costs the next call ~0.5 ms (cold caches).
     SPIN_CPU_PERIOD = 0.5
+    #: Overruns whose details :meth:`statistics` keeps (the first ones), for diagnosis.
+    OVERRUNS_KEPT = 20
 
     def __init__(self, period: float, tick, lock, start: float, wait: str = "sleep",
                  idle=None):
@@ -48,7 +57,10 @@ class Metronome:
         self.period, self.tick, self.lock, self.idle = period, tick, lock, idle
         self.overruns = 0
         self.missed_waiting = 0     # of those, cycles missed while the clock waited on time
-        self.missed_in_slack = 0    # and those behind an idle() that ran past the deadline
+        self.missed_in_slack = 0    # and those the last idle() made the call miss
+        self.missed_stalled = 0     # and those lost while the host or interrupts held the CPU
+        self.overrun_log = []       # the first OVERRUNS_KEPT overruns: what each one cost
+        self.sleeps, self.slept = 0, 0.0    # calls of time.sleep() and the s they asked for
         self.calls, self.busy = 0, 0.0      # calls of tick() and the s they took
         self.passes = LatencyHistogram()    # how long each call took
         self.stopped = False
@@ -67,7 +79,8 @@ class Metronome:
         # the clock starts once this thread runs where it will: starting it and moving it took
         # up to ~1 ms here, and a first (cold) call that late missed a cycle
         self._deadline = max(self._deadline, time.perf_counter() + self.START_LEAD)
-        ended = math.inf    # when the last call ended
+        idled = 0.0     # s the last idle() took
+        last = self._mark(time.perf_counter())
         while not self.stopped:
             ready = time.perf_counter()
             wait()
@@ -75,14 +88,17 @@ class Metronome:
                 if self.stopped:
                     return
                 started = time.perf_counter()
+                mark = self._mark(started)
                 late = int((started - self._deadline) / self.period)
                 if late > 0:
                     self.overruns += late
                     if ready < self._deadline:  # not a long call: the thread did not run
                         self.missed_waiting += late
-                    elif ended < self._deadline:
-                        self.missed_in_slack += late
+                    else:
+                        self.missed_in_slack += late - self._late_without(started, idled)
+                    self._count_stall(late, last, mark)
                     self._deadline += late * self.period
+                last = mark
                 self.tick()
                 ended = time.perf_counter()
                 took = ended - started
@@ -94,6 +110,33 @@ class Metronome:
                     self._take_cpu(cpu_turn)    # before the idle work, which warms the new CPU
                 if self.idle is not None:   # also after a last call that stopped it
                     self.idle(self._deadline)
+                    idled = time.perf_counter() - ended
+
+    def _mark(self, now):
+        usage = resource.getrusage(resource.RUSAGE_THREAD)
+        return (now, time.thread_time(), usage.ru_nvcsw, usage.ru_nivcsw, self.sleeps, self.slept,
+                usage.ru_minflt + usage.ru_majflt)
+
+    def _count_stall(self, late, last, mark):
+        """Count an overrun of ``late`` cycles in ``missed_stalled`` for the part of them the
+        host or interrupts took; ``last`` and ``mark`` are :meth:`_mark` at the last call's
+        start and at this one's."""
+        wall, cpu, voluntary, involuntary, sleeps, slept, page_faults = (
+            now - then for now, then in zip(mark, last))
+        off_cpu = max(0.0, wall - cpu - slept)
+        blocked = max(0, voluntary - sleeps)
+        stalled = off_cpu if blocked == 0 and involuntary == 0 else 0.0
+        without = self._late_without(mark[0], stalled)
+        self.missed_stalled += late - without
+        if len(self.overrun_log) < self.OVERRUNS_KEPT:
+            self.overrun_log.append({"call": self.calls, "cycles": late, "since_last_call_s": wall,
+                                     "off_cpu_s": off_cpu, "blocked": blocked,
+                                     "switched_out": involuntary, "page_faults": page_faults,
+                                     "stalled_cycles": late - without})
+
+    def _late_without(self, started, seconds):
+        """Cycles a call that began at ``started`` would have missed ``seconds`` sooner."""
+        return max(0, int((started - seconds - self._deadline) / self.period))
 
     def _take_cpu(self, cpu_turn):
         os.sched_setaffinity(0, {self.cpus[(self.calls // cpu_turn) % len(self.cpus)]})
@@ -110,18 +153,25 @@ class Metronome:
         calls that together overran by a period, or a thread that did not run on time:
         ``missed_waiting`` counts the missed cycles whose wait began before its deadline
         (the kernel or the host stopped the thread, or another thread held ``lock``), and
-        ``missed_in_slack`` those behind an ``idle()`` that ended past it after a call that
-        had not; the rest came from the calls."""
+        ``missed_in_slack`` those that the call would not have missed without the last
+        ``idle()``; the rest came from the calls. ``missed_stalled`` counts those that the host or
+        the kernel's interrupts took (see the class), whichever of those three they were, and
+        ``overruns`` has the first :attr:`OVERRUNS_KEPT` overruns: the call, the cycles it
+        missed, the s since the last call began, of which off its CPU, and how often it blocked
+        or was switched out meanwhile."""
         passes = self.passes
         return {"pass_mean": self.mean_call,
                 "pass_p50": passes.percentile(50), "pass_p99": passes.percentile(99),
                 "pass_max": passes.max if passes.count else None,
                 "passes_over_period": passes.count_over(self.period),
-                "missed_waiting": self.missed_waiting, "missed_in_slack": self.missed_in_slack}
+                "missed_waiting": self.missed_waiting, "missed_in_slack": self.missed_in_slack,
+                "missed_stalled": self.missed_stalled, "overruns": list(self.overrun_log)}
 
     def _sleep(self):
         left = self._deadline - time.perf_counter()
         if left > 0.0:
+            self.sleeps += 1
+            self.slept += left
             time.sleep(left)
 
     def _spin(self):
@@ -136,7 +186,7 @@ class Metronome:
 
 #: :meth:`Metronome.statistics` where no metronome ran (lockstep, or before the clock started).
 NO_PASSES = dict.fromkeys(("pass_mean", "pass_p50", "pass_p99", "pass_max", "passes_over_period",
-                           "missed_waiting", "missed_in_slack"))
+                           "missed_waiting", "missed_in_slack", "missed_stalled", "overruns"))
 
 
 def run_now(call, *args, **kwargs):

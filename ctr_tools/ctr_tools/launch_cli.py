@@ -108,7 +108,8 @@ def _human(report):
                      f"{timing['pass_p99'] * 1e6:.0f} us, max {timing['pass_max'] * 1e3:.2f} ms;"
                      f" {timing['passes_over_period']} longer than the period; "
                      f"{timing['missed_waiting']} cycles missed while it waited, "
-                     f"{timing['missed_in_slack']} behind its slack")
+                     f"{timing['missed_in_slack']} behind its slack, "
+                     f"{timing['missed_stalled']} lost while the host or interrupts held its CPU")
     if report.get("rate_ok") is False and report["mode"] == "realtime":
         lines.append("  rate_ok: false: the loop did not keep its rate (rate or missed cycles "
                      "above the limits): its figures are not those of a 1 kHz loop")
