@@ -42,8 +42,9 @@ def test_no_call_comes_before_its_deadline(wait):
 @pytest.mark.parametrize("wait", ["sleep", "spin"])
 def test_the_clock_starts_once_its_thread_runs(wait):
     """A start 50 periods ago (a thread that took that long to come up) is no missed cycle:
-    the first call comes START_LEAD after the thread runs where it will."""
-    seen, done, lock = [], threading.Event(), threading.Lock()
+    the first call comes START_LEAD after the thread runs where it will, and the idle work
+    runs once before it, toward its deadline (it warms the CPU)."""
+    seen, idled, done, lock = [], [], threading.Event(), threading.Lock()
 
     def tick():
         seen.append((time.perf_counter(), clock.overruns))
@@ -52,10 +53,14 @@ def test_the_clock_starts_once_its_thread_runs(wait):
 
     with lock:
         made = time.perf_counter()
-        clock = Metronome(PERIOD, tick, lock, made - 50 * PERIOD, wait)
+        clock = Metronome(PERIOD, tick, lock, made - 50 * PERIOD, wait,
+                          idle=lambda deadline: idled.append((len(seen), deadline)))
     assert done.wait(10.0)
     clock.stop()
     assert seen[0][0] >= made + Metronome.START_LEAD and seen[0][1] == 0
+    (calls_before, first_deadline), (calls_after, _) = idled[:2]
+    assert (calls_before, calls_after) == (0, 1)
+    assert made + Metronome.START_LEAD <= first_deadline <= seen[0][0]
 
 
 @pytest.mark.skipif(len(CPUS) < 2, reason="one CPU: a spinning metronome sleeps")
@@ -93,11 +98,11 @@ def test_idle_work_follows_each_call_holding_the_lock_with_the_next_deadline(wai
     _, start, seen = _run(40, wait, lambda deadline: idled.append(
         (time.perf_counter(), lock.locked(), deadline)), lock)
     calls = [called for called, _, _ in seen]
-    assert len(idled) >= len(calls) and all(held for _, held, _ in idled)
-    first = idled[0][2] - (1 + seen[0][2]) * PERIOD      # the first call's deadline
-    assert start + PERIOD <= first <= calls[0]
+    assert len(idled) >= len(calls) + 1 and all(held for _, held, _ in idled)
+    leading, _, first = idled[0]                          # once before the first call
+    assert start + PERIOD <= first <= calls[0] and leading < calls[0]
     for k, (called, _, skipped) in enumerate(seen):     # after call k, before call k + 1
-        idle_time, _, deadline = idled[k]
+        idle_time, _, deadline = idled[k + 1]
         assert called < idle_time and (k + 1 == len(calls) or idle_time < calls[k + 1])
         assert deadline == pytest.approx(first + (k + 1 + skipped) * PERIOD, abs=1e-9)
 

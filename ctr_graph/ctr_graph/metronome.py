@@ -17,7 +17,8 @@ class Metronome:
     EventsExecutor has no guard conditions, so a thread keeps the deadlines. A deadline missed by
     whole periods skips them (counted in ``overruns``) rather than catching up in a burst.
     ``lock`` is held around each call. The first call comes a period after ``start``, or
-    :attr:`START_LEAD` after the thread runs on its CPU when that is later.
+    :attr:`START_LEAD` after the thread runs on its CPU when that is later; ``idle`` runs once
+    before it.
 
     ``wait``: ``"sleep"`` until the deadline, or ``"spin"`` on the clock. On this machine (a
     virtual one) a thread whose CPU went idle or ran another thread between two calls runs the
@@ -42,8 +43,9 @@ class Metronome:
     WAITS = ("sleep", "spin")
     #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
     SWITCH_INTERVAL = 5e-4
-    #: Least s between this thread running (on its CPU) and its first call.
-    START_LEAD = 1e-3
+    #: Least s between this thread running (on its CPU) and its first call: time for an
+    #: ``idle()`` first, which warms this CPU (a first call straight after its move took ~1 ms).
+    START_LEAD = 2e-3
     #: s a spinning metronome stays on one CPU: half the kernel's real-time period (1 s); each
     #: move costs the next call ~0.5 ms (cold caches).
     SPIN_CPU_PERIOD = 0.5
@@ -80,6 +82,11 @@ class Metronome:
         # up to ~1 ms here, and a first (cold) call that late missed a cycle
         self._deadline = max(self._deadline, time.perf_counter() + self.START_LEAD)
         idled = 0.0     # s the last idle() took
+        if self.idle is not None:
+            with self.lock:
+                began = time.perf_counter()
+                self.idle(self._deadline)
+                idled = time.perf_counter() - began
         last = self._mark(time.perf_counter())
         while not self.stopped:
             ready = time.perf_counter()
