@@ -18,7 +18,7 @@ class Metronome:
     whole periods skips them (counted in ``overruns``) rather than catching up in a burst.
     ``lock`` is held around each call. The first call comes a period after ``start``, or
     :attr:`START_LEAD` after the thread runs on its CPU when that is later; ``idle`` runs once
-    before it.
+    before it, toward half that lead before it.
 
     ``wait``: ``"sleep"`` until the deadline, or ``"spin"`` on the clock. On this machine (a
     virtual one) a thread whose CPU went idle or ran another thread between two calls runs the
@@ -43,9 +43,11 @@ class Metronome:
     WAITS = ("sleep", "spin")
     #: Longest wait of the metronome for the GIL (``sys.setswitchinterval``), s.
     SWITCH_INTERVAL = 5e-4
-    #: Least s between this thread running (on its CPU) and its first call: time for an
-    #: ``idle()`` first, which warms this CPU (a first call straight after its move took ~1 ms).
-    START_LEAD = 2e-3
+    #: Least s between this thread running (on its CPU) and its first call: half of it for an
+    #: ``idle()`` first, which warms this CPU (a first call straight after its move took ~1 ms),
+    #: and half to spare (the first idle's calls are cold too: one that began just before its
+    #: deadline ran 0.8 ms past it).
+    START_LEAD = 5e-3
     #: s a spinning metronome stays on one CPU: half the kernel's real-time period (1 s); each
     #: move costs the next call ~0.5 ms (cold caches).
     SPIN_CPU_PERIOD = 0.5
@@ -85,7 +87,7 @@ class Metronome:
         if self.idle is not None:
             with self.lock:
                 began = time.perf_counter()
-                self.idle(self._deadline)
+                self.idle(self._deadline - 0.5 * self.START_LEAD)
                 idled = time.perf_counter() - began
         last = self._mark(time.perf_counter())
         while not self.stopped:
@@ -204,18 +206,22 @@ def run_now(call, *args, **kwargs):
 class SlackQueue:
     """Calls that can wait for the slack after a tick: a composed loop's evaluation and tool
     outputs (``ctr_bringup.control_loop``). :meth:`add` queues one (a node's ``after_tick``),
-    :meth:`every` a periodic one (a timer), :meth:`drain` runs them in order until a deadline.
-    With more than ``limit`` waiting the oldest runs at once: a slow second delays them, it
-    cannot grow the queue or drop one.
+    :meth:`every` a periodic one (a timer), :meth:`drain` runs them in order until a deadline,
+    each only when its cost fits before it. With more than ``limit`` waiting the oldest runs at
+    once: a slow second delays them, it cannot grow the queue or drop one.
     """
 
     #: Calls that may wait: ~2 s of a loop's outputs (~5 a tick at 1 kHz), so a slow stretch of
     #: the host leaves them waiting instead of adding them to its passes.
     LIMIT = 10000
+    #: A kind of call costs the longest of its recent runs: a peak that falls by this factor at
+    #: each run (by e in a thousand).
+    COST_DECAY = 0.999
 
     def __init__(self, limit: int = LIMIT):
         self.calls, self.limit = deque(), int(limit)
         self.periodic = []      # [next due (time.perf_counter), period, call]
+        self.costs = {}         # the code of a kind of call: its cost, s (see cost())
 
     def add(self, call, *args, **kwargs) -> None:
         self.calls.append((call, args, kwargs))
@@ -228,8 +234,10 @@ class SlackQueue:
         self.periodic.append([time.perf_counter() + period, float(period), call])
 
     def drain(self, until: float = float("inf"), most: int | None = None) -> None:
-        """Run the waiting calls in order while ``time.perf_counter() < until`` (``most`` of
-        them at most)."""
+        """Run the waiting calls in order (``most`` of them at most) while each one's
+        :meth:`cost` ends before ``until`` (``time.perf_counter``); the first one runs when it
+        starts before ``until`` whatever its cost, so that none waits for ever. A call that
+        began just before the next tick had overrun it (the tube shape, ~0.3 ms)."""
         clock = time.perf_counter
         now = clock()
         for timer in self.periodic:
@@ -237,10 +245,28 @@ class SlackQueue:
                 self.add(timer[2])
                 timer[0] += (int((now - timer[0]) / timer[1]) + 1) * timer[1]
         left = len(self.calls) if most is None else most
-        while self.calls and left > 0 and clock() < until:
+        first = True
+        while self.calls and left > 0:
+            now = clock()
+            if now >= until or not first and now + self.cost(self.calls[0][0]) >= until:
+                return
             self._run_oldest()
             left -= 1
+            first = False
+
+    def cost(self, call) -> float:
+        """s a run of ``call`` is expected to take: the peak of its kind's runs so far (its
+        code: a method of any instance, a function of any closure), decaying (0 before any)."""
+        return self.costs.get(_kind(call), 0.0)
 
     def _run_oldest(self):
         call, args, kwargs = self.calls.popleft()
+        began = time.perf_counter()
         call(*args, **kwargs)
+        took, kind = time.perf_counter() - began, _kind(call)
+        self.costs[kind] = max(took, self.costs.get(kind, 0.0) * self.COST_DECAY)
+
+
+def _kind(call):
+    function = getattr(call, "__func__", call)
+    return getattr(function, "__code__", None) or type(call)
