@@ -126,41 +126,6 @@ def test_the_slack_queue_runs_its_calls_in_order_by_a_deadline_and_stays_bounded
     assert ran[-1] == 6
 
 
-def test_the_slack_queue_starts_a_call_only_when_its_cost_fits_and_starves_none():
-    """A kind of call (its code, whatever the instance or closure) costs the peak of its runs,
-    decaying; a drain runs calls while they fit before its deadline, and its first one whenever
-    it starts before it."""
-    ran, queue = [], SlackQueue()
-
-    def slow(tag):
-        time.sleep(3e-3)
-        ran.append(tag)
-
-    queue.add(slow, "learn")
-    queue.drain()
-    assert ran == ["learn"] and queue.cost(slow) >= 3e-3
-    assert queue.cost(ran.append) == 0.0            # another kind: not run yet
-    queue.add(ran.append, "quick")
-    queue.add(slow, "slow")
-    queue.add(ran.append, "after")
-    queue.drain(until=time.perf_counter() + 2e-3)   # "slow" does not fit: it and what follows wait
-    assert ran == ["learn", "quick"] and len(queue.calls) == 2
-    queue.drain(until=time.perf_counter() + 2e-3)   # first of its drain: it runs, and only it
-    assert ran == ["learn", "quick", "slow"] and len(queue.calls) == 1
-    queue.drain(until=time.perf_counter() - 1e-3)   # past the deadline: nothing
-    assert len(queue.calls) == 1
-    queue.drain()
-    assert ran[-1] == "after"
-    for _ in range(50):
-        queue.add(lambda: None)                     # closures of one code: one kind
-        queue.drain()
-    assert len(queue.costs) == 3
-    queue.costs[slow.__code__] = 1.0                # a stall in its past
-    queue.add(slow, "decays")
-    queue.drain()
-    assert queue.cost(slow) == pytest.approx(SlackQueue.COST_DECAY, rel=1e-12)
-
-
 def test_it_counts_its_calls_and_their_time():
     work = 2e-4
     calls, lock = [], threading.Lock()

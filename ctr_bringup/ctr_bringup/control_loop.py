@@ -33,8 +33,7 @@ class ControlLoop(Composition):
     (``EstimatorNode.prefetch``: a cell left for a tick costs its pass ~0.2 ms). Then what the
     loop does not wait for (the truth, the controller's status and log, the streams for tools,
     the tube shape, and the loop's own messages on their topics, handed over in the pass),
-    queued (:class:`~ctr_graph.metronome.SlackQueue`), goes out until the next tick, each
-    call only when its cost fits before it.
+    queued (:class:`~ctr_graph.metronome.SlackQueue`), goes out until the next tick.
     """
 
     NODE_NAME = "simulator+estimator+controller"

@@ -83,7 +83,7 @@ class Metronome:
         # the clock starts once this thread runs where it will: starting it and moving it took
         # up to ~1 ms here, and a first (cold) call that late missed a cycle
         self._deadline = max(self._deadline, time.perf_counter() + self.START_LEAD)
-        idled = 0.0     # s the last idle() took
+        took = idled = 0.0      # s the last call and the last idle() took
         if self.idle is not None:
             with self.lock:
                 began = time.perf_counter()
@@ -105,7 +105,7 @@ class Metronome:
                         self.missed_waiting += late
                     else:
                         self.missed_in_slack += late - self._late_without(started, idled)
-                    self._count_stall(late, last, mark)
+                    self._count_stall(late, last, mark, took, idled)
                     self._deadline += late * self.period
                 last = mark
                 self.tick()
@@ -126,10 +126,10 @@ class Metronome:
         return (now, time.thread_time(), usage.ru_nvcsw, usage.ru_nivcsw, self.sleeps, self.slept,
                 usage.ru_minflt + usage.ru_majflt)
 
-    def _count_stall(self, late, last, mark):
+    def _count_stall(self, late, last, mark, took=0.0, idled=0.0):
         """Count an overrun of ``late`` cycles in ``missed_stalled`` for the part of them the
         host or interrupts took; ``last`` and ``mark`` are :meth:`_mark` at the last call's
-        start and at this one's."""
+        start and at this one's, ``took`` and ``idled`` the s of the last call and idle()."""
         wall, cpu, voluntary, involuntary, sleeps, slept, page_faults = (
             now - then for now, then in zip(mark, last))
         off_cpu = max(0.0, wall - cpu - slept)
@@ -139,6 +139,7 @@ class Metronome:
         self.missed_stalled += late - without
         if len(self.overrun_log) < self.OVERRUNS_KEPT:
             self.overrun_log.append({"call": self.calls, "cycles": late, "since_last_call_s": wall,
+                                     "last_call_s": took, "last_idle_s": idled,
                                      "off_cpu_s": off_cpu, "blocked": blocked,
                                      "switched_out": involuntary, "page_faults": page_faults,
                                      "stalled_cycles": late - without})
@@ -166,8 +167,8 @@ class Metronome:
         ``idle()``; the rest came from the calls. ``missed_stalled`` counts those that the host or
         the kernel's interrupts took (see the class), whichever of those three they were, and
         ``overruns`` has the first :attr:`OVERRUNS_KEPT` overruns: the call, the cycles it
-        missed, the s since the last call began, of which off its CPU, and how often it blocked
-        or was switched out meanwhile."""
+        missed, the s since the last call began, of which the last call, the last idle() and
+        off the CPU, and how often it blocked, was switched out or faulted a page meanwhile."""
         passes = self.passes
         return {"pass_mean": self.mean_call,
                 "pass_p50": passes.percentile(50), "pass_p99": passes.percentile(99),
@@ -206,22 +207,18 @@ def run_now(call, *args, **kwargs):
 class SlackQueue:
     """Calls that can wait for the slack after a tick: a composed loop's evaluation and tool
     outputs (``ctr_bringup.control_loop``). :meth:`add` queues one (a node's ``after_tick``),
-    :meth:`every` a periodic one (a timer), :meth:`drain` runs them in order until a deadline,
-    each only when its cost fits before it. With more than ``limit`` waiting the oldest runs at
-    once: a slow second delays them, it cannot grow the queue or drop one.
+    :meth:`every` a periodic one (a timer), :meth:`drain` runs them in order until a deadline.
+    With more than ``limit`` waiting the oldest runs at once: a slow second delays them, it
+    cannot grow the queue or drop one.
     """
 
     #: Calls that may wait: ~2 s of a loop's outputs (~5 a tick at 1 kHz), so a slow stretch of
     #: the host leaves them waiting instead of adding them to its passes.
     LIMIT = 10000
-    #: A kind of call costs the longest of its recent runs: a peak that falls by this factor at
-    #: each run (by e in a thousand).
-    COST_DECAY = 0.999
 
     def __init__(self, limit: int = LIMIT):
         self.calls, self.limit = deque(), int(limit)
         self.periodic = []      # [next due (time.perf_counter), period, call]
-        self.costs = {}         # the code of a kind of call: its cost, s (see cost())
 
     def add(self, call, *args, **kwargs) -> None:
         self.calls.append((call, args, kwargs))
@@ -234,10 +231,8 @@ class SlackQueue:
         self.periodic.append([time.perf_counter() + period, float(period), call])
 
     def drain(self, until: float = float("inf"), most: int | None = None) -> None:
-        """Run the waiting calls in order (``most`` of them at most) while each one's
-        :meth:`cost` ends before ``until`` (``time.perf_counter``); the first one runs when it
-        starts before ``until`` whatever its cost, so that none waits for ever. A call that
-        began just before the next tick had overrun it (the tube shape, ~0.3 ms)."""
+        """Run the waiting calls in order while ``time.perf_counter() < until`` (``most`` of
+        them at most)."""
         clock = time.perf_counter
         now = clock()
         for timer in self.periodic:
@@ -245,28 +240,10 @@ class SlackQueue:
                 self.add(timer[2])
                 timer[0] += (int((now - timer[0]) / timer[1]) + 1) * timer[1]
         left = len(self.calls) if most is None else most
-        first = True
-        while self.calls and left > 0:
-            now = clock()
-            if now >= until or not first and now + self.cost(self.calls[0][0]) >= until:
-                return
+        while self.calls and left > 0 and clock() < until:
             self._run_oldest()
             left -= 1
-            first = False
-
-    def cost(self, call) -> float:
-        """s a run of ``call`` is expected to take: the peak of its kind's runs so far (its
-        code: a method of any instance, a function of any closure), decaying (0 before any)."""
-        return self.costs.get(_kind(call), 0.0)
 
     def _run_oldest(self):
         call, args, kwargs = self.calls.popleft()
-        began = time.perf_counter()
         call(*args, **kwargs)
-        took, kind = time.perf_counter() - began, _kind(call)
-        self.costs[kind] = max(took, self.costs.get(kind, 0.0) * self.COST_DECAY)
-
-
-def _kind(call):
-    function = getattr(call, "__func__", call)
-    return getattr(function, "__code__", None) or type(call)
