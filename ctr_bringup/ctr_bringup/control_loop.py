@@ -108,9 +108,10 @@ class ControlLoop(Composition):
         super().close()
 
 
-#: s before a deadline at which the slack's queue stops (its longest call, the tube shape, takes
-#: ~0.3 ms: it may end a little late, never by a period).
-DRAIN_MARGIN = 1e-4
+#: s before a deadline at which the slack's queue stops: its longest call, the tube shape, takes
+#: ~0.3 ms, longer when the host runs slowly. With 0.1 ms, 11 in-turn pairs of 20 s runs missed
+#: 35 cycles (15 behind the slack) against 7 (3) with 0.3 ms, and no message went unrecorded.
+DRAIN_MARGIN = 3e-4
 #: s for the middleware's sender thread after each slice of what the slack held at the end.
 CLOSE_PAUSE = 5e-3
 
