@@ -7,7 +7,14 @@ import time
 import pytest
 
 from ctr_bringup.composed import Tee
-from ctr_bringup.control_loop import PUBLICATION_MODE, ControlLoop
+from ctr_bringup.control_loop import (
+    DRAIN_BACKLOG,
+    DRAIN_MARGIN,
+    DRAIN_MARGIN_BEHIND,
+    PUBLICATION_MODE,
+    ControlLoop,
+    slack_margin,
+)
 from ctr_bringup.parameters import node_parameters, write_parameter_files
 from ctr_controller.scenario import load_scenario
 from ctr_graph import topics
@@ -66,6 +73,29 @@ def test_a_loop_link_hands_over_in_the_pass_and_sends_in_the_slack():
     events.clear()
     Tee(_Publisher(events), lambda data: events.append(("delivered", data))).publish(b"x")
     assert events == [("sent", b"x"), ("delivered", b"x")]
+
+
+def test_the_slack_stops_earlier_while_it_keeps_up_and_later_while_its_outputs_fall_behind():
+    """A wide margin before the next tick while the queue keeps up; a narrow one once a backlog
+    builds (a slow host), so the outputs catch up before the queue's limit runs them in the
+    pass. A host that leaves less slack per tick than the outputs need for a while: the queue
+    stays bounded near the backlog, and shrinks once the host is quick again."""
+    assert slack_margin(0) == slack_margin(DRAIN_BACKLOG) == DRAIN_MARGIN
+    assert slack_margin(DRAIN_BACKLOG + 1) == DRAIN_MARGIN_BEHIND < DRAIN_MARGIN
+    period, output, outputs_per_tick = 1e-3, 5e-5, 5     # 250 us of outputs a tick
+    waiting, most_waiting = 0, 0
+    for tick in range(4000):
+        busy = 5.5e-4 if tick < 2000 else 3e-4          # a slow stretch, then a quick host
+        waiting += outputs_per_tick
+        slack = period - busy - slack_margin(waiting)
+        waiting -= min(waiting, max(0, int(slack / output)))
+        most_waiting = max(most_waiting, waiting)
+        if tick == 1999:
+            behind = waiting
+    assert abs(behind - DRAIN_BACKLOG) <= 2 * outputs_per_tick      # held near it
+    assert most_waiting < SlackQueue.LIMIT / 100 and waiting == 0
+    # with the wide margin alone the same stretch would have grown it by a call a tick
+    assert (period - 5.5e-4 - DRAIN_MARGIN) / output < outputs_per_tick
 
 
 def test_what_waits_in_the_slack_at_the_end_all_goes_out(tmp_path, monkeypatch):
