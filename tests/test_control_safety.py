@@ -238,3 +238,32 @@ def test_above_the_ceiling_it_backs_off_at_the_speed_limit():
     below = steps[len(above) + 5:]
     assert max(s.commanded_force for s in below) <= scenario.safety.force_ceiling
     assert max(p.force for p in states[len(above) + 5:]) < scenario.safety.force_ceiling
+
+
+def test_a_joint_stopped_at_its_limit_leaves_the_others_the_whole_motion():
+    """Eq. (4.11) inside the limits: when the pseudo-inverse drives one joint of a redundant
+    robot past its limit, the others are solved again so that the tip still moves as asked;
+    clipping that joint alone would move the tip elsewhere (here into the wall). With fewer
+    free joints than task directions they stay."""
+    import numpy as np
+
+    from ctr_controller.laws import weighted_pseudo_inverse
+    from ctr_controller.safety import clip_joints, increment_within_limits
+
+    jacobian = np.array([[0.2, 0.1, 1.0], [1.0, 0.3, 0.5]])     # rows: tip x (wall), tip y
+    velocity, dt = np.array([-4e-4, 0.0]), 1e-3                  # back off the wall
+    setpoint = np.array([0.015, -0.3, 0.0116])
+    limits = np.array([[0.0, 0.03], [-1.0, 0.5], [0.0116, 0.027]])  # q3 at its shortest
+    inverse, _ = weighted_pseudo_inverse(jacobian, [1.0, 1.0, 1.0])
+    clipped, bound = clip_joints(setpoint + inverse @ velocity * dt, limits)
+    assert bound == ["joint_q3"] and (jacobian @ (clipped - setpoint))[0] > 0.0  # into the wall
+    moved, bound, condition = increment_within_limits(
+        jacobian, velocity, dt, setpoint, [0, 1, 2], [1.0, 1.0, 1.0], limits, 1e12)
+    assert bound == ["joint_q3"] and condition < 1e12 and moved[2] == limits[2, 0]
+    np.testing.assert_allclose(jacobian @ (moved - setpoint), velocity * dt, rtol=1e-9, atol=1e-15)
+    free = increment_within_limits(jacobian[:, :2], velocity, dt, setpoint[:2] * 0 + [0.03, 0.0],
+                                   [0, 1], [1.0, 1.0], limits[:2], 1e12)
+    assert free[1] == ["joint_q1"] and free[0][0] == 0.03 and free[0][1] == 0.0   # q2 stays
+    inside, bound, _ = increment_within_limits(jacobian, -velocity, dt, setpoint, [0, 1, 2],
+                                               [1.0, 1.0, 1.0], limits, 1e12)
+    assert bound == [] and np.array_equal(inside, setpoint + inverse @ -velocity * dt)

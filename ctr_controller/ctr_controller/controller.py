@@ -35,10 +35,9 @@ from .laws import (
     IndirectHybridLaw,
     TaskInputs,
     resultant_compliance,
-    weighted_pseudo_inverse,
 )
 from .laws import architecture as architecture_named
-from .safety import SafetyLimits, clip_joints, limit_force, limit_tip_speed
+from .safety import SafetyLimits, clip_joints, increment_within_limits, limit_force, limit_tip_speed
 from .steps import ACTIVE_LIMITS, ControlStep, Sensed, as_reference, or_nan
 from .trajectory import Reference
 
@@ -407,15 +406,12 @@ class HybridController:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")
             command_bound = True
-        columns = self._active_columns
-        inverse, condition = weighted_pseudo_inverse(
-            [[row[i] for i in columns] for row in jacobian.tolist()], self._active_weights)
+        setpoint, joint_bound, condition = increment_within_limits(       # Eq. (4.11)
+            jacobian, velocity, dt, self.setpoint, self._active_columns, self._active_weights,
+            self.joint_limits, MAX_CONDITION)
         if not condition < MAX_CONDITION:
             self.law.commit(dt, integrate=False)
             return self.hold("singular_jacobian", time, sensed.joints)
-        setpoint = self.setpoint.copy()
-        setpoint[self.active] += inverse @ velocity * dt                   # Eq. (4.11)
-        setpoint, joint_bound = clip_joints(setpoint, self.joint_limits)
         if joint_bound:
             active_limits += joint_bound
             command_bound = True

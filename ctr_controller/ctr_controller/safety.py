@@ -25,6 +25,7 @@ from ctr_sim.rod import load_limits, solve_rod
 from ctr_sim.validate import InputError
 
 from .kinematics import world_force
+from .laws import weighted_pseudo_inverse
 
 FORCE_CEILING = 7.5e-3      # N, membrane-peeling limit [34]
 TIP_SPEED = 500e-6          # m/s, top of the 100-500 um/s peeling range [36]
@@ -124,6 +125,44 @@ def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):
     bound = [f"joint_{name}" for name, a, b in zip(names, setpoint.tolist(), clipped.tolist())
              if a != b]
     return clipped, bound
+
+
+def increment_within_limits(jacobian, velocity, dt, setpoint, columns, weights, limits,
+                            max_condition):
+    """Eq. (4.11) inside the joint limits: ``setpoint`` moved by the weighted pseudo-inverse of
+    ``jacobian`` (2 x 3) over the joints ``columns`` (their ``weights``) for the task
+    ``velocity`` over ``dt``. A joint that would pass a limit stops at it and the other joints
+    are solved again for the rest of the motion: clipping it alone would leave them their share
+    of a motion that needed it (a redundant robot whose tube retracted at its shortest length
+    pushed its shaft on into the wall, to 1.09 N on a 5.9 mN ceiling). With fewer joints left
+    than task directions, or a singular rest, the free ones stay where they are.
+
+    Returns (setpoint, names of the bound joints, condition number of the first solve: the
+    caller holds when it is ``max_condition`` or more).
+    """
+    columns, weights = list(columns), list(weights)
+    base, bound, first = setpoint, [], None
+    while True:
+        inverse, condition = weighted_pseudo_inverse(
+            [[row[i] for i in columns] for row in jacobian.tolist()], weights)
+        first = condition if first is None else first
+        if not condition < max_condition:
+            return base, bound, first
+        moved = base.copy()
+        moved[columns] += inverse @ velocity * dt
+        limited, names = clip_joints(moved, limits)
+        stopped = [i for i in columns if limited[i] != moved[i]]
+        bound += [name for name in names if name not in bound]
+        if not stopped:
+            return limited, bound, first
+        base = base.copy()
+        for i in stopped:
+            velocity = velocity - jacobian[:, i] * ((limited[i] - base[i]) / dt)
+            base[i] = limited[i]
+        weights = [w for i, w in zip(columns, weights) if i not in stopped]
+        columns = [i for i in columns if i not in stopped]
+        if len(columns) < len(velocity):
+            return base, bound, first
 
 
 @dataclass(frozen=True)
