@@ -257,12 +257,16 @@ def test_cycles_lost_while_the_thread_was_off_its_cpu_unswitched_are_told_as_sta
     made.stop(timeout=0.0)
     made._deadline = 1.0                       # due at 1 s; the call starts at 1.0035 s
     last = (0.999, 10.0, 7, 3, 0, 0.0, 0)      # the last call's start: s, CPU s, switches...
-    made._count_stall(3, last, (1.0035, 10.0015, 7, 3, 0, 0.0, 0))     # 3 ms off, unswitched
+
+    def count(mark):    # an overrun of 3 cycles after a call and an idle of no time
+        made._count_stall(3, last, mark, 0.0, 0.0)
+
+    count((1.0035, 10.0015, 7, 3, 0, 0.0, 0))      # 3 ms off, unswitched
     assert made.missed_stalled == 3             # on time but for those 3 ms
-    made._count_stall(3, last, (1.0035, 10.0033, 7, 3, 0, 0.0, 0))     # 1.2 ms off
+    count((1.0035, 10.0033, 7, 3, 0, 0.0, 0))      # 1.2 ms off
     assert made.missed_stalled == 3 + 1         # two cycles late even without them
-    made._count_stall(3, last, (1.0035, 10.0015, 8, 3, 0, 0.0, 0))     # it blocked once
-    made._count_stall(3, last, (1.0035, 10.0015, 7, 4, 0, 0.0, 0))     # it was switched out
-    made._count_stall(3, last, (1.0035, 10.0008, 8, 3, 1, 0.0025, 0))  # its own sleep, 2.5 ms
+    count((1.0035, 10.0015, 8, 3, 0, 0.0, 0))      # it blocked once
+    count((1.0035, 10.0015, 7, 4, 0, 0.0, 0))      # it was switched out
+    count((1.0035, 10.0008, 8, 3, 1, 0.0025, 0))   # its own sleep, 2.5 ms
     assert made.missed_stalled == 5             # and 1.2 ms off besides
     assert [entry["stalled_cycles"] for entry in made.overrun_log] == [3, 1, 0, 0, 1]

@@ -113,9 +113,10 @@ class ControlLoop(Composition):
 #: tube shape, takes ~0.3 ms, longer when the host runs slowly. With 0.1 ms, 11 in-turn pairs of
 #: 20 s runs missed 35 cycles (15 behind the slack) against 7 (3) with 0.3 ms.
 DRAIN_MARGIN = 3e-4
-#: ... and while more than DRAIN_BACKLOG calls wait (~10 ticks of outputs): on a slow host the
-#: outputs fall behind, and the wide margin would let them grow to the queue's limit, past which
-#: each one runs in the pass (a bench run whose baseline was 1.5x the others' missed 440).
+#: ... and while more than DRAIN_BACKLOG calls wait (~10 ticks of outputs): a host slow enough
+#: leaves less slack a tick than the outputs need, and the wide margin would let them grow to the
+#: queue's limit, past which each one runs in the pass (likely what made a bench run whose
+#: baseline was 1.5x the others' miss 440; the queue was not watched in it).
 DRAIN_MARGIN_BEHIND = 1e-4
 DRAIN_BACKLOG = 50
 
@@ -123,6 +124,8 @@ DRAIN_BACKLOG = 50
 def slack_margin(waiting: int) -> float:
     """s before the next tick at which the slack stops, with ``waiting`` calls in its queue."""
     return DRAIN_MARGIN if waiting <= DRAIN_BACKLOG else DRAIN_MARGIN_BEHIND
+
+
 #: s for the middleware's sender thread after each slice of what the slack held at the end.
 CLOSE_PAUSE = 5e-3
 

@@ -323,7 +323,7 @@ def run(quick=False):
                                          Path(tmp), quick))
         # right after the loop it is set against: the host's speed drifts within minutes
         missed, stalled, mean_call = _fixed_work(figures["graph_loop_case2_pass_us"] * 1e-6,
-                                        3.0 if quick else LOOP_DURATION, priority)
+                                                 3.0 if quick else LOOP_DURATION, priority)
         figures["graph_fixed_work_missed_cycles"] = missed
         figures["graph_fixed_work_missed_stalled"] = stalled
         figures["graph_fixed_work_pass_us"] = mean_call * 1e6

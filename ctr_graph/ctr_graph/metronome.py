@@ -126,7 +126,7 @@ class Metronome:
         return (now, time.thread_time(), usage.ru_nvcsw, usage.ru_nivcsw, self.sleeps, self.slept,
                 usage.ru_minflt + usage.ru_majflt)
 
-    def _count_stall(self, late, last, mark, took=0.0, idled=0.0):
+    def _count_stall(self, late, last, mark, took, idled):
         """Count an overrun of ``late`` cycles in ``missed_stalled`` for the part of them the
         host or interrupts took; ``last`` and ``mark`` are :meth:`_mark` at the last call's
         start and at this one's, ``took`` and ``idled`` the s of the last call and idle()."""
