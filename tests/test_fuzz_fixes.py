@@ -384,9 +384,14 @@ def test_f12_a_hold_stops_the_servos_where_they_are():
 #: 152 mN; 2000083: reads the wall pulling). Before the fix 152 and 34.0 mN against bounds of
 #: 45.4 and 29.4 mN.
 F12_CASES = ["fuzz-365.yaml", "fuzz-2000083.yaml"]
+#: A tip stuck by friction that gains force faster than on the frictionless wall the ceiling's
+#: prediction assumed (`scripts/fuzz --seed 21`, run 726): a prb_statics estimate two ticks
+#: late, exact otherwise; the prediction read 4.17 mN where the setpoint gave 7.05 mN. Before
+#: the fix 6.88 mN against a bound of 5.98 mN.
+STUCK_PREDICTION_CASES = ["fuzz-21000726.yaml"]
 
 
-@pytest.mark.parametrize("name", F12_CASES)
+@pytest.mark.parametrize("name", F12_CASES + STUCK_PREDICTION_CASES)
 def test_f12_a_stuck_tip_stays_under_the_force_bound(name, tmp_path, capsys):
     import json
     from pathlib import Path

@@ -113,3 +113,37 @@ def test_world_compliance_rotates_the_force_block():
     np.testing.assert_allclose(world_force(0.4, [1e-3, -2e-3, 5e-6]), rot @ [1e-3, -2e-3],
                                rtol=1e-13)
 
+
+@pytest.mark.parametrize("ke", [500.0, 5e4])
+def test_stuck_gain_predicts_the_rough_wall_plant_where_the_sliding_one_under_reads(ke):
+    """A tip stuck by friction (ctr_sim.wall's stick): the normal force answers a dq by the
+    first row of (K_r^-1)^-1 J dq (ctr_controller.safety.wall_force_gains), more than the
+    frictionless wall's 1 / (K_r^-1)_XX predicts; the ceiling's prediction takes the larger."""
+    from ctr_controller.safety import wall_force_gains
+    from ctr_sim.wall import Wall
+
+    tube, joints = inner_tube(), np.array([0.010, -0.3, 0.020])
+    robot = Robot(tube)
+    wall_x = robot.free_tip(*joints)[0] - 2e-3 * (1e-3 + 1.0 / ke)      # about 2 mN
+    wall = Wall(wall_x, ke, friction=1.0)
+    start = robot.solve_contact(*joints, wall_x, ke)                # touched: it sticks there
+    fx, fy, m = start.wrench_base
+    compliance = solve_rod(tube.exposed(joints[2]), fx, fy, m, compliance=True).compliance
+    jacobian = tip_jacobian(tube, joints, start.tip_base, start.wrench_base,
+                            compliance.reshape(3, 3))[:2]
+    resultant = resultant_compliance(world_compliance(joints[1], compliance.reshape(3, 3)),
+                                     1.0 / ke)
+    sliding, stuck = wall_force_gains(resultant, 0.0), wall_force_gains(resultant, 1.0, True)
+    assert len(sliding) == 1 and stuck[0] == sliding[0]
+    assert len(stuck) == 2      # mu = 1 locks the slide: the stuck wall is the other
+    for dq in (np.array([2e-8, 0.0, 0.0]), np.array([0.0, 1e-6, 0.0]),
+               np.array([0.0, 0.0, 2e-8])):
+        after = wall.solve(robot, joints + dq, 0.0, warm_start=start)
+        assert after.in_contact and after.tip[1] == pytest.approx(start.tip[1], abs=1e-12)
+        free_motion = jacobian @ dq
+        predicted = np.array(stuck[-1]) @ free_motion
+        change = after.force - start.force
+        assert change == pytest.approx(predicted, rel=5e-3, abs=1e-3 * abs(predicted))
+        frictionless = sliding[0][0] * free_motion[0]
+        assert abs(change - frictionless) > 0.05 * abs(change)
+    assert stuck[-1][0] > 1.25 * sliding[0][0]

@@ -384,7 +384,7 @@ class HybridController:
         jacobian = tip_jacobian(self.tube, sensed.joints, sensed.tip_base, estimate.wrench,
                                 sensed.compliance_base)[:2]
         # free-tip motion the servos still owe the last setpoint (lag; latency of the pose)
-        pending = jacobian @ (self.setpoint - sensed.paired)
+        pending = (jacobian @ (self.setpoint - sensed.paired)).tolist()
         # safety: speed, then the force ceiling on the upper confidence bound, then the joints
         command_bound = False
         velocity, bound = limit_tip_speed(velocity, self.limits.tip_speed)
@@ -398,9 +398,10 @@ class HybridController:
                 self.touchdown.mean_sigma
         # the second channel binds instead when it is nearer its own ceiling
         upper_force = max(upper_force, self.limits.estimate_limit - self._guard_margin)
-        velocity, bound, commanded = limit_force(velocity, upper_force, compliance[0, 0],
-                                                 self.limits.estimate_limit, dt, pending[0],
-                                                 self.limits.tip_speed)
+        # a tip in contact with a rough wall may be stuck; one in free space is not
+        velocity, bound, commanded = limit_force(
+            velocity, upper_force, compliance, self.limits.estimate_limit, dt, pending,
+            self.limits.tip_speed, self.limits.wall_friction, stuck=self.phase == "contact")
         commanded -= upper_force - sensed.normal_force
         if bound:
             if "force_ceiling" not in active_limits:

@@ -59,17 +59,25 @@ class SafetyLimits:
         The ceiling applied to the estimate, N: ``force_ceiling`` lowered by the estimator's
         validated under-read (:func:`check_estimator`) and its low-pass lag
         (:func:`filter_lag`); None: ``force_ceiling``.
+    wall_friction : float
+        The wall's Coulomb friction coefficient that the ceiling's force prediction allows for
+        (:func:`wall_force_gains`): a scenario's ``environment.friction``, as the estimator
+        check takes it.
     """
 
     force_ceiling: float = FORCE_CEILING
     tip_speed: float = TIP_SPEED
     estimate_ceiling: float | None = None
+    wall_friction: float = 0.0
 
     def __post_init__(self):
         for name in ("force_ceiling", "tip_speed"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise InputError(f"safety.{name}: expected a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.wall_friction) and self.wall_friction >= 0.0):
+            raise InputError(f"wall_friction: expected a finite number >= 0, got "
+                             f"{self.wall_friction!r}")
         if self.estimate_ceiling is not None and \
                 not 0.0 < self.estimate_ceiling <= self.force_ceiling:
             raise InputError(f"estimate_ceiling: expected a force in (0, force_ceiling = "
@@ -89,34 +97,66 @@ def limit_tip_speed(velocity, limit):
     return velocity * (limit / speed), True
 
 
-def commanded_force(force, velocity_x, normal_compliance, dt, pending_x=0.0):
-    """Normal force the contact model predicts once the joints reach the new setpoint.
+def wall_force_gains(compliance, friction=0.0, stuck=False):
+    """Normal force on the wall per free-tip motion, N/m along world (X, Y), on each wall the
+    tip can be on.
 
-    f + (pending_X + dt u_X) / (K_r^-1)_XX, where ``pending_x`` is the free-tip X motion still
-    owed by the servos to the previous setpoint (servo lag, tracker latency).
+    ``compliance`` is K_r^-1 of Eq. (4.6), world X-Y (2 x 2, the wall's 1/k_e in XX). On a
+    frictionless wall the tip slides and the force grows by u_X / (K_r^-1)_XX. Coulomb
+    friction ``friction`` (mu) makes a slide carry F_t = +-mu F_n, so the force grows by u_X /
+    ((K_r^-1)_XX -+ mu (K_r^-1)_XY); where that is not positive the slide locks. A tip that
+    touched the wall may stick where it is (``stuck``; ctr_sim.wall): both components of the
+    force then answer the motion, (K_r^-1)^-1 u, and the normal one gains more per X motion (the
+    Schur complement: several times more where the tube's cross-compliance is large) and answers
+    the tangential motion too. Returns the gains (g_X, g_Y) of those walls.
     """
-    return force + (pending_x + dt * velocity_x) / normal_compliance
+    (xx, xy), (yx, yy) = np.asarray(compliance, dtype=float).tolist()
+    gains = [(1.0 / xx, 0.0)]
+    if friction > 0.0:
+        sliding = xx - friction * abs(xy)
+        if sliding > 0.0:
+            gains.append((1.0 / sliding, 0.0))
+        determinant = xx * yy - xy * yx
+        if stuck and yy > 0.0 and determinant > 0.0:
+            gains.append((yy / determinant, -xy / determinant))
+    return gains
 
 
-def limit_force(velocity, force, normal_compliance, ceiling, dt, pending_x=0.0,
-                speed_limit=math.inf):
-    """Cap the X velocity so that the commanded force stays <= ``ceiling`` (N).
+def commanded_force(force, velocity, gains, dt, pending=(0.0, 0.0)):
+    """Normal force the contact model predicts once the joints reach the new setpoint, N.
 
-    ``normal_compliance`` is (K_r^-1)_XX, the free-tip X travel per newton of normal force.
+    f + g . (pending + dt u) on the worst of the walls :func:`wall_force_gains` gives, where
+    ``pending`` is the free-tip (X, Y) motion still owed by the servos to the previous setpoint
+    (servo lag, tracker latency).
+    """
+    motion_x, motion_y = pending[0] + dt * velocity[0], pending[1] + dt * velocity[1]
+    return force + max(g_x * motion_x + g_y * motion_y for g_x, g_y in gains)
+
+
+def limit_force(velocity, force, compliance, ceiling, dt, pending=(0.0, 0.0),
+                speed_limit=math.inf, friction=0.0, stuck=False):
+    """Cap the X velocity so that the commanded force (:func:`commanded_force`) stays <=
+    ``ceiling`` (N) on every wall :func:`wall_force_gains` gives for ``compliance`` (K_r^-1,
+    world X-Y), ``friction`` and ``stuck``.
+
     When the estimate is already above the ceiling the cap is negative: the tip backs off, at
     most at ``speed_limit`` (a jump away from the tissue is no safer than one into it), and the
-    tangential motion gives way so that the speed stays within the limit. Returns (velocity,
+    tangential motion gives way so that the speed stays within the limit. The cap counts the
+    tangential motion as asked where it pushes the force up and as none where it eases it, so
+    it holds for any tangential motion between none and the one asked. Returns (velocity,
     bound, commanded force).
     """
-    cap = max(((ceiling - force) * normal_compliance - pending_x) / dt, -speed_limit)
-    if velocity[0] <= cap:
-        return velocity, False, commanded_force(force, velocity[0], normal_compliance, dt,
-                                                pending_x)
+    gains = wall_force_gains(compliance, friction, stuck)
     tangential = velocity[1]
+    cap = max(min(((ceiling - force) - g_x * pending[0] - g_y * pending[1] -
+                   max(g_y * dt * tangential, 0.0)) / (g_x * dt) for g_x, g_y in gains),
+              -speed_limit)
+    if velocity[0] <= cap:
+        return velocity, False, commanded_force(force, velocity, gains, dt, pending)
     room = math.sqrt(max(speed_limit**2 - cap**2, 0.0)) if math.isfinite(speed_limit) \
         else abs(tangential)
     limited = np.array([cap, math.copysign(min(abs(tangential), room), tangential)])
-    return limited, True, commanded_force(force, cap, normal_compliance, dt, pending_x)
+    return limited, True, commanded_force(force, limited, gains, dt, pending)
 
 
 def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):

@@ -300,7 +300,7 @@ class ScenarioSections:
                    unit="N" if above else "N (above the 7.5 mN retinal limit only with "
                    "safety.above_retinal_limit: true)"),
             number(safety.get("tip_speed", TIP_SPEED), "safety.tip_speed", 0.0, low_open=True,
-                    unit="m/s"))
+                    unit="m/s"), wall_friction=self.friction)
         if self.contact_threshold >= self.safety.force_ceiling:
             raise InputError("controller.contact_threshold: expected below safety.force_ceiling")
         if self.approach_speed > self.safety.tip_speed:
