@@ -267,3 +267,39 @@ def test_a_joint_stopped_at_its_limit_leaves_the_others_the_whole_motion():
     inside, bound, _ = increment_within_limits(jacobian, -velocity, dt, setpoint, [0, 1, 2],
                                                [1.0, 1.0, 1.0], limits, 1e12)
     assert bound == [] and np.array_equal(inside, setpoint + inverse @ -velocity * dt)
+
+
+def test_a_stopped_joints_partial_move_into_the_wall_past_the_ceiling_is_dropped():
+    """Case 2 (q2, q3): a tangential motion needs q3 forward and q2 back; q3 stops at its limit
+    part-way and, with one joint left for two task directions, q2 stays, so q3's share alone
+    moves the tip into the wall. Near the ceiling that move is dropped for no move; with room
+    under the ceiling, or where it eases the force, it stays."""
+    import numpy as np
+
+    from ctr_controller.safety import (
+        commanded_force,
+        increment_within_limits,
+        keep_partial_move,
+        wall_force_gains,
+    )
+
+    jacobian = np.array([[0.2, 0.1, 1.0], [1.0, 0.3, 0.5]])     # rows: tip x (wall), tip y
+    velocity, dt = np.array([0.0, -4e-4]), 1e-3                  # along the wall only
+    setpoint = np.array([0.015, -0.3, 0.027 - 5e-8])
+    limits = np.array([[0.0, 0.03], [-1.0, 0.5], [0.0116, 0.027]])  # q3 just short of its longest
+    moved, bound, _ = increment_within_limits(jacobian, velocity, dt, setpoint, [1, 2],
+                                              [1.0, 1.0], limits, 1e12)
+    assert bound == ["joint_q3"] and moved[1] == setpoint[1] and moved[2] == limits[2, 1]
+    motion = jacobian @ (moved - setpoint) / dt
+    assert motion[0] > 0.0                                          # into the wall
+    gains, ceiling = wall_force_gains(np.diag([1e-3, 1e-3])), 5e-3  # 1000 N/m
+    near = ceiling - 1e-5
+    assert commanded_force(near, velocity, gains, dt) <= ceiling    # the motion asked is safe
+    assert commanded_force(near, motion, gains, dt) > ceiling       # q3's share alone is not
+    held = keep_partial_move(jacobian, setpoint, moved, near, gains, ceiling, dt)
+    assert np.array_equal(held, setpoint) and held is not setpoint
+    assert keep_partial_move(jacobian, setpoint, moved, ceiling - 1e-3, gains, ceiling,
+                             dt) is moved
+    backing = setpoint + (moved - setpoint) * [1.0, 1.0, -1.0]      # the share away from it
+    assert keep_partial_move(jacobian, setpoint, backing, ceiling + 1e-3, gains, ceiling,
+                             dt) is backing

@@ -28,6 +28,7 @@ from ctr_sim.robot import world_to_base
 from ctr_sim.tracker import JointReadings
 from ctr_sim.validate import InputError, choice, number
 
+from . import safety
 from .environment import EnvironmentEstimator
 from .kinematics import reachable_y, tip_jacobian, world_compliance, world_force
 from .laws import (
@@ -37,7 +38,6 @@ from .laws import (
     resultant_compliance,
 )
 from .laws import architecture as architecture_named
-from .safety import SafetyLimits, clip_joints, increment_within_limits, limit_force, limit_tip_speed
 from .steps import ACTIVE_LIMITS, ControlStep, Sensed, as_reference, or_nan
 from .trajectory import Reference
 
@@ -105,7 +105,7 @@ class HybridController:
     """
 
     def __init__(self, estimator, reference, gains, *, architecture="hybrid",
-                 working_mode="case1", rate=1000.0, joint_limits, limits=SafetyLimits(),
+                 working_mode="case1", rate=1000.0, joint_limits, limits=safety.SafetyLimits(),
                  ke, ke_known=True, contact_threshold=2e-5, approach_speed=2e-4,
                  joint_weights=None, tube=None, touchdown_confidence=TOUCHDOWN_CONFIDENCE,
                  ceiling_confidence=CEILING_CONFIDENCE, force_sigma_limit=FORCE_SIGMA_LIMIT,
@@ -221,7 +221,8 @@ class HybridController:
             raise ValueError(f"reason: expected one of {', '.join(ACTIVE_LIMITS)}, got "
                              f"{reason!r}")
         if joints is not None:
-            self.setpoint, _ = clip_joints(np.asarray(joints, dtype=float), self.joint_limits)
+            self.setpoint, _ = safety.clip_joints(np.asarray(joints, dtype=float),
+                                                  self.joint_limits)
         last = self.last_step
         step = ControlStep(
             time=float(time if time is not None else (last.time if last else 0.0)),
@@ -387,7 +388,7 @@ class HybridController:
         pending = (jacobian @ (self.setpoint - sensed.paired)).tolist()
         # safety: speed, then the force ceiling on the upper confidence bound, then the joints
         command_bound = False
-        velocity, bound = limit_tip_speed(velocity, self.limits.tip_speed)
+        velocity, bound = safety.limit_tip_speed(velocity, self.limits.tip_speed)
         if bound:
             active_limits.append("tip_speed")
             command_bound = True
@@ -396,18 +397,20 @@ class HybridController:
         else:       # approach: the touch-down window's mean is the better reading of the force
             upper_force = self.touchdown.mean + self.ceiling_confidence * \
                 self.touchdown.mean_sigma
+        ceiling = self.limits.estimate_limit
         # the second channel binds instead when it is nearer its own ceiling
-        upper_force = max(upper_force, self.limits.estimate_limit - self._guard_margin)
+        upper_force = max(upper_force, ceiling - self._guard_margin)
         # a tip in contact with a rough wall may be stuck; one in free space is not
-        velocity, bound, commanded = limit_force(
-            velocity, upper_force, compliance, self.limits.estimate_limit, dt, pending,
-            self.limits.tip_speed, self.limits.wall_friction, stuck=self.phase == "contact")
+        gains = safety.wall_force_gains(compliance, self.limits.wall_friction,
+                                        stuck=self.phase == "contact")
+        velocity, bound, commanded = safety.limit_force(velocity, upper_force, gains, ceiling,
+                                                        dt, pending, self.limits.tip_speed)
         commanded -= upper_force - sensed.normal_force
         if bound:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")
             command_bound = True
-        setpoint, joint_bound, condition = increment_within_limits(       # Eq. (4.11)
+        setpoint, joint_bound, condition = safety.increment_within_limits(       # Eq. (4.11)
             jacobian, velocity, dt, self.setpoint, self._active_columns, self._active_weights,
             self.joint_limits, MAX_CONDITION)
         if not condition < MAX_CONDITION:
@@ -416,6 +419,8 @@ class HybridController:
         if joint_bound:
             active_limits += joint_bound
             command_bound = True
+            setpoint = safety.keep_partial_move(jacobian, self.setpoint, setpoint, upper_force,
+                                                gains, ceiling, dt, pending)
         self.law.commit(dt, integrate=not command_bound)
         self.setpoint = setpoint
         step = ControlStep(

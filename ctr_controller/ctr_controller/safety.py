@@ -133,11 +133,9 @@ def commanded_force(force, velocity, gains, dt, pending=(0.0, 0.0)):
     return force + max(g_x * motion_x + g_y * motion_y for g_x, g_y in gains)
 
 
-def limit_force(velocity, force, compliance, ceiling, dt, pending=(0.0, 0.0),
-                speed_limit=math.inf, friction=0.0, stuck=False):
+def limit_force(velocity, force, gains, ceiling, dt, pending=(0.0, 0.0), speed_limit=math.inf):
     """Cap the X velocity so that the commanded force (:func:`commanded_force`) stays <=
-    ``ceiling`` (N) on every wall :func:`wall_force_gains` gives for ``compliance`` (K_r^-1,
-    world X-Y), ``friction`` and ``stuck``.
+    ``ceiling`` (N) on every wall of ``gains`` (:func:`wall_force_gains`).
 
     When the estimate is already above the ceiling the cap is negative: the tip backs off, at
     most at ``speed_limit`` (a jump away from the tissue is no safer than one into it), and the
@@ -146,7 +144,6 @@ def limit_force(velocity, force, compliance, ceiling, dt, pending=(0.0, 0.0),
     it holds for any tangential motion between none and the one asked. Returns (velocity,
     bound, commanded force).
     """
-    gains = wall_force_gains(compliance, friction, stuck)
     tangential = velocity[1]
     cap = max(min(((ceiling - force) - g_x * pending[0] - g_y * pending[1] -
                    max(g_y * dt * tangential, 0.0)) / (g_x * dt) for g_x, g_y in gains),
@@ -157,6 +154,22 @@ def limit_force(velocity, force, compliance, ceiling, dt, pending=(0.0, 0.0),
         else abs(tangential)
     limited = np.array([cap, math.copysign(min(abs(tangential), room), tangential)])
     return limited, True, commanded_force(force, limited, gains, dt, pending)
+
+
+def keep_partial_move(jacobian, start, moved, force, gains, ceiling, dt, pending=(0.0, 0.0)):
+    """``moved``, the setpoint :func:`increment_within_limits` gave, or ``start`` (no move)
+    where the free-tip motion ``jacobian`` (2 x 3) gives it would take the commanded force
+    (:func:`commanded_force` on ``gains``) past ``ceiling`` and past what no move gives.
+
+    With too few free joints left to solve again, the joints stopped at a limit keep their
+    share of a motion that the others no longer make, and that share alone can move the tip
+    into the wall.
+    """
+    motion = (jacobian @ (moved - start) / dt).tolist()
+    if commanded_force(force, motion, gains, dt, pending) <= \
+            max(ceiling, commanded_force(force, (0.0, 0.0), gains, dt, pending)):
+        return moved
+    return start.copy()
 
 
 def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):
@@ -175,7 +188,8 @@ def increment_within_limits(jacobian, velocity, dt, setpoint, columns, weights, 
     are solved again for the rest of the motion: clipping it alone would leave them their share
     of a motion that needed it (a redundant robot whose tube retracted at its shortest length
     pushed its shaft on into the wall, to 1.09 N on a 5.9 mN ceiling). With fewer joints left
-    than task directions, or a singular rest, the free ones stay where they are.
+    than task directions, or a singular rest, the free ones stay where they are, and the
+    stopped ones keep their share (:func:`keep_partial_move` checks it against the ceiling).
 
     Returns (setpoint, names of the bound joints, condition number of the first solve: the
     caller holds when it is ``max_condition`` or more).
