@@ -194,6 +194,28 @@ def test_the_unloaded_tip_between_length_cells_is_the_exact_one(variable):
     np.testing.assert_allclose(varying.unloaded_slope(q3), central, rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.parametrize("resolution", [3e-5, 6e-5])
+def test_the_cells_next_to_an_off_grid_shortest_length_are_the_ones_weighed(variable, resolution):
+    """The shortest fitted length (10 mm) off the grid of ``resolution`` (a third and two
+    thirds of a cell past a multiple): between it and the next multiple the estimator weighs
+    the cells built at those two lengths, so the unloaded tip is the shot's there too. Reading
+    the cells rounded to the grid instead put one of them a fraction of a cell off."""
+    from ctr_estimator.continuum import ContinuumInverse
+
+    gridded = ForceEstimator(variable, length_resolution=resolution)
+    shortest = variable.length_range[0]
+    low, high, _ = gridded.cells.around(shortest + 1e-6)
+    assert low == shortest and high == gridded.cells.cell(high) and \
+        shortest < high < shortest + resolution
+    shot = ContinuumInverse(inner_tube())
+    for q3 in np.linspace(shortest, high, 5)[1:-1]:
+        start, end, _, step = gridded.cells.pair(q3)
+        assert step == pytest.approx(high - low, rel=1e-12)
+        np.testing.assert_allclose(start["unloaded"], shot.unloaded_tip(low), atol=1e-15)
+        np.testing.assert_allclose(end["unloaded"], shot.unloaded_tip(high), atol=1e-15)
+        assert np.abs(gridded.unloaded_tip(q3) - shot.unloaded_tip(q3)).max() < 1e-11, q3
+
+
 @pytest.mark.parametrize("method", ["proposed", "constant"])
 def test_the_stiffness_between_length_cells_is_interpolated_to_second_order(variable, method):
     """Against the PRB built at the exact q3 (resolution 0), a q3 between two 50 um cells is

@@ -33,15 +33,14 @@ class LengthCells:
         self.gridded = isinstance(model, VariableLengthPRB) and self.resolution > 0.0
 
     def cell(self, q3):
-        """q3 on the grid (the nearest multiple of ``resolution``, inside the model's range)."""
-        return self._on_grid(self.model.check_length(q3)) if self.gridded else q3
-
-    def _on_grid(self, q3):
+        """q3's cell: the nearest multiple of ``resolution``, or the range's edge where that is
+        outside the model's range."""
         if not self.gridded:
             return q3
         low, high = self.model.length_range
         # rounded first, then clipped: rounding may step up to half a resolution past the range
-        return min(max(round(q3 / self.resolution) * self.resolution, low), high)
+        return min(max(round(self.model.check_length(q3) / self.resolution) * self.resolution,
+                       low), high)
 
     def at(self, q3):
         """The entry of q3's cell, built when it is not held."""
@@ -61,14 +60,17 @@ class LengthCells:
         return entry
 
     def around(self, q3):
-        """(lower cell, upper cell, weight of the upper in [0, 1]) of q3, as lengths that
-        :meth:`at` takes to their cells."""
+        """(lower cell, upper cell, weight of the upper in [0, 1]) of q3: the multiples of
+        ``resolution`` around it, or the range's edge in place of one outside the range, as
+        :meth:`cell` keys them."""
         if not self.gridded:
             return q3, q3, 0.0
         shortest, longest = self.model.length_range
         q3 = self.model.check_length(q3)
-        low = max(math.floor(q3 / self.resolution) * self.resolution, shortest)
-        high = min(low + self.resolution, longest)
+        multiple = math.floor(q3 / self.resolution)
+        # each as cell() gives it: int * resolution, or the edge (off the grid in general)
+        low = max(multiple * self.resolution, shortest)
+        high = min((multiple + 1) * self.resolution, longest)
         weight = min(max((q3 - low) / (high - low), 0.0), 1.0) if high > low else 0.0
         return low, high, weight
 
@@ -76,10 +78,9 @@ class LengthCells:
         """(entry of the lower cell, of the upper, weight of the upper, the cells' distance) of
         q3: what an interpolation in q3 reads, looked up once."""
         low, high, weight = self.around(q3)
-        # around() checked q3 and keeps both inside the range: no second check a tick
-        start = self._entry(self._on_grid(low), low)
-        return start, (start if weight == 0.0 else self._entry(self._on_grid(high), high)), \
-            weight, high - low
+        # around() checked q3 and gives the cells' own keys: no second check a tick
+        start = self._entry(low, low)
+        return start, (start if weight == 0.0 else self._entry(high, high)), weight, high - low
 
     def prefetch(self, q3) -> bool:
         """Build ahead the first missing entry of the cells next to ``q3``'s, for a moving q3:
