@@ -150,7 +150,7 @@ def test_prefetch_builds_the_next_length_cells_and_changes_no_estimate(variable,
     """The composed loop builds a moving q3's next PRB cell between ticks: the estimates along
     a q3 ramp are those of an estimator that builds each cell when it is first needed."""
     ahead, plain = ForceEstimator(variable), ForceEstimator(variable)
-    resolution = ahead.length_resolution
+    resolution = ahead.cells.resolution
     wrench = np.array([3e-3, 1e-3, 0.0])
     built = []
     for q3 in 0.02 + resolution * np.arange(0.0, 6.0, 0.5):     # two ticks per cell
@@ -223,7 +223,7 @@ def test_the_stiffness_between_length_cells_is_interpolated_to_second_order(vari
     (what ``prb_statics`` keeps), and exactly on a cell."""
     exact = ForceEstimator(variable, method=method, length_resolution=0.0)
     gridded = ForceEstimator(variable, method=method)
-    assert gridded.length_resolution == 5e-5
+    assert gridded.cells.resolution == 5e-5
     wrench = np.array([3e-3, 1e-3, 0.0])
     for q3, on_cell in ((0.02, True), (0.020013, False), (0.020024, False), (0.020037, False)):
         pose = _pose(q3, wrench)

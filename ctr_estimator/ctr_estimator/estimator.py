@@ -119,9 +119,8 @@ class ForceEstimator:
         if not (math.isfinite(length_resolution) and length_resolution >= 0.0):
             raise InputError(f"length_resolution: expected a length >= 0 in m, got "
                              f"{length_resolution!r}")
-        self.length_resolution = float(length_resolution)
         self._continuum = ContinuumInverse(self.tube, steps=steps)
-        self.cells = LengthCells(model, self._entry, self.length_resolution)
+        self.cells = LengthCells(model, self._entry, length_resolution)
         self.noise = None if noise is None else (float(noise[0]), noise[1])
         self._information = None if noise is None else noise_information(*noise)
         if self.position_only and self.method not in ("known_normal",) and \
