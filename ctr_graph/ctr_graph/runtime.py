@@ -230,9 +230,9 @@ def spin(node):
     """Spin ``node`` (or the ``nodes`` of a group) until shutdown (or its ``done`` flag) with
     the lightest executor available.
 
-    rclpy's EventsExecutor dispatches a callback in ~70 us against ~200 us for the
-    SingleThreadedExecutor (measured on this machine). Its ``spin()`` busy-waits and starves
-    timers in this rclpy (7.1.6), so it is driven with ``spin_once`` instead.
+    rclpy's EventsExecutor dispatches a callback in ~70 us (SingleThreadedExecutor ~200 us) and
+    blocks a real-time thread on the GIL less (composed loop, 3 x 60 s: in 0 of 4 overruns, against
+    10 of 12). Its ``spin()`` busy-waits and starves timers in rclpy 7.1.6: ``spin_once`` drives it.
     """
     from rclpy.executors import ExternalShutdownException
 
