@@ -296,10 +296,12 @@ def test_a_stopped_joints_partial_move_into_the_wall_past_the_ceiling_is_dropped
     near = ceiling - 1e-5
     assert commanded_force(near, velocity, gains, dt) <= ceiling    # the motion asked is safe
     assert commanded_force(near, motion, gains, dt) > ceiling       # q3's share alone is not
-    held = keep_partial_move(jacobian, setpoint, moved, near, gains, ceiling, dt)
-    assert np.array_equal(held, setpoint) and held is not setpoint
-    assert keep_partial_move(jacobian, setpoint, moved, ceiling - 1e-3, gains, ceiling,
-                             dt) is moved
+    held, force = keep_partial_move(jacobian, setpoint, moved, near, gains, ceiling, dt)
+    assert np.array_equal(held, setpoint) and held is not setpoint and force == near
+    room = ceiling - 1e-3
+    kept, force = keep_partial_move(jacobian, setpoint, moved, room, gains, ceiling, dt)
+    assert kept is moved and force == pytest.approx(room + 1e3 * dt * motion[0], rel=1e-12)
     backing = setpoint + (moved - setpoint) * [1.0, 1.0, -1.0]      # the share away from it
-    assert keep_partial_move(jacobian, setpoint, backing, ceiling + 1e-3, gains, ceiling,
-                             dt) is backing
+    kept, force = keep_partial_move(jacobian, setpoint, backing, ceiling + 1e-3, gains,
+                                    ceiling, dt)
+    assert kept is backing and force < ceiling + 1e-3

@@ -405,7 +405,6 @@ class HybridController:
                                         stuck=self.phase == "contact")
         velocity, bound, commanded = safety.limit_force(velocity, upper_force, gains, ceiling,
                                                         dt, pending, self.limits.tip_speed)
-        commanded -= upper_force - sensed.normal_force
         if bound:
             if "force_ceiling" not in active_limits:
                 active_limits.append("force_ceiling")
@@ -419,8 +418,9 @@ class HybridController:
         if joint_bound:
             active_limits += joint_bound
             command_bound = True
-            setpoint = safety.keep_partial_move(jacobian, self.setpoint, setpoint, upper_force,
-                                                gains, ceiling, dt, pending)
+            setpoint, commanded = safety.keep_partial_move(
+                jacobian, self.setpoint, setpoint, upper_force, gains, ceiling, dt, pending)
+        commanded -= upper_force - sensed.normal_force    # the estimate's, not the bound's
         self.law.commit(dt, integrate=not command_bound)
         self.setpoint = setpoint
         step = ControlStep(

@@ -163,13 +163,12 @@ def keep_partial_move(jacobian, start, moved, force, gains, ceiling, dt, pending
 
     With too few free joints left to solve again, the joints stopped at a limit keep their
     share of a motion that the others no longer make, and that share alone can move the tip
-    into the wall.
+    into the wall. Returns (setpoint, its commanded force).
     """
     motion = (jacobian @ (moved - start) / dt).tolist()
-    if commanded_force(force, motion, gains, dt, pending) <= \
-            max(ceiling, commanded_force(force, (0.0, 0.0), gains, dt, pending)):
-        return moved
-    return start.copy()
+    partial = commanded_force(force, motion, gains, dt, pending)
+    still = commanded_force(force, (0.0, 0.0), gains, dt, pending)
+    return (moved, partial) if partial <= max(ceiling, still) else (start.copy(), still)
 
 
 def clip_joints(setpoint, limits, names=("q1", "q2", "q3")):
