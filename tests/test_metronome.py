@@ -1,4 +1,5 @@
 """ctr_graph.metronome.Metronome: absolute deadlines, and a spinning wait that changes CPU."""
+import math
 import os
 import threading
 import time
@@ -237,10 +238,12 @@ def test_cycles_lost_while_the_thread_was_off_its_cpu_unswitched_are_told_as_sta
     time.sleep(20 * PERIOD)
     blocked.stop()
     log = blocked.statistics()["overruns"]
-    assert blocked.overruns >= 3 and blocked.missed_stalled == 0
-    assert log and all(entry["blocked"] >= 1 for entry in log)
-    assert max(entry["off_cpu_s"] for entry in log) >= 3 * PERIOD
-    assert sum(entry["cycles"] for entry in log) == blocked.overruns
+    assert blocked.overruns >= 3 and sum(entry["cycles"] for entry in log) == blocked.overruns
+    waited = [entry for entry in log if entry["blocked"] >= 1]
+    assert waited and max(entry["off_cpu_s"] for entry in waited) >= 3 * PERIOD
+    # none of the cycles lost waiting for the lock is stalled; only a host stop elsewhere can be
+    assert all(entry["stalled_cycles"] == 0 for entry in waited)
+    assert blocked.missed_stalled == sum(entry["stalled_cycles"] for entry in log)
     for wait in Metronome.WAITS:
         def spin_long():
             until = time.perf_counter() + 3.5 * PERIOD
@@ -249,10 +252,14 @@ def test_cycles_lost_while_the_thread_was_off_its_cpu_unswitched_are_told_as_sta
         spinning = Metronome(PERIOD, spin_long, threading.Lock(), time.perf_counter(), wait)
         time.sleep(30 * PERIOD)
         spinning.stop()
+        log = spinning.overrun_log
         assert spinning.overruns >= 5, wait
-        # not off its CPU, or not unswitched: a busy machine may switch it out
-        assert all(entry["off_cpu_s"] < PERIOD or entry["switched_out"] or entry["blocked"]
-                   for entry in spinning.overrun_log), (wait, spinning.overrun_log)
+        # the call's own spinning is never stalled; time the host stops the thread meanwhile
+        # is (here it stops one for 1-10 ms a few times a minute, more often when loaded)
+        assert all(entry["stalled_cycles"] <= math.ceil(entry["off_cpu_s"] / PERIOD)
+                   for entry in log), (wait, log)
+        assert any(entry["cycles"] >= 2 and entry["stalled_cycles"] == 0 for entry in log), \
+            (wait, log)
     made = Metronome(PERIOD, lambda: None, threading.Lock(), time.perf_counter() + 60.0)
     made.stop(timeout=0.0)
     made._deadline = 1.0                       # due at 1 s; the call starts at 1.0035 s
